@@ -1,0 +1,46 @@
+"""The thesis's five worlds by name, and user layouts (DESIGN.md §2)."""
+
+from __future__ import annotations
+
+from . import layouts
+from .grid import GridWorld
+
+#: name -> (layout text, keyword arguments of GridWorld, description)
+WORLDS = {
+    "gridworld": (layouts.FIRST_GRID_WORLD, dict(target_rewards={"T": 10.0}),
+                  "the first grid world (Fig 3.1): T0 = +10"),
+    "two-goals": (layouts.TWO_GOALS, dict(target_rewards={"T": 100.0, "t": 10.0}),
+                  "scenario 1, two goals (Fig 3.4): T0 = +100 far, T1 = +10 near"),
+    "traps": (layouts.TRAPS, dict(target_rewards={"T": 100.0}),
+              "scenario 2, traps (Fig 3.6): T0 = +100 behind a band of -1 traps"),
+    "relocating": (layouts.FIRST_GRID_WORLD, dict(target_rewards={"T": 10.0}, relocate_every=10),
+                   "scenario 3 (§3.3.3): the first grid world, T0 = +10 moves every 10 visits"),
+    "market": (layouts.MARKET, dict(fruit_rewards=(10.0, 50.0, 100.0)),
+               "scenario 4, the market (Fig 3.20): pick a fruit, sell it to its merchant"),
+}
+
+NAMES = tuple(WORLDS)
+
+
+def make(name: str, **overrides) -> GridWorld:
+    """One of the thesis's worlds by name: ``gridworld``, ``two-goals``, ``traps``,
+    ``relocating``, ``market``. Keyword overrides go to :class:`GridWorld`, e.g.
+    ``make("relocating", relocate_every=5)``.
+
+    >>> make("market").num_states
+    800
+    """
+    if name not in WORLDS:
+        raise ValueError(f"unknown world {name!r}; valid names: {', '.join(NAMES)}")
+    text, kwargs, _ = WORLDS[name]
+    return GridWorld(text, name=name, **{**kwargs, **overrides})
+
+
+def make_from_layout(text: str, name: str = "custom", **kwargs) -> GridWorld:
+    """A world from your own layout text (legend in :mod:`jaxim.envs.layouts`). Bad layouts
+    raise ``ValueError`` naming the row and column. Keyword arguments go to :class:`GridWorld`.
+
+    >>> make_from_layout("S..T", target_rewards={"T": 1.0}).optimal_steps.tolist()
+    [3]
+    """
+    return GridWorld(text, name=name, **kwargs)
