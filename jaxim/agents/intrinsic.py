@@ -1,0 +1,47 @@
+"""Competence-based intrinsic rewards (§3.4, Alg. 4-6) and the future-work variants.
+
+All take the level of misachievement ``l_g`` of the terminal just reached and return ``r_i``,
+which the learner adds to the external reward of that step (``r = r_e + r_i``, §3.4). Every
+division is guarded as the algorithms say, so no NaN or inf can come out.
+"""
+
+import jax.numpy as jnp
+
+
+def misachievement(optimal_steps, steps, band=0.0):
+    """Level of misachievement ``l_g = |p*_g - p_g|`` (§3.4): ``p*_g`` the fewest actions from S
+    to g, ``p_g`` the actions taken this episode. Ranged misachievement (§4.2, §5.3 future work):
+    ``l_g <= band`` counts as full competence (0); ``band = 0`` is the thesis's definition."""
+    l = jnp.abs(jnp.asarray(optimal_steps, jnp.float32) - jnp.asarray(steps, jnp.float32))
+    return jnp.where(l <= band, 0.0, l)
+
+
+def _guarded_ratio(c, d):
+    """``c / d``, and ``c`` where ``d == 0`` (the guard of Alg. 4-6)."""
+    zero = d == 0
+    return jnp.where(zero, c, c / jnp.where(zero, 1.0, d))
+
+
+def im_reward(l, c=-100.0):
+    """Incompetence motivation (Alg. 4): ``c / l_g``, ``c`` if ``l_g = 0``; ``c < 0``."""
+    return _guarded_ratio(jnp.asarray(c, jnp.float32), l)
+
+
+def cm_reward(l, c=-100.0):
+    """Competence motivation (Alg. 5): ``-c / l_g``, ``-c`` if ``l_g = 0``."""
+    return _guarded_ratio(-jnp.asarray(c, jnp.float32), l)
+
+
+def cpm_reward(l, mean_previous, n_previous, c=-100.0):
+    """Competence progress motivation (Alg. 6): ``c / (mean_l - l_g)``, ``c`` if the difference
+    is 0, with ``mean_l`` the mean misachievement of the previous (at most theta) visits to g.
+    With no previous visit (``n_previous = 0``) the reward is 0 (DESIGN.md §3.6)."""
+    r = _guarded_ratio(jnp.asarray(c, jnp.float32), mean_previous - l)
+    return jnp.where(n_previous > 0, r, 0.0)
+
+
+def count_reward(visits, beta=0.1):
+    """Knowledge-based count bonus (the end of §4.2 suggests "a growing negative intrinsic reward
+    for already explored states"): ``-beta * log(1 + n(s'))``, ``n(s')`` the agent's earlier
+    visits to the state it enters. Given on every step, not only at terminals."""
+    return -jnp.asarray(beta, jnp.float32) * jnp.log1p(jnp.asarray(visits, jnp.float32))

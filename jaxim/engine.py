@@ -1,0 +1,551 @@
+"""The learning engine: every agent's whole learning life in one compiled loop.
+
+Design (DESIGN.md §4, issue 3). Episodes last 5 to 5000 steps, so a ``vmap`` over agents of an
+episode loop pays, every episode, for the slowest agent. Instead a fixed pool of ``lanes`` runs
+one flat ``while_loop`` over steps: each lane holds one agent, steps it, resets it at episode end,
+and when its agent has done its E episodes loads the next agent from a queue. All agents' Q
+tables live in one ``[agents + 1, S, A]`` array indexed by agent id (row ``agents`` is a scratch
+row for idle lanes), so the TD update is one in-place scatter. Per-episode metrics are scattered
+into fixed ``[agents, E]`` arrays at the agent's episode index.
+
+An agent's random numbers are a pure function of its seed and its own step counter
+(:mod:`jaxim.rng`), so its results are bit-identical whatever the batch, the lane count, the queue
+order or the number of devices.
+
+SARSA with a time-out (truncation at the horizon) bootstraps from the action chosen at the last
+state; the lane then spends one iteration choosing the first action of the next episode at S
+(no environment step, not counted as an agent-step).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+from . import rng
+from .agents import exploration, intrinsic, td
+from .agents.columns import col_select, col_sum
+from .envs.grid import GridWorld
+
+TD_RULES = ("sarsa", "qlearning", "expected_sarsa")
+SCHEDULES = ("constant", "tde")
+INTRINSICS = ("none", "im", "cm", "cpm", "count")
+
+
+@dataclasses.dataclass(frozen=True)
+class Method:
+    """A learner: TD rule, epsilon schedule, intrinsic reward."""
+
+    td: str = "sarsa"
+    schedule: str = "constant"
+    intrinsic: str = "none"
+
+
+#: The named methods: the thesis's five (§3.2-3.4) and the additions the issues ask for.
+METHODS = {
+    "sarsa": Method("sarsa", "constant", "none"),
+    "tde": Method("sarsa", "tde", "none"),
+    "im": Method("sarsa", "constant", "im"),
+    "cm": Method("sarsa", "constant", "cm"),
+    "cpm": Method("sarsa", "constant", "cpm"),
+    "qlearning": Method("qlearning", "constant", "none"),
+    "expected-sarsa": Method("expected_sarsa", "constant", "none"),
+    "count": Method("sarsa", "constant", "count"),
+}
+THESIS_METHODS = ("sarsa", "tde", "im", "cm", "cpm")
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """Static settings of one compiled learning loop (everything that is not per agent).
+
+    episodes: E episodes per agent; horizon: H steps before a time-out (§3.2: 5000);
+    theta: CPM's window (§3.4.3: 10); tau: TDE's decay (DESIGN.md §3.7); epsilon0: TDE's start
+    (§3.3.5: 0.5); band: ranged misachievement (0 = the thesis); random_ties: break argmax ties
+    uniformly (else first index); lanes: size of the lane pool; return_q: bring Q tables back.
+    """
+
+    method: Method = Method()
+    episodes: int = 100
+    horizon: int = 5000
+    theta: int = 10
+    tau: float = 0.1
+    epsilon0: float = 0.5
+    band: float = 0.0
+    random_ties: bool = True
+    lanes: int = 512
+    return_q: bool = True
+
+
+class Params(NamedTuple):
+    """Per-agent numbers, each an array ``[agents]``: epsilon, alpha, gamma (Alg. 2-3), the
+    intrinsic constant c (§3.4), the count bonus beta, and the integer seed."""
+
+    epsilon: np.ndarray
+    alpha: np.ndarray
+    gamma: np.ndarray
+    c: np.ndarray
+    beta: np.ndarray
+    seed: np.ndarray
+
+
+# Column layout of the per-episode statistics array.
+_RET, _IRET, _STEPS, _TERM, _EPS, _RELOC = range(6)
+_NSTAT = 6
+
+
+def resolve_method(method: str | Method, td_rule: str | None = None) -> Method:
+    """A :class:`Method` from a name in :data:`METHODS` (optionally with another TD rule, e.g.
+    IM with Q-learning)."""
+    if isinstance(method, Method):
+        m = method
+    elif method in METHODS:
+        m = METHODS[method]
+    else:
+        raise ValueError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
+    if td_rule is not None:
+        if td_rule not in TD_RULES:
+            raise ValueError(f"unknown TD rule {td_rule!r}; valid: {', '.join(TD_RULES)}")
+        m = dataclasses.replace(m, td=td_rule)
+    for field, allowed in (("td", TD_RULES), ("schedule", SCHEDULES), ("intrinsic", INTRINSICS)):
+        if getattr(m, field) not in allowed:
+            raise ValueError(f"unknown {field} {getattr(m, field)!r}; valid: {', '.join(allowed)}")
+    return m
+
+
+def _positive_int(name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def validate_config(cfg: Config) -> Config:
+    """Raise ``ValueError`` naming the field, its value and what is allowed."""
+    resolve_method(cfg.method)
+    for name in ("episodes", "horizon", "theta", "lanes"):
+        _positive_int(name, getattr(cfg, name))
+    if not (cfg.tau > 0 and math.isfinite(cfg.tau)):
+        raise ValueError(f"tau must be a positive number, got {cfg.tau!r}")
+    if not 0 <= cfg.epsilon0 <= 1:
+        raise ValueError(f"epsilon0 must be in [0, 1], got {cfg.epsilon0!r}")
+    if not (cfg.band >= 0 and math.isfinite(cfg.band)):
+        raise ValueError(f"band must be a non-negative number, got {cfg.band!r}")
+    return cfg
+
+
+def make_params(n: int | None = None, *, epsilon=0.1, alpha=0.5, gamma=0.5, c=-100.0, beta=0.1,
+                seed=0) -> Params:
+    """Per-agent parameters, broadcast to ``[n]`` (n inferred from the longest argument), with
+    range checks that name the parameter, the bad value and the allowed range."""
+    raw = dict(epsilon=epsilon, alpha=alpha, gamma=gamma, c=c, beta=beta, seed=seed)
+    arrays = {k: np.atleast_1d(np.asarray(v)) for k, v in raw.items()}
+    if n is None:
+        n = max(a.shape[0] for a in arrays.values())
+    out = {}
+    for k, a in arrays.items():
+        if a.ndim != 1 or a.shape[0] not in (1, n):
+            raise ValueError(f"{k} must be a scalar or have {n} values, got shape {a.shape}")
+        out[k] = np.broadcast_to(a, (n,))
+    for k in ("epsilon", "alpha", "gamma"):
+        v = out[k].astype(np.float64)
+        bad = ~((v >= 0) & (v <= 1))
+        if bad.any():
+            raise ValueError(f"{k} must be in [0, 1], got {v[bad][0]!r}")
+    for k in ("c", "beta"):
+        v = out[k].astype(np.float64)
+        if not np.isfinite(v).all():
+            raise ValueError(f"{k} must be finite, got {v[~np.isfinite(v)][0]!r}")
+    seeds = out["seed"]
+    if not np.issubdtype(seeds.dtype, np.integer) or (seeds < 0).any() or (seeds >= 2**32).any():
+        raise ValueError(f"seed must be integers in [0, 2**32), got {seeds[:3]!r}...")
+    return Params(epsilon=out["epsilon"].astype(np.float32), alpha=out["alpha"].astype(np.float32),
+                  gamma=out["gamma"].astype(np.float32), c=out["c"].astype(np.float32),
+                  beta=out["beta"].astype(np.float32), seed=out["seed"].astype(np.uint32))
+
+
+@dataclasses.dataclass
+class Results:
+    """What the engine returns, as NumPy arrays over ``[agents, ...]``.
+
+    Per episode ``[agents, E]``: ``returns`` (external), ``intrinsic``, ``steps``, ``terminal``
+    (index into the world's ``terminal_names``; -1 for a time-out), ``epsilon`` (used in that
+    episode), ``relocations`` (target moves in that episode, scenario 3). Per state
+    ``[agents, S]``: ``visits`` (count, each episode's start included) and ``last_visit`` (the
+    last episode the state was occupied; -1 never). ``q``: final Q tables ``[agents, S, A]`` (None
+    if not asked for). ``useful_steps`` / ``lane_steps``: real agent-steps and lanes x loop
+    iterations, summed over devices and chunks.
+    """
+
+    returns: np.ndarray
+    intrinsic: np.ndarray
+    steps: np.ndarray
+    terminal: np.ndarray
+    epsilon: np.ndarray
+    relocations: np.ndarray
+    visits: np.ndarray
+    last_visit: np.ndarray
+    q: np.ndarray | None
+    useful_steps: int = 0
+    lane_steps: int = 0
+
+    @property
+    def useful_fraction(self) -> float:
+        """Real agent-steps / (lanes x loop iterations): how much of the loop did work."""
+        return self.useful_steps / max(self.lane_steps, 1)
+
+    @property
+    def agent_steps(self) -> int:
+        return int(self.steps.astype(np.int64).sum())
+
+    @property
+    def num_agents(self) -> int:
+        return self.returns.shape[0]
+
+    def take(self, index) -> "Results":
+        """The results of a subset of agents (NumPy fancy index on the agent axis)."""
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        return Results(**{k: (v[index] if isinstance(v, np.ndarray) else v)
+                          for k, v in fields.items()})
+
+
+class _Lanes(NamedTuple):
+    agent: jax.Array   # int32 [W]: local agent id, n = idle
+    s: jax.Array       # int32 [W]: current state
+    a: jax.Array       # int32 [W]: action chosen at s
+    qsa: jax.Array     # f32 [W]: Q(s, a) now (saves a gather from the Q tables)
+    e: jax.Array       # int32 [W]: episode index
+    t: jax.Array       # int32 [W]: steps taken this episode
+    ret: jax.Array     # f32 [W]: external return so far
+    iret: jax.Array    # f32 [W]: intrinsic return so far
+    nreloc: jax.Array  # int32 [W]: relocations this episode
+    restart: jax.Array  # bool [W]: next iteration only chooses the first action at S
+    ctr: jax.Array     # uint32 [W]: the agent's own iteration counter (its RNG position)
+    target: jax.Array  # int32 [W, 2]: relocating target
+    tvisits: jax.Array  # int32 [W]: visits to the target since it moved
+
+
+class _Carry(NamedTuple):
+    lanes: _Lanes
+    ptr: jax.Array
+    q: jax.Array
+    stats: jax.Array
+    visits: jax.Array
+    last: jax.Array
+    hist: jax.Array
+    hist_n: jax.Array
+    useful: jax.Array
+    iters: jax.Array
+
+
+def _epsilon(cfg: Config, eps_param, episode):
+    if cfg.method.schedule == "tde":
+        return exploration.tde_epsilon(episode, cfg.episodes, cfg.tau, cfg.epsilon0)
+    return eps_param
+
+
+def _local_loop(env: GridWorld, cfg: Config, n: int):
+    """The per-device learning loop over ``n`` agent slots: ``(params, queue) -> outputs``."""
+    nxt_np, rew_np, term_np = env.tables()
+    n_states, n_actions = nxt_np.shape
+    E, H = cfg.episodes, cfg.horizon
+    W = min(cfg.lanes, n)
+    start = env.start_index
+    reloc = env.relocate_every > 0
+    kind = cfg.method.intrinsic
+    n_goals = env.num_goals if kind == "cpm" else 1
+    theta = cfg.theta if kind == "cpm" else 1
+    width = env.width
+
+    def run(params: Params, queue):
+        nxt, rew, term = jnp.asarray(nxt_np), jnp.asarray(rew_np), jnp.asarray(term_np)
+        pstar = jnp.asarray(env.optimal_steps, jnp.float32)
+        init_target = jnp.asarray(env.initial_target, jnp.int32)
+
+        def pad(x):  # one scratch entry for idle lanes (id n): zeros, so alpha = 0 there
+            return jnp.concatenate([x, jnp.zeros((1,), x.dtype)])
+
+        eps, alpha, gamma = pad(params.epsilon), pad(params.alpha), pad(params.gamma)
+        c, beta = pad(params.c), pad(params.beta)
+        keys = pad(rng.seed_key(params.seed))
+
+        agent0 = queue[:W].astype(jnp.int32)
+        zi = jnp.zeros((W,), jnp.int32)
+        zf = jnp.zeros((W,), jnp.float32)
+        lanes = _Lanes(agent=agent0, s=zi + start, a=zi, qsa=zf, e=zi, t=zi, ret=zf, iret=zf, nreloc=zi,
+                       restart=jnp.ones((W,), bool), ctr=jnp.zeros((W,), jnp.uint32),
+                       target=jnp.broadcast_to(init_target, (W, 2)), tvisits=zi)
+        carry = _Carry(
+            lanes=lanes, ptr=jnp.int32(W),
+            q=jnp.zeros((n + 1, n_states, n_actions), jnp.float32),
+            stats=jnp.zeros((n + 1, E + 1, _NSTAT), jnp.float32),
+            visits=jnp.zeros((n + 1, n_states), jnp.int32),
+            last=jnp.full((n + 1, n_states), -1, jnp.int32),
+            hist=jnp.zeros((n + 1, n_goals, theta), jnp.float32),
+            hist_n=jnp.zeros((n + 1, n_goals), jnp.int32),
+            useful=jnp.zeros((), jnp.int32), iters=jnp.zeros((), jnp.int32))
+
+        def cond(cs: _Carry):
+            return jnp.any(cs.lanes.agent < n)
+
+        def body(cs: _Carry):
+            L = cs.lanes
+            aid = L.agent
+            live = aid < n
+            real = live & ~L.restart  # lanes that take an environment step
+            # u[:, 0]: explore?; u[:, 1]: which random action or which tied maximiser (only one
+            # is used in a step); u[:, 2]: the relocation draw.
+            u = rng.uniforms(keys[aid], L.ctr, 3 if reloc else 2)
+
+            # --- the environment step, from the tables derived from GridWorld.step
+            s2 = nxt[L.s, L.a]
+            r = rew[L.s, L.a]
+            tid = term[L.s, L.a]
+            goal = tid
+            target, tvisits, relocated = L.target, L.tvisits, jnp.zeros((W,), bool)
+            if reloc:
+                tcell = L.target[:, 0] * width + L.target[:, 1]
+                hit = (s2 == tcell) & real
+                tid = jnp.where(hit, 0, -1)
+                goal = jnp.where(hit, tcell, -1)
+                r = r + jnp.where(hit, float(env.terminal_rewards[0]), 0.0)
+                tvisits, target, relocated = jax.vmap(env.visit_target)(
+                    L.tvisits, L.target, hit, u[:, 2])
+            s2 = jnp.where(real, s2, start)
+            r = jnp.where(real, r, 0.0)
+            terminated = real & (tid >= 0)
+            t1 = L.t + 1
+            truncated = real & ~terminated & (t1 >= H)
+            ended = terminated | truncated
+
+            # --- intrinsic reward (§3.4), on reaching a terminal (count bonus: every step)
+            ri = jnp.zeros((W,), jnp.float32)
+            hist, hist_n = cs.hist, cs.hist_n
+            if kind in ("im", "cm", "cpm"):
+                g = jnp.maximum(goal, 0)
+                lg = intrinsic.misachievement(pstar[g], t1, cfg.band)
+                if kind == "im":
+                    ri = intrinsic.im_reward(lg, c[aid])
+                elif kind == "cm":
+                    ri = intrinsic.cm_reward(lg, c[aid])
+                else:
+                    n_prev = hist_n[aid, g]
+                    k = jnp.minimum(n_prev, theta)
+                    window = hist[aid, g]  # [W, theta]
+                    valid = jnp.arange(theta) < k[:, None]
+                    mean = col_sum(jnp.where(valid, window, 0.0)) / jnp.maximum(k, 1)
+                    ri = intrinsic.cpm_reward(lg, mean, k, c[aid])
+                    widx = jnp.where(terminated, aid, n)
+                    hist = hist.at[widx, g, n_prev % theta].set(lg)
+                    hist_n = hist_n.at[widx, g].add(1)
+                ri = jnp.where(terminated, ri, 0.0)
+            elif kind == "count":
+                ri = jnp.where(real, intrinsic.count_reward(cs.visits[aid, s2], beta[aid]), 0.0)
+
+            # --- the next action (Alg. 3): at S after a terminal, else at s2
+            s_sel = jnp.where(terminated, start, s2)
+            eps_sel = _epsilon(cfg, eps[aid], L.e + terminated)
+            row = cs.q[aid, s_sel]  # [W, A]
+            a2 = exploration.epsilon_greedy(row, eps_sel, u[:, 0], u[:, 1], u[:, 1],
+                                            cfg.random_ties)
+            q_next = col_select(row, a2)
+
+            # --- the TD update (Alg. 1/2): a terminal does not bootstrap, a time-out does
+            discount = jnp.where(terminated, 0.0, gamma[aid])
+            r_total = r + ri
+            if cfg.method.td == "sarsa":
+                target_v = r_total + discount * q_next  # td.sarsa_target, its gather reused
+            elif cfg.method.td == "qlearning":
+                target_v = td.q_learning_target(r_total, discount, row)
+            else:
+                probs = exploration.policy_probs(row, eps_sel, cfg.random_ties)
+                target_v = td.expected_sarsa_target(r_total, discount, row, probs)
+            delta = jnp.where(real, td.td_update(L.qsa, target_v, alpha[aid]) - L.qsa, 0.0)
+            q = cs.q.at[aid, L.s, L.a].add(delta)
+            # Q(s_sel, a2) for the next update: the row was read before this update, so where
+            # the next pair is the one just updated, take the updated value.
+            same = real & (s_sel == L.s) & (a2 == L.a)
+            qsa = jnp.where(same, L.qsa + delta, q_next)
+
+            visits = cs.visits.at[aid, s2].add(real.astype(jnp.int32))
+            last = cs.last.at[jnp.where(real, aid, n), s2].set(L.e)  # episodes only increase
+
+            # --- per-episode statistics, written at the agent's episode index
+            ret = L.ret + r
+            iret = L.iret + ri
+            nreloc = L.nreloc + relocated.astype(jnp.int32)
+            stat_row = jnp.stack([ret, iret, t1.astype(jnp.float32),
+                                  jnp.where(terminated, tid, -1).astype(jnp.float32),
+                                  _epsilon(cfg, eps[aid], L.e) * jnp.ones((W,), jnp.float32),
+                                  nreloc.astype(jnp.float32)], axis=-1)
+            stats = cs.stats.at[aid, jnp.where(ended, L.e, E)].set(stat_row)
+
+            # --- advance the lanes; a lane whose agent is done loads the next from the queue
+            e = L.e + ended.astype(jnp.int32)
+            finished = live & (e >= E)
+            slot = cs.ptr + jnp.cumsum(finished.astype(jnp.int32)) - 1
+            new_agent = jnp.where(slot < n, queue[jnp.clip(slot, 0, n - 1)], n).astype(jnp.int32)
+            reset_ep = ended | finished
+            lanes = _Lanes(
+                agent=jnp.where(finished, new_agent, aid),
+                s=jnp.where(finished, start, s_sel),
+                a=jnp.where(finished, 0, a2),
+                qsa=jnp.where(finished, 0.0, qsa),
+                e=jnp.where(finished, 0, e),
+                t=jnp.where(reset_ep | ~real, 0, t1),
+                ret=jnp.where(reset_ep, 0.0, ret),
+                iret=jnp.where(reset_ep, 0.0, iret),
+                nreloc=jnp.where(reset_ep, 0, nreloc),
+                restart=truncated | finished,
+                ctr=jnp.where(finished, jnp.uint32(0), L.ctr + jnp.uint32(1)),
+                target=jnp.where(finished[:, None], init_target, target),
+                tvisits=jnp.where(finished, 0, tvisits))
+            return _Carry(lanes=lanes, ptr=cs.ptr + jnp.sum(finished.astype(jnp.int32)), q=q,
+                          stats=stats, visits=visits, last=last, hist=hist, hist_n=hist_n,
+                          useful=cs.useful + jnp.sum(real.astype(jnp.int32)),
+                          iters=cs.iters + 1)
+
+        out = lax.while_loop(cond, body, carry)
+        # Every episode starts on S: count those occupations too.
+        visits = out.visits[:n].at[:, start].add(E)
+        last = out.last[:n].at[:, start].set(E - 1)
+        result = dict(stats=out.stats[:n, :E], visits=visits, last=last,
+                      useful=out.useful[None], lane_steps=(out.iters * W)[None])
+        if cfg.return_q:
+            result["q"] = out.q[:n]
+        return result
+
+    return run
+
+
+_ENVS: dict = {}
+
+
+@functools.lru_cache(maxsize=32)
+def _compiled_for(env_key, cfg: Config, n: int, devices: tuple):
+    env = _ENVS[env_key]
+    mesh = Mesh(np.array(devices), ("agents",))
+    run = jax.shard_map(_local_loop(env, cfg, n), mesh=mesh, in_specs=(P("agents"), P("agents")),
+                        out_specs=P("agents"), check_vma=False)
+    return jax.jit(run), mesh
+
+
+def compiled(env: GridWorld, cfg: Config, n: int, devices: tuple):
+    """The jitted, sharded loop for ``n`` agent slots per device, cached by the world's content
+    (two equal worlds share one compile)."""
+    key = _env_key(env)
+    _ENVS.setdefault(key, env)
+    return _compiled_for(key, cfg, n, tuple(devices))
+
+
+def default_devices() -> tuple:
+    return tuple(jax.devices())
+
+
+def cost_order(params: Params) -> np.ndarray:
+    """Queue order, longest predicted agents first (DESIGN.md §4: starting the long agents first
+    keeps the lanes busy to the end). Agents that cannot learn (alpha = 0) or look only one step
+    ahead (gamma = 0) tend to time out; more exploration makes episodes longer. A heuristic: it
+    changes speed only, never results."""
+    cost = ((params.alpha == 0) * 4.0 + (params.gamma == 0) * 2.0 + params.epsilon
+            - 0.1 * params.alpha)
+    return np.argsort(-cost, kind="stable")
+
+
+def learn(env: GridWorld, config: Config, params: Params, devices=None,
+          max_batch: int | None = None, progress=None) -> Results:
+    """Run every agent's learning life; returns :class:`Results` in the order of ``params``.
+
+    The batch is ordered by :func:`cost_order`, dealt round-robin over ``devices`` (default all
+    of ``jax.devices()``), and split into calls of at most ``max_batch`` agents (one compile:
+    every call has the same shape). ``progress(done, total)`` is called after each call.
+    """
+    validate_config(config)
+    if not isinstance(params, Params):
+        raise TypeError("params must be a jaxim.engine.Params (see make_params)")
+    devices = tuple(devices or default_devices())
+    n_dev = len(devices)
+    total = int(params.seed.shape[0])
+    if total == 0:
+        raise ValueError("no agents to run")
+    order = cost_order(params)
+    chunk = total if max_batch is None else _positive_int("max_batch", max_batch)
+    chunk = min(chunk, total)
+    per_dev = -(-chunk // n_dev)
+    outs = []
+    useful = lane_steps = 0
+    for lo in range(0, total, chunk):
+        idx = order[lo:lo + chunk]
+        out = run_chunk(env, config, params, idx, devices, per_dev)
+        outs.append((idx, out))
+        useful += out.useful_steps
+        lane_steps += out.lane_steps
+        if progress is not None:
+            progress(min(lo + chunk, total), total)
+    res = _merge(outs, total)
+    res.useful_steps, res.lane_steps = useful, lane_steps
+    return res
+
+
+def run_chunk(env: GridWorld, config: Config, params: Params, idx: np.ndarray, devices: tuple,
+              per_dev: int) -> Results:
+    """One compiled call on the agents ``idx`` (already in queue order): agent ``idx[r]`` goes to
+    device ``r % D`` at local slot ``r // D``; slots past the end stay empty."""
+    n_dev = len(devices)
+    slots = per_dev * n_dev
+    m = len(idx)
+    if m > slots:
+        raise ValueError(f"{m} agents do not fit {n_dev} devices x {per_dev} slots")
+    r = np.arange(m)
+    flat_pos = (r % n_dev) * per_dev + r // n_dev  # position in the device-major global array
+    gathered = np.zeros(slots, dtype=np.int64)
+    gathered[flat_pos] = idx
+    filled = np.zeros(slots, dtype=bool)
+    filled[flat_pos] = True
+    local_params = Params(*(np.where(filled, np.asarray(p)[gathered], 0).astype(np.asarray(p).dtype)
+                            for p in params))
+    local_slot = np.tile(np.arange(per_dev, dtype=np.int32), n_dev)
+    queue = np.where(filled, local_slot, per_dev).astype(np.int32)
+    # Filled slots come first on each device (r // D increases), so the queue is in cost order.
+    fn, mesh = compiled(env, config, per_dev, devices)
+    sharding = NamedSharding(mesh, P("agents"))
+    args = jax.device_put((local_params, queue), sharding)
+    out = jax.device_get(fn(*args))
+    sel = flat_pos
+    stats = out["stats"][sel]
+    res = Results(
+        returns=stats[..., _RET], intrinsic=stats[..., _IRET],
+        steps=stats[..., _STEPS].astype(np.int32), terminal=stats[..., _TERM].astype(np.int32),
+        epsilon=stats[..., _EPS], relocations=stats[..., _RELOC].astype(np.int32),
+        visits=out["visits"][sel], last_visit=out["last"][sel],
+        q=out["q"][sel] if config.return_q else None,
+        useful_steps=int(out["useful"].astype(np.int64).sum()),
+        lane_steps=int(out["lane_steps"].astype(np.int64).sum()))
+    return res
+
+
+def _merge(outs, total: int) -> Results:
+    first = outs[0][1]
+    merged = {}
+    for f in dataclasses.fields(Results):
+        v = getattr(first, f.name)
+        if isinstance(v, np.ndarray):
+            arr = np.empty((total,) + v.shape[1:], dtype=v.dtype)
+            for idx, o in outs:
+                arr[idx] = getattr(o, f.name)
+            merged[f.name] = arr
+        else:
+            merged[f.name] = v
+    return Results(**merged)
+
+
+def _env_key(env: GridWorld):
+    return (env.layout.text, tuple(env.terminal_rewards.tolist()), env.relocate_every,
+            env.wall_reward, env.trap_reward, tuple(env.layout.fruits.ravel().tolist()))
