@@ -130,6 +130,9 @@ class GridWorld:
         free = ~layout.walls
         free[self.start] = False
         self.relocation_cells = np.argwhere(free).astype(np.int32)
+        if self.relocate_every and len(self.relocation_cells) < 2:
+            raise ValueError("a relocating world needs at least two free cells besides S for the "
+                             f"target to move between; this layout has {len(self.relocation_cells)}")
         #: number of competence goals g (§3.4): terminals, or every cell in the relocating world.
         self.num_goals = self.num_cells if self.relocate_every else self.num_terminals
         self._tables = None
@@ -161,8 +164,8 @@ class GridWorld:
         moves = jnp.asarray(MOVES)
         move = moves[jnp.clip(action, 0, 8)] * (action != PICK)
         dest = state.pos + move
-        inside = jnp.all((dest >= 0) & (dest < jnp.array([self.height, self.width])))
-        dest_c = jnp.clip(dest, 0, jnp.array([self.height - 1, self.width - 1]))
+        inside = jnp.all((dest >= 0) & (dest < jnp.array([self.height, self.width], jnp.int32)))
+        dest_c = jnp.clip(dest, 0, jnp.array([self.height - 1, self.width - 1], jnp.int32))
         blocked = ~inside | jnp.asarray(self.layout.walls)[dest_c[0], dest_c[1]]
         pos = jnp.where(blocked, state.pos, dest_c)
         on_trap = jnp.asarray(self.layout.traps)[pos[0], pos[1]]
@@ -174,7 +177,7 @@ class GridWorld:
             fruits = jnp.asarray(self.layout.fruits)
             on_fruit = jnp.all(fruits == pos, axis=1)  # [3]
             bits = jnp.array([1, 2, 4], jnp.int32)
-            picked = jnp.sum(jnp.where(on_fruit, bits, 0))
+            picked = jnp.sum(jnp.where(on_fruit, bits, 0), dtype=jnp.int32)
             fruit = jnp.where(action == PICK, fruit | picked, fruit)
             at_merchant = jnp.all(jnp.asarray(self.layout.merchants) == pos, axis=1)
             delivers = at_merchant & ((fruit & bits) > 0)
@@ -184,7 +187,7 @@ class GridWorld:
         visits, target, relocated = state.visits, state.target, jnp.zeros((), bool)
         if self.relocate_every:
             hit = jnp.all(pos == state.target)
-            terminal = jnp.where(hit, 0, NO_TERMINAL)
+            terminal = jnp.where(hit, jnp.int32(0), jnp.int32(NO_TERMINAL))
             goal = jnp.where(hit, state.target[0] * self.width + state.target[1], NO_TERMINAL)
             u = jax.random.uniform(key, dtype=jnp.float32)
             visits, target, relocated = self.visit_target(state.visits, state.target, hit, u)

@@ -172,7 +172,8 @@ def parse_layout(text: str) -> Layout:
     for x, row in enumerate(rows):
         if len(row) != width:
             raise ValueError(
-                f"layout is not rectangular: row {x} has {len(row)} cells, row 0 has {width}")
+                f"layout is not rectangular: row {x} has {len(row)} cells, row 0 has {width} "
+                f"(row {x} differs from column {min(len(row), width)} on)")
         for y, c in enumerate(row):
             if c not in LEGEND:
                 raise ValueError(
