@@ -1,0 +1,238 @@
+"""Parameter grids x seeds as one batch: ``run_grid`` (PureJaxRL's ``vmap(vmap(train))`` idea,
+with the grid flattened into the engine's agent axis).
+
+>>> import jaxim
+>>> from jaxim.sweep import run_grid
+>>> res = run_grid(jaxim.make("gridworld"), "sarsa", epsilon=[0.01, 0.1], alpha=[0.5],
+...                gamma=[0.5, 1.0], seeds=3, episodes=5, horizon=200)
+>>> res.returns.shape        # [epsilon, alpha, gamma, seed, episode]
+(2, 1, 2, 3, 5)
+>>> res.sel(epsilon=0.1, gamma=1.0).returns.shape
+(1, 3, 5)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import tempfile
+from typing import Callable, Sequence
+
+import numpy as np
+
+from . import engine
+from .envs.grid import GridWorld
+
+#: The appendix parameter study (§3.2): every method's grid.
+STUDY_EPSILON = (0.0001, 0.001, 0.01, 0.05, 0.1, 0.5)
+STUDY_ALPHA = (0.0, 0.25, 0.5, 0.75, 1.0)
+STUDY_GAMMA = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocations")
+PER_AGENT = ("visits", "last_visit", "q")
+
+
+def agent_seeds(base_seed: int, n: int) -> np.ndarray:
+    """RNG seeds of seed indices ``0..n-1`` under ``base_seed``. The same index gets the same
+    stream in every grid cell (common random numbers across settings)."""
+    base = int(base_seed)
+    return ((np.uint64(base) * np.uint64(1_000_003) + np.arange(n, dtype=np.uint64))
+            % np.uint64(2**32)).astype(np.uint32)
+
+
+@dataclasses.dataclass
+class GridResult:
+    """Engine results with named grid axes: ``axes`` maps each axis name (``epsilon``,
+    ``alpha``, ``gamma``, ``c``, ``seed``; only the ones given) to its values; the per-episode
+    arrays come back shaped ``[*axes, episode]``, the per-agent ones ``[*axes, ...]``."""
+
+    axes: dict
+    results: engine.Results
+    method: str = ""
+
+    @property
+    def shape(self) -> tuple:
+        return tuple(len(v) for v in self.axes.values())
+
+    def __getattr__(self, name):
+        if name in PER_EPISODE or name in PER_AGENT:
+            arr = getattr(self.results, name)
+            return None if arr is None else arr.reshape(self.shape + arr.shape[1:])
+        if name in ("useful_fraction", "agent_steps", "useful_steps", "lane_steps"):
+            return getattr(self.results, name)
+        raise AttributeError(name)
+
+    def sel(self, **values) -> "GridResult":
+        """The sub-grid at the given axis values (by value, not index); selected axes drop."""
+        index = np.arange(int(np.prod(self.shape))).reshape(self.shape)
+        axes = dict(self.axes)
+        sl = []
+        for name, vals in self.axes.items():
+            if name in values:
+                hits = np.flatnonzero(np.isclose(np.asarray(vals, float), float(values[name])))
+                if hits.size == 0:
+                    raise ValueError(f"{name}={values[name]!r} is not on the grid; values: "
+                                     f"{list(vals)}")
+                sl.append(int(hits[0]))
+                del axes[name]
+            else:
+                sl.append(slice(None))
+        unknown = set(values) - set(self.axes)
+        if unknown:
+            raise ValueError(f"unknown axis {sorted(unknown)}; axes: {list(self.axes)}")
+        idx = index[tuple(sl)]
+        return GridResult(axes=axes, results=self.results.take(idx.ravel()), method=self.method)
+
+    def settings(self) -> list[dict]:
+        """Every grid cell's parameter values (seed excluded), in flat order."""
+        names = [n for n in self.axes if n != "seed"]
+        grids = np.meshgrid(*[np.asarray(self.axes[n]) for n in names], indexing="ij")
+        return [dict(zip(names, (float(g.ravel()[i]) for g in grids)))
+                for i in range(grids[0].size if grids else 1)]
+
+
+def grid_params(epsilon: Sequence[float], alpha: Sequence[float], gamma: Sequence[float],
+                seeds: int, base_seed: int = 0, c: Sequence[float] | None = None,
+                beta: float = 0.1):
+    """The Cartesian product ``epsilon x alpha x gamma (x c) x seeds`` as flat per-agent
+    :class:`engine.Params`, and the axes dict."""
+    seeds = engine._positive_int("seeds", seeds)
+    axes = {"epsilon": list(map(float, epsilon)), "alpha": list(map(float, alpha)),
+            "gamma": list(map(float, gamma))}
+    if c is not None:
+        axes["c"] = list(map(float, c))
+    for name, vals in axes.items():
+        if len(vals) == 0:
+            raise ValueError(f"{name} needs at least one value")
+    axes["seed"] = list(range(seeds))
+    mesh = np.meshgrid(*[np.asarray(v) for v in axes.values()], indexing="ij")
+    flat = {k: m.ravel() for k, m in zip(axes, mesh)}
+    params = engine.make_params(
+        epsilon=flat["epsilon"], alpha=flat["alpha"], gamma=flat["gamma"],
+        c=flat.get("c", -100.0), beta=beta,
+        seed=agent_seeds(base_seed, seeds)[flat["seed"].astype(np.int64)])
+    return params, axes
+
+
+def run_grid(env: GridWorld, method: str = "sarsa", *, epsilon=(0.1,), alpha=(0.5,),
+             gamma=(0.5,), c=None, seeds: int = 20, episodes: int = 100, horizon: int = 5000,
+             seed: int = 0, beta: float = 0.1, max_batch: int | None = None, devices=None,
+             cache_dir: str | None = None, progress: Callable | None = None, td: str | None = None,
+             **config) -> GridResult:
+    """Run the grid ``epsilon x alpha x gamma (x c) x seeds`` of ``method`` as one batch.
+
+    Every combination is an agent; the batch runs as one compiled call (split into calls of at
+    most ``max_batch`` agents), sharded over ``devices`` (default: all of ``jax.devices()``).
+    Extra keywords go to :class:`engine.Config` (``theta``, ``tau``, ``band``, ``random_ties``,
+    ``lanes``, ``return_q``). With ``cache_dir`` each finished call is saved there and reused
+    when the same call is asked for again (resume). Agents that cannot learn (``alpha = 0``) are
+    identical for every gamma: they run once and are copied (exact).
+    """
+    m = engine.resolve_method(method, td)
+    cfg = engine.validate_config(engine.Config(method=m, episodes=episodes, horizon=horizon,
+                                               **config))
+    params, axes = grid_params(epsilon, alpha, gamma, seeds, seed, c, beta)
+    res = run_agents(env, cfg, params, max_batch=max_batch, devices=devices,
+                     cache_dir=cache_dir, progress=progress)
+    return GridResult(axes=axes, results=res, method=method if isinstance(method, str) else "")
+
+
+def _dedupe(params: engine.Params):
+    """Unique agents and the map back. With alpha = 0 the Q table never changes, so gamma has no
+    effect on anything an agent does or reports: such agents share one run per other values."""
+    gamma = np.where(params.alpha == 0, 0.0, params.gamma).astype(np.float32)
+    keys = np.stack([params.epsilon.view(np.uint32), params.alpha.view(np.uint32),
+                     gamma.view(np.uint32), params.c.view(np.uint32),
+                     params.beta.view(np.uint32), params.seed], axis=1)
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)  # unique rows by first appearance
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    unique = engine.Params(*(np.asarray(p)[first[order]] for p in params))
+    back = rank[inverse.ravel()]
+    return unique, back
+
+
+def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
+               max_batch: int | None = None, devices=None, cache_dir: str | None = None,
+               progress: Callable | None = None, dedupe: bool = True) -> engine.Results:
+    """:func:`engine.learn` with exact de-duplication and, with ``cache_dir``, chunk files that
+    make an interrupted run resumable. ``progress(done, total, seconds, agent_steps)`` is
+    called after every chunk."""
+    import time
+
+    devices = tuple(devices or engine.default_devices())
+    unique, back = _dedupe(params) if dedupe else (params, np.arange(len(params.seed)))
+    total = len(unique.seed)
+    order = engine.cost_order(unique)
+    chunk = total if max_batch is None else min(engine._positive_int("max_batch", max_batch),
+                                                total)
+    per_dev = -(-chunk // len(devices))
+    outs = []
+    for lo in range(0, total, chunk):
+        idx = order[lo:lo + chunk]
+        path = None
+        if cache_dir is not None:
+            path = os.path.join(cache_dir, f"chunk-{_fingerprint(env, cfg, unique, idx)}.npz")
+        t0 = time.perf_counter()
+        if path is not None and os.path.exists(path):
+            out = load_results(path)
+        else:
+            out = engine.run_chunk(env, cfg, unique, idx, devices, per_dev)
+            if path is not None:
+                save_results(path, out)
+        outs.append((idx, out))
+        if progress is not None:
+            progress(min(lo + chunk, total), total, time.perf_counter() - t0, out.agent_steps)
+    res = engine._merge(outs, total)
+    res.useful_steps = sum(o.useful_steps for _, o in outs)
+    res.lane_steps = sum(o.lane_steps for _, o in outs)
+    return res.take(back) if dedupe else res
+
+
+def _fingerprint(env, cfg, params, idx) -> str:
+    h = hashlib.sha256()
+    h.update(repr(engine._env_key(env)).encode())
+    h.update(repr(dataclasses.asdict(cfg)).encode())
+    for p in params:
+        h.update(np.ascontiguousarray(np.asarray(p)[idx]).tobytes())
+    return h.hexdigest()[:20]
+
+
+def atomic_write(path: str, write: Callable[[str], None]) -> None:
+    """Write through a temporary file in the same folder, then rename: a reader never sees a
+    half-written file, and an interrupted write leaves nothing behind under ``path``."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.splitext(path)[1])
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+def save_results(path: str, res: engine.Results) -> None:
+    arrays = {f.name: getattr(res, f.name) for f in dataclasses.fields(res)
+              if isinstance(getattr(res, f.name), np.ndarray)}
+    meta = json.dumps({"useful_steps": res.useful_steps, "lane_steps": res.lane_steps})
+
+    def write(tmp):
+        with open(tmp, "wb") as f:
+            np.savez(f, __meta__=np.array(meta), **arrays)
+
+    atomic_write(path, write)
+
+
+def load_results(path: str) -> engine.Results:
+    with np.load(path) as z:
+        meta = json.loads(str(z["__meta__"]))
+        fields = {f.name: (z[f.name] if f.name in z.files else None)
+                  for f in dataclasses.fields(engine.Results)
+                  if f.name not in ("useful_steps", "lane_steps")}
+    return engine.Results(**fields, **meta)
