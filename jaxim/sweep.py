@@ -169,7 +169,10 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
     order = engine.cost_order(unique)
     chunk = total if max_batch is None else min(engine._positive_int("max_batch", max_batch),
                                                 total)
-    per_dev = -(-chunk // len(devices))
+    per_dev = _slots(-(-chunk // len(devices)))
+    want_q = cfg.return_q
+    # One compile serves calls with and without Q tables, and small calls of similar size.
+    cfg = dataclasses.replace(cfg, return_q=True)
     outs = []
     for lo in range(0, total, chunk):
         idx = order[lo:lo + chunk]
@@ -181,6 +184,8 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
             out = load_results(path)
         else:
             out = engine.run_chunk(env, cfg, unique, idx, devices, per_dev)
+            if not want_q:
+                out.q = None
             if path is not None:
                 save_results(path, out)
         outs.append((idx, out))
@@ -190,6 +195,15 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
     res.useful_steps = sum(o.useful_steps for _, o in outs)
     res.lane_steps = sum(o.lane_steps for _, o in outs)
     return res.take(back) if dedupe else res
+
+
+def _slots(n: int) -> int:
+    """Agent slots per device for ``n`` agents: the next power of two up to 1024, then the next
+    multiple of 256. Empty slots cost no loop work (they are never queued), and rounding lets
+    calls of nearby sizes share one compiled loop."""
+    if n <= 1024:
+        return 1 << max(3, (n - 1).bit_length())
+    return -(-n // 256) * 256
 
 
 def _fingerprint(env, cfg, params, idx) -> str:
