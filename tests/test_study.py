@@ -1,0 +1,159 @@
+"""The study CLI: --quick runs of every scenario, resume after an interruption, bad input."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from jaxim import study
+
+SCENARIOS = study.SCENARIOS
+
+
+def _files(out):
+    return set(os.listdir(out))
+
+
+@pytest.fixture(scope="module")
+def quick_runs(tmp_path_factory):
+    outs = {}
+    for sc in SCENARIOS:
+        out = str(tmp_path_factory.mktemp(sc) / "res")
+        assert study.main(["--scenario", sc, "--quick", "--out", out]) == 0
+        outs[sc] = out
+    return outs
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_quick_study_writes_every_file(quick_runs, scenario):
+    out = quick_runs[scenario]
+    files = _files(out)
+    methods = ["sarsa", "tde", "im", "cm", "cpm"]
+    expected = {"summary.json", "curves.csv", "arrays.npz", "comparison.png", "layout.png"}
+    expected |= {f"study_{m}.png" for m in methods}
+    expected |= {f"heatmap_{m}.png" for m in methods} | {f"policy_{m}.png" for m in methods}
+    if scenario == "relocating":
+        expected.add("relocations.png")
+    assert expected <= files, expected - files
+    assert not [f for f in files if f.startswith(".tmp-")]
+    for f in expected:
+        assert os.path.getsize(os.path.join(out, f)) > 0, f
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_quick_summary_makes_sense(quick_runs, scenario):
+    import jaxim
+
+    out = quick_runs[scenario]
+    with open(os.path.join(out, "summary.json")) as f:
+        s = json.load(f)
+    env = jaxim.make(scenario)
+    assert set(s["final_performance"]) == {"sarsa", "tde", "im", "cm", "cpm"}
+    horizon = s["sizes"]["horizon"]
+    r_max = float(env.terminal_rewards.max())
+    for m, row in s["final_performance"].items():
+        fr = row["terminal_fractions"]
+        assert set(fr) == set(env.terminal_names) | {"time-out"}
+        assert all(0.0 <= v <= 1.0 for v in fr.values())
+        assert abs(sum(fr.values()) - 1.0) < 1e-9
+        # an episode earns at most the largest reward and loses at most 1 per step
+        assert -horizon <= row["final_return_mean"] <= r_max
+        assert 1 <= row["final_steps_mean"] <= horizon
+        assert row["final_return_ci95"] >= 0
+        if scenario == "relocating":
+            assert 0 <= row["relocations_mean"] <= s["sizes"]["episodes"]
+    for m, d in s["parameter_study"].items():
+        assert 0 < d["useful_fraction"] <= 1
+        for k in ("epsilon", "alpha", "gamma"):
+            assert 0 <= d["best"][k] <= 1
+    assert s["best_setting_criterion"].startswith("highest mean external return")
+    with np.load(os.path.join(out, "arrays.npz")) as z:
+        ret = z["compare_sarsa_returns"]
+        assert ret.shape == (s["sizes"]["eval_seeds"], s["sizes"]["episodes"])
+        assert np.isfinite(z["compare_cpm_intrinsic"]).all()
+    # the chosen settings are the argmax of the saved study arrays (criterion re-checked)
+    with np.load(os.path.join(out, "arrays.npz")) as z:
+        r = z["study_sarsa_returns"].mean(axis=(-2, -1))
+    best = s["parameter_study"]["sarsa"]["best"]
+    g = s["parameter_study"]["sarsa"]["grid"]
+    i = np.unravel_index(np.argmax(r), r.shape)
+    assert np.isclose(r[i], s["parameter_study"]["sarsa"]["best_mean_return"])
+    assert r[i] == r[(g["epsilon"].index(best["epsilon"]), g["alpha"].index(best["alpha"]),
+                      g["gamma"].index(best["gamma"]))]
+
+
+def test_resume_after_interruption_is_bit_identical(tmp_path, monkeypatch):
+    args = ["--scenario", "gridworld", "--quick", "--methods", "sarsa,cpm", "--no-figures",
+            "--max-batch", "5"]
+    full = str(tmp_path / "full")
+    assert study.main(args + ["--out", full]) == 0
+    cut = str(tmp_path / "cut")
+    monkeypatch.setenv("JAXIM_STUDY_STOP_AFTER_CHUNKS", "2")
+    with pytest.raises(SystemExit) as e:
+        study.main(args + ["--out", cut])
+    assert e.value.code == 3
+    assert not os.path.exists(os.path.join(cut, "summary.json"))
+    kept = os.listdir(os.path.join(cut, "chunks"))
+    assert len(kept) == 2
+    # without --resume the folder is protected
+    monkeypatch.delenv("JAXIM_STUDY_STOP_AFTER_CHUNKS")
+    with pytest.raises(SystemExit) as e:
+        study.main(args + ["--out", cut])
+    assert e.value.code == 2
+    mtimes = {f: os.path.getmtime(os.path.join(cut, "chunks", f)) for f in kept}
+    assert study.main(args + ["--out", cut, "--resume"]) == 0
+    for f, t in mtimes.items():  # finished chunks were reused, not redone
+        assert os.path.getmtime(os.path.join(cut, "chunks", f)) == t
+    with np.load(os.path.join(full, "arrays.npz")) as a, np.load(os.path.join(cut, "arrays.npz")) as b:
+        assert set(a.files) == set(b.files)
+        for k in a.files:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--scenario", "nope"], "invalid choice: 'nope'"),
+    (["--scenario", "market", "--methods", "sarsa,bogus"], "unknown method 'bogus'"),
+    (["--scenario", "market", "--seeds", "0"], "positive integer, got 0"),
+    (["--scenario", "market", "--episodes", "-3"], "positive integer, got -3"),
+    (["--scenario", "market", "--horizon", "x"], "positive integer, got 'x'"),
+    (["--scenario", "market", "--grid", "alpha=0.5,1.5"], "alpha value 1.5 is outside [0, 1]"),
+    (["--scenario", "market", "--grid", "delta=0.5"], "'delta' is unknown"),
+    (["--scenario", "market", "--theta", "0"], "positive integer, got 0"),
+    (["--scenario", "market", "--tau", "-1"], "--tau must be a positive number"),
+    (["--scenario", "traps", "--relocate-every", "5"], "--relocate-every applies only"),
+])
+def test_bad_input_exits_2_naming_the_value(argv, needle, capsys, tmp_path):
+    with pytest.raises(SystemExit) as e:
+        study.main(argv + ["--out", str(tmp_path / "o")])
+    assert e.value.code == 2
+    assert needle in capsys.readouterr().err
+    assert not os.path.exists(tmp_path / "o")
+
+
+def test_unwritable_out_exits_2(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(SystemExit) as e:
+        study.main(["--scenario", "gridworld", "--quick", "--out", str(blocker / "sub")])
+    assert e.value.code == 2
+    assert "not writable" in capsys.readouterr().err
+
+
+def test_thesis_params_are_published_values():
+    # spot checks against the text: §3.5.3 IM market, §3.3.2 SARSA traps, §3.4.2 CM two goals
+    assert study.thesis_setting("market", "im")[:3] == (0.001, 0.75, 0.25)
+    assert study.thesis_setting("traps", "sarsa")[:3] == (0.1, 0.5, 1.0)
+    assert study.thesis_setting("two-goals", "cm")[:3] == (0.01, 0.5, 0.25)
+    e, a, g, note = study.thesis_setting("two-goals", "tde")
+    assert note.startswith("not published") and (a, g) == (0.5, 0.5)
+
+
+def test_params_thesis_skips_the_study(tmp_path):
+    out = str(tmp_path / "t")
+    assert study.main(["--scenario", "traps", "--quick", "--params", "thesis", "--methods",
+                       "sarsa,tde", "--no-figures", "--out", out]) == 0
+    with open(os.path.join(out, "summary.json")) as f:
+        s = json.load(f)
+    assert s["parameter_study"] == {}
+    assert s["chosen_settings"]["sarsa"]["gamma"] == 1.0
