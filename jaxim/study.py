@@ -186,6 +186,12 @@ def check_args(args) -> None:
         raise StudyError(f"--c must be finite, got {args.c}")
     if args.relocate_every is not None and args.scenario != "relocating":
         raise StudyError("--relocate-every applies only to --scenario relocating")
+    if args.coordinator is not None and (args.num_processes is None or args.process_id is None):
+        raise StudyError("--coordinator needs --num-processes and --process-id")
+    if args.process_id is not None and args.num_processes is not None \
+            and not 0 <= args.process_id < args.num_processes:
+        raise StudyError(f"--process-id must be in [0, {args.num_processes}), got "
+                         f"{args.process_id}")
     if args.resume and args.force:
         raise StudyError("--resume and --force exclude each other")
     out = args.out
@@ -308,9 +314,10 @@ def _set_default_devices():
 # ----------------------------------------------------------------------------- the study
 def run(args, progress: Progress | None = None) -> dict:
     """Run the study for parsed ``args``; returns the summary dict."""
-    from . import engine, plots, sweep
+    from . import distributed, engine, plots, sweep
     from .envs import make
 
+    main = distributed.is_main_process()  # only process 0 writes files
     progress = progress or Progress()
     t_start = time.perf_counter()
     kw = {}
@@ -332,13 +339,13 @@ def run(args, progress: Progress | None = None) -> dict:
     max_batch = args.max_batch or _default_max_batch(env, episodes)
     out = args.out
     chunks = os.path.join(out, "chunks")
-    if args.force and os.path.isdir(out):
+    if args.force and os.path.isdir(out) and main:
         for name in os.listdir(out):
             path = os.path.join(out, name)
             shutil.rmtree(path) if os.path.isdir(path) else os.remove(path)
     os.makedirs(chunks, exist_ok=True)
     devices = engine.default_devices()
-    progress.stage(f"{args.scenario}: {env!r}; {len(devices)} device(s); methods "
+    progress.stage(f"{args.scenario}: {env!r}; {distributed.describe()}; methods "
                    f"{','.join(args.methods)}; {episodes} episodes, horizon {horizon}")
 
     common = dict(episodes=episodes, horizon=horizon, theta=args.theta, tau=args.tau,
@@ -429,6 +436,7 @@ def run(args, progress: Progress | None = None) -> dict:
         "final_performance": table,
         "versions": _versions(),
         "devices": len(devices),
+        "processes": distributed.process_count(),
         "seconds": None,
     }
 
@@ -437,6 +445,9 @@ def run(args, progress: Progress | None = None) -> dict:
         with open(tmp, "wb") as f:
             np.savez_compressed(f, **arrays)
 
+    if not main:
+        progress.stage("done; process 0 writes the results")
+        return summary
     sweep.atomic_write(os.path.join(out, "arrays.npz"), write_npz)
     _atomic_text(os.path.join(out, "curves.csv"), _curves_csv(compare))
     if not args.no_figures:

@@ -180,13 +180,13 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
         if cache_dir is not None:
             path = os.path.join(cache_dir, f"chunk-{_fingerprint(env, cfg, unique, idx)}.npz")
         t0 = time.perf_counter()
-        if path is not None and os.path.exists(path):
+        if path is not None and _cached(path):
             out = load_results(path)
         else:
             out = engine.run_chunk(env, cfg, unique, idx, devices, per_dev)
             if not want_q:
                 out.q = None
-            if path is not None:
+            if path is not None and _is_main_process():
                 save_results(path, out)
         outs.append((idx, out))
         if progress is not None:
@@ -195,6 +195,31 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
     res.useful_steps = sum(o.useful_steps for _, o in outs)
     res.lane_steps = sum(o.lane_steps for _, o in outs)
     return res.take(back) if dedupe else res
+
+
+def _is_main_process() -> bool:
+    import jax
+
+    return jax.process_index() == 0
+
+
+def _cached(path: str) -> bool:
+    """Whether a chunk file exists, as process 0 sees it: with several processes every one must
+    take the same decision (a call is collective), so process 0's answer is broadcast; the folder
+    must then be one every process can read (one machine, or a shared disk)."""
+    import jax
+
+    have = os.path.exists(path)
+    if jax.process_count() == 1:
+        return have
+    from jax.experimental import multihost_utils
+
+    main_has = bool(multihost_utils.broadcast_one_to_all(np.array(have)))
+    if main_has and not have:
+        raise RuntimeError(f"process 0 has the finished chunk {path} but process "
+                           f"{jax.process_index()} cannot read it: --resume with several "
+                           "processes needs --out on a disk every process sees")
+    return main_has
 
 
 def _slots(n: int) -> int:
