@@ -185,26 +185,59 @@ def stratified_subset(shape, k: int):
     return out
 
 
+_COMPILE_EVENTS: list = []
+
+
+def _listen_for_compiles() -> bool:
+    """Record jax's compile-phase durations (trace, lowering, backend compile) as they happen."""
+    if getattr(_listen_for_compiles, "done", False):
+        return True
+    try:
+        import jax.monitoring
+        jax.monitoring.register_event_duration_secs_listener(
+            lambda name, secs, **kw: _COMPILE_EVENTS.append(secs)
+            if name.startswith("/jax/core/compile/") else None)
+    except Exception:
+        return False
+    _listen_for_compiles.done = True
+    return True
+
+
 def time_jaxim(env, cfg, params, devices=None) -> dict:
-    """Compile + run, then run again (already compiled) and time that."""
+    """Compile + run, then run again (already compiled) and time that.
+
+    ``compile_s`` is jax's own compile time during the first call (its ``jax.monitoring``
+    events: tracing, lowering, XLA compile), which a busy machine does not distort;
+    ``first_minus_second_s`` is the first call's wall time minus the second's (negative when
+    the machine was busier during the second). ``cpu_s``: this process's CPU time (all threads)
+    during the second call."""
+    import jax
     import numpy as np
 
     from jaxim import engine
 
+    listening = _listen_for_compiles()
+    env.tables(), env.optimal_steps  # the world's own one-time setup is not the engine's
     load0 = os.getloadavg()[0]
+    n_events = len(_COMPILE_EVENTS)
     t0 = time.perf_counter()
     first = engine.learn(env, cfg, params, devices=devices)
     t1 = time.perf_counter()
+    compile_events = sum(_COMPILE_EVENTS[n_events:])
+    c1 = time.process_time()
     res = engine.learn(env, cfg, params, devices=devices)
     t2 = time.perf_counter()
+    cpu = time.process_time() - c1
     first_s, wall = t1 - t0, t2 - t1
     n = int(params.seed.shape[0])
-    import jax
     return dict(
         agents=n, episodes=cfg.episodes, horizon=cfg.horizon, method=_method_name(cfg.method),
         devices=len(devices) if devices else len(jax.devices()),
-        agent_steps=res.agent_steps, wall_s=wall, first_call_s=first_s,
-        compile_s=max(first_s - wall, 0.0), steps_per_s=res.agent_steps / wall,
+        agent_steps=res.agent_steps, wall_s=wall, cpu_s=cpu, first_call_s=first_s,
+        compile_s=compile_events if listening else max(first_s - wall, 0.0),
+        compile_measured_by="jax.monitoring" if listening else "first - second",
+        first_minus_second_s=first_s - wall, steps_per_s=res.agent_steps / wall,
+        steps_per_cpu_s=res.agent_steps / max(cpu, 1e-9),
         ns_per_step=wall / max(res.agent_steps, 1) * 1e9,
         useful_fraction=res.useful_fraction,
         mean_episode_steps=float(res.steps.mean()),
@@ -223,14 +256,16 @@ def _method_name(method) -> str:
 
 
 def time_baseline(fn, env, params, episodes, horizon) -> dict:
+    tables = env.tables()
     load0 = os.getloadavg()[0]
-    t0 = time.perf_counter()
-    steps, returns = fn(env.tables(), env.start_index, params.epsilon, params.alpha,
+    t0, c0 = time.perf_counter(), time.process_time()
+    steps, returns = fn(tables, env.start_index, params.epsilon, params.alpha,
                         params.gamma, params.seed, episodes, horizon)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     total = int(steps.sum())
     return dict(agents=int(steps.shape[0]), episodes=episodes, horizon=horizon, agent_steps=total,
-                wall_s=wall, steps_per_s=total / wall, ns_per_step=wall / max(total, 1) * 1e9,
+                wall_s=wall, cpu_s=cpu, steps_per_s=total / wall,
+                steps_per_cpu_s=total / max(cpu, 1e-9), ns_per_step=wall / max(total, 1) * 1e9,
                 mean_episode_steps=float(steps.mean()), peak_rss_mb=peak_rss_mb(),
                 loadavg=[load0, os.getloadavg()[0]], _steps=steps)
 
@@ -279,17 +314,18 @@ def judge(value, op, bound):
 
 def format_table(report: dict) -> str:
     rows = [("workload", "agents", "episodes", "agent-steps", "wall s", "compile s", "Msteps/s",
-             "ns/step", "useful", "peak MB")]
+             "Msteps/cpu-s", "ns/step", "useful", "peak MB")]
 
     def add(name, d):
         if not d or d.get("skipped"):
             rows.append((name, "skipped: " + str(d.get("skipped") if d else ""), "", "", "", "",
-                         "", "", "", ""))
+                         "", "", "", "", ""))
             return
         rows.append((name, str(d["agents"]), str(d["episodes"]), f"{d['agent_steps']:.3g}",
                      f"{d['wall_s']:.2f}",
                      f"{d['compile_s']:.2f}" if "compile_s" in d else "-",
-                     f"{d['steps_per_s'] / 1e6:.3g}", f"{d['ns_per_step']:.4g}",
+                     f"{d['steps_per_s'] / 1e6:.3g}", f"{d['steps_per_cpu_s'] / 1e6:.3g}",
+                     f"{d['ns_per_step']:.4g}",
                      f"{d['useful_fraction']:.3f}" if "useful_fraction" in d else "-",
                      f"{d['peak_rss_mb']:.0f}"))
 
@@ -453,7 +489,11 @@ def finish(report: dict) -> None:
         jaxim_over_numpy=_ratio(rate, npl.get("steps_per_s")),
         numba_over_numpy=_ratio(nb.get("steps_per_s"), npl.get("steps_per_s")),
         dev2_over_dev1=_ratio((dev.get("2") or {}).get("steps_per_s"),
-                              (dev.get("1") or {}).get("steps_per_s")))
+                              (dev.get("1") or {}).get("steps_per_s")),
+        # the same ratios on CPU time (all threads of the process), less sensitive to a busy
+        # machine than wall time; not meaningful for devices (same total work)
+        jaxim_over_numba_cpu=_ratio(head.get("steps_per_cpu_s"), nb.get("steps_per_cpu_s")),
+        jaxim_over_numpy_cpu=_ratio(head.get("steps_per_cpu_s"), npl.get("steps_per_cpu_s")))
     scal = [d for d in report.get("scaling", []) if 300 <= d["agents"] <= 30000]
     flat = None
     if len(scal) >= 2:
