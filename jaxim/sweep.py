@@ -54,6 +54,7 @@ class GridResult:
 
     @property
     def shape(self) -> tuple:
+        """Lengths of the grid axes, in ``axes`` order."""
         return tuple(len(v) for v in self.axes.values())
 
     def __getattr__(self, name):
@@ -257,6 +258,7 @@ def atomic_write(path: str, write: Callable[[str], None]) -> None:
 
 
 def save_results(path: str, res: engine.Results) -> None:
+    """Write :class:`engine.Results` to an ``.npz`` file, atomically."""
     arrays = {f.name: getattr(res, f.name) for f in dataclasses.fields(res)
               if isinstance(getattr(res, f.name), np.ndarray)}
     meta = json.dumps({"useful_steps": res.useful_steps, "lane_steps": res.lane_steps})
@@ -269,6 +271,7 @@ def save_results(path: str, res: engine.Results) -> None:
 
 
 def load_results(path: str) -> engine.Results:
+    """Read what :func:`save_results` wrote."""
     with np.load(path) as z:
         meta = json.loads(str(z["__meta__"]))
         fields = {f.name: (z[f.name] if f.name in z.files else None)

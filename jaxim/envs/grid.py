@@ -288,6 +288,7 @@ class GridWorld:
 
     @property
     def action_names(self) -> tuple:
+        """Names of the actions, by action id (Fig 3.2's king moves, then pick)."""
         return ACTION_NAMES[: self.num_actions]
 
 

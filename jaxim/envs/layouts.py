@@ -112,14 +112,17 @@ class Layout:
 
     @property
     def shape(self) -> tuple[int, int]:
+        """``(H, W)``: rows (x) and columns (y)."""
         return self.walls.shape
 
     @property
     def is_market(self) -> bool:
+        """Whether the layout has fruits (and so the pick action and fruit bits, §3.5)."""
         return bool((self.fruits[:, 0] >= 0).any())
 
     @property
     def rows(self) -> list[str]:
+        """The layout text as a list of rows."""
         return self.text.split("\n")
 
 
