@@ -230,6 +230,14 @@ class _Lanes(NamedTuple):
     ctr: jax.Array     # uint32 [W]: the agent's own iteration counter (its RNG position)
     target: jax.Array  # int32 [W, 2]: relocating target
     tvisits: jax.Array  # int32 [W]: visits to the target since it moved
+    # The lane's agent's parameters, loaded with the agent: one gather per refill instead of
+    # a gather per parameter per iteration.
+    key: jax.Array     # uint32 [W]: RNG stream key
+    eps: jax.Array     # f32 [W]
+    alpha: jax.Array   # f32 [W]
+    gamma: jax.Array   # f32 [W]
+    c: jax.Array       # f32 [W]
+    beta: jax.Array    # f32 [W]
 
 
 class _Carry(NamedTuple):
@@ -241,7 +249,6 @@ class _Carry(NamedTuple):
     last: jax.Array
     hist: jax.Array
     hist_n: jax.Array
-    useful: jax.Array
     iters: jax.Array
 
 
@@ -251,8 +258,16 @@ def _epsilon(cfg: Config, eps_param, episode):
     return eps_param
 
 
-def _local_loop(env: GridWorld, cfg: Config, n: int):
-    """The per-device learning loop over ``n`` agent slots: ``(params, queue) -> outputs``."""
+def _bits(x):
+    return lax.bitcast_convert_type(x, jnp.int32)
+
+
+def _floats(x):
+    return lax.bitcast_convert_type(x, jnp.float32)
+
+
+def _group_loop(env: GridWorld, cfg: Config, n: int):
+    """One lane pool's learning loop over ``n`` agent slots: ``(params, queue) -> outputs``."""
     nxt_np, rew_np, term_np = env.tables()
     n_states, n_actions = nxt_np.shape
     E, H = cfg.episodes, cfg.horizon
@@ -263,37 +278,49 @@ def _local_loop(env: GridWorld, cfg: Config, n: int):
     n_goals = env.num_goals if kind == "cpm" else 1
     theta = cfg.theta if kind == "cpm" else 1
     width = env.width
+    # One [S * A, 3] int32 table (next state, reward bits, terminal): one gather per step
+    # instead of three.
+    env_np = np.stack([nxt_np, rew_np.astype(np.float32).view(np.int32), term_np],
+                      axis=-1).reshape(n_states * n_actions, 3).astype(np.int32)
 
     def run(params: Params, queue):
-        nxt, rew, term = jnp.asarray(nxt_np), jnp.asarray(rew_np), jnp.asarray(term_np)
+        envtab = jnp.asarray(env_np)
         pstar = jnp.asarray(env.optimal_steps, jnp.float32)
         init_target = jnp.asarray(env.initial_target, jnp.int32)
 
-        def pad(x):  # one scratch entry for idle lanes (id n): zeros, so alpha = 0 there
-            return jnp.concatenate([x, jnp.zeros((1,), x.dtype)])
+        # Per-agent parameters as one [n + 1, 6] int32 table (floats as bits); row n, for idle
+        # lanes, is zeros, so alpha = 0 there.
+        ptab = jnp.stack([_bits(rng.seed_key(params.seed)), _bits(params.epsilon), _bits(params.alpha), _bits(params.gamma),
+                          _bits(params.c), _bits(params.beta)], axis=-1)
+        ptab = jnp.concatenate([ptab, jnp.zeros((1, 6), jnp.int32)])
 
-        eps, alpha, gamma = pad(params.epsilon), pad(params.alpha), pad(params.gamma)
-        c, beta = pad(params.c), pad(params.beta)
-        keys = pad(rng.seed_key(params.seed))
+        def load(agent):
+            p = ptab[agent]
+            return dict(key=lax.bitcast_convert_type(p[:, 0], jnp.uint32), eps=_floats(p[:, 1]),
+                        alpha=_floats(p[:, 2]), gamma=_floats(p[:, 3]), c=_floats(p[:, 4]),
+                        beta=_floats(p[:, 5]))
 
+        n_real = jnp.sum((queue < n).astype(jnp.int32))
+        one = jnp.where(n_real >= 0, 1.0, 2.0).astype(jnp.float32)  # 1.0, unknown to XLA
         agent0 = queue[:W].astype(jnp.int32)
         zi = jnp.zeros((W,), jnp.int32)
         zf = jnp.zeros((W,), jnp.float32)
-        lanes = _Lanes(agent=agent0, s=zi + start, a=zi, qsa=zf, e=zi, t=zi, ret=zf, iret=zf, nreloc=zi,
-                       restart=jnp.ones((W,), bool), ctr=jnp.zeros((W,), jnp.uint32),
-                       target=jnp.broadcast_to(init_target, (W, 2)), tvisits=zi)
+        lanes = _Lanes(agent=agent0, s=zi + start, a=zi, qsa=zf, e=zi, t=zi, ret=zf, iret=zf,
+                       nreloc=zi, restart=jnp.ones((W,), bool), ctr=jnp.zeros((W,), jnp.uint32),
+                       target=jnp.broadcast_to(init_target, (W, 2)), tvisits=zi, **load(agent0))
         carry = _Carry(
             lanes=lanes, ptr=jnp.int32(W),
-            q=jnp.zeros((n + 1, n_states, n_actions), jnp.float32),
+            q=jnp.zeros(((n + 1) * n_states, n_actions), jnp.float32),
             stats=jnp.zeros((n + 1, E + 1, _NSTAT), jnp.float32),
-            visits=jnp.zeros((n + 1, n_states), jnp.int32),
-            last=jnp.full((n + 1, n_states), -1, jnp.int32),
+            visits=jnp.zeros(((n + 1) * n_states,), jnp.int32),
+            last=jnp.full(((n + 1) * n_states,), -1, jnp.int32),
             hist=jnp.zeros((n + 1, n_goals, theta), jnp.float32),
             hist_n=jnp.zeros((n + 1, n_goals), jnp.int32),
-            useful=jnp.zeros((), jnp.int32), iters=jnp.zeros((), jnp.int32))
+            iters=jnp.zeros((), jnp.int32))
 
         def cond(cs: _Carry):
-            return jnp.any(cs.lanes.agent < n)
+            # every agent finishes exactly once: a scalar test instead of a reduction
+            return cs.ptr - W < n_real
 
         def body(cs: _Carry):
             L = cs.lanes
@@ -302,12 +329,11 @@ def _local_loop(env: GridWorld, cfg: Config, n: int):
             real = live & ~L.restart  # lanes that take an environment step
             # u[:, 0]: explore?; u[:, 1]: which random action or which tied maximiser (only one
             # is used in a step); u[:, 2]: the relocation draw.
-            u = rng.uniforms(keys[aid], L.ctr, 3 if reloc else 2)
+            u = rng.uniforms(L.key, L.ctr, 3 if reloc else 2)
 
             # --- the environment step, from the tables derived from GridWorld.step
-            s2 = nxt[L.s, L.a]
-            r = rew[L.s, L.a]
-            tid = term[L.s, L.a]
+            step = envtab[L.s * n_actions + L.a]
+            s2, r, tid = step[:, 0], _floats(step[:, 1]), step[:, 2]
             goal = tid
             target, tvisits, relocated = L.target, L.tvisits, jnp.zeros((W,), bool)
             if reloc:
@@ -324,6 +350,7 @@ def _local_loop(env: GridWorld, cfg: Config, n: int):
             t1 = L.t + 1
             truncated = real & ~terminated & (t1 >= H)
             ended = terminated | truncated
+            srow = aid * n_states  # first row of the agent's table in the flat arrays
 
             # --- intrinsic reward (§3.4), on reaching a terminal (count bonus: every step)
             ri = jnp.zeros((W,), jnp.float32)
@@ -332,33 +359,34 @@ def _local_loop(env: GridWorld, cfg: Config, n: int):
                 g = jnp.maximum(goal, 0)
                 lg = intrinsic.misachievement(pstar[g], t1, cfg.band)
                 if kind == "im":
-                    ri = intrinsic.im_reward(lg, c[aid])
+                    ri = intrinsic.im_reward(lg, L.c)
                 elif kind == "cm":
-                    ri = intrinsic.cm_reward(lg, c[aid])
+                    ri = intrinsic.cm_reward(lg, L.c)
                 else:
                     n_prev = hist_n[aid, g]
                     k = jnp.minimum(n_prev, theta)
                     window = hist[aid, g]  # [W, theta]
                     valid = jnp.arange(theta) < k[:, None]
                     mean = col_sum(jnp.where(valid, window, 0.0)) / jnp.maximum(k, 1)
-                    ri = intrinsic.cpm_reward(lg, mean, k, c[aid])
+                    ri = intrinsic.cpm_reward(lg, mean, k, L.c)
                     widx = jnp.where(terminated, aid, n)
                     hist = hist.at[widx, g, n_prev % theta].set(lg)
                     hist_n = hist_n.at[widx, g].add(1)
                 ri = jnp.where(terminated, ri, 0.0)
             elif kind == "count":
-                ri = jnp.where(real, intrinsic.count_reward(cs.visits[aid, s2], beta[aid]), 0.0)
+                ri = jnp.where(real, intrinsic.count_reward(cs.visits[srow + s2], L.beta), 0.0)
 
             # --- the next action (Alg. 3): at S after a terminal, else at s2
             s_sel = jnp.where(terminated, start, s2)
-            eps_sel = _epsilon(cfg, eps[aid], L.e + terminated)
-            row = cs.q[aid, s_sel]  # [W, A]
+            eps_sel = _epsilon(cfg, L.eps, L.e + terminated)
+            row = cs.q[srow + s_sel]  # [W, A]
             a2 = exploration.epsilon_greedy(row, eps_sel, u[:, 0], u[:, 1], u[:, 1],
                                             cfg.random_ties)
-            q_next = col_select(row, a2)
+            a2 = _materialise(a2, one)
+            q_next = _materialise(col_select(row, a2), one)
 
             # --- the TD update (Alg. 1/2): a terminal does not bootstrap, a time-out does
-            discount = jnp.where(terminated, 0.0, gamma[aid])
+            discount = jnp.where(terminated, 0.0, L.gamma)
             r_total = r + ri
             if cfg.method.td == "sarsa":
                 target_v = r_total + discount * q_next  # td.sarsa_target, its gather reused
@@ -367,15 +395,16 @@ def _local_loop(env: GridWorld, cfg: Config, n: int):
             else:
                 probs = exploration.policy_probs(row, eps_sel, cfg.random_ties)
                 target_v = td.expected_sarsa_target(r_total, discount, row, probs)
-            delta = jnp.where(real, td.td_update(L.qsa, target_v, alpha[aid]) - L.qsa, 0.0)
-            q = cs.q.at[aid, L.s, L.a].add(delta)
+            delta = jnp.where(real, td.td_update(L.qsa, target_v, L.alpha) - L.qsa, 0.0)
+            q = cs.q.at[srow + L.s, L.a].add(delta)
             # Q(s_sel, a2) for the next update: the row was read before this update, so where
             # the next pair is the one just updated, take the updated value.
             same = real & (s_sel == L.s) & (a2 == L.a)
             qsa = jnp.where(same, L.qsa + delta, q_next)
 
-            visits = cs.visits.at[aid, s2].add(real.astype(jnp.int32))
-            last = cs.last.at[jnp.where(real, aid, n), s2].set(L.e)  # episodes only increase
+            vidx = srow + s2
+            visits = cs.visits.at[vidx].add(real.astype(jnp.int32))
+            last = cs.last.at[jnp.where(real, vidx, n * n_states)].set(L.e)  # episodes only increase
 
             # --- per-episode statistics, written at the agent's episode index
             ret = L.ret + r
@@ -383,18 +412,28 @@ def _local_loop(env: GridWorld, cfg: Config, n: int):
             nreloc = L.nreloc + relocated.astype(jnp.int32)
             stat_row = jnp.stack([ret, iret, t1.astype(jnp.float32),
                                   jnp.where(terminated, tid, -1).astype(jnp.float32),
-                                  _epsilon(cfg, eps[aid], L.e) * jnp.ones((W,), jnp.float32),
+                                  _epsilon(cfg, L.eps, L.e) * jnp.ones((W,), jnp.float32),
                                   nreloc.astype(jnp.float32)], axis=-1)
             stats = cs.stats.at[aid, jnp.where(ended, L.e, E)].set(stat_row)
 
             # --- advance the lanes; a lane whose agent is done loads the next from the queue
             e = L.e + ended.astype(jnp.int32)
             finished = live & (e >= E)
-            slot = cs.ptr + jnp.cumsum(finished.astype(jnp.int32)) - 1
-            new_agent = jnp.where(slot < n, queue[jnp.clip(slot, 0, n - 1)], n).astype(jnp.int32)
+            cached = dict(key=L.key, eps=L.eps, alpha=L.alpha, gamma=L.gamma, c=L.c, beta=L.beta)
+
+            def refill(_):
+                slot = cs.ptr + jnp.cumsum(finished.astype(jnp.int32)) - 1
+                new_agent = jnp.where(slot < n, queue[jnp.clip(slot, 0, n - 1)], n)
+                agent = jnp.where(finished, new_agent.astype(jnp.int32), aid)
+                return agent, load(agent), cs.ptr + jnp.sum(finished.astype(jnp.int32))
+
+            # Agents finish rarely (once per E episodes), so the queue's cumsum (a slow
+            # reduce-window on XLA:CPU, ~8 ns a lane) and the parameter gather run only then.
+            agent, loaded, ptr = lax.cond(jnp.any(finished), refill,
+                                          lambda _: (aid, cached, cs.ptr), None)
             reset_ep = ended | finished
             lanes = _Lanes(
-                agent=jnp.where(finished, new_agent, aid),
+                agent=agent,
                 s=jnp.where(finished, start, s_sel),
                 a=jnp.where(finished, 0, a2),
                 qsa=jnp.where(finished, 0.0, qsa),
@@ -406,23 +445,42 @@ def _local_loop(env: GridWorld, cfg: Config, n: int):
                 restart=truncated | finished,
                 ctr=jnp.where(finished, jnp.uint32(0), L.ctr + jnp.uint32(1)),
                 target=jnp.where(finished[:, None], init_target, target),
-                tvisits=jnp.where(finished, 0, tvisits))
-            return _Carry(lanes=lanes, ptr=cs.ptr + jnp.sum(finished.astype(jnp.int32)), q=q,
+                tvisits=jnp.where(finished, 0, tvisits), **loaded)
+            return _Carry(lanes=lanes, ptr=ptr, q=q,
                           stats=stats, visits=visits, last=last, hist=hist, hist_n=hist_n,
-                          useful=cs.useful + jnp.sum(real.astype(jnp.int32)),
                           iters=cs.iters + 1)
 
         out = lax.while_loop(cond, body, carry)
         # Every episode starts on S: count those occupations too.
-        visits = out.visits[:n].at[:, start].add(E)
-        last = out.last[:n].at[:, start].set(E - 1)
-        result = dict(stats=out.stats[:n, :E], visits=visits, last=last,
-                      useful=out.useful[None], lane_steps=(out.iters * W)[None])
+        visits = out.visits.reshape(n + 1, n_states)[:n].at[:, start].add(E)
+        last = out.last.reshape(n + 1, n_states)[:n].at[:, start].set(E - 1)
+        stats = out.stats[:n, :E]
+        # Every real step belongs to a finished episode: the useful steps are the steps column.
+        useful = jnp.sum(stats[..., _STEPS].astype(jnp.int32))
+        result = dict(stats=stats, visits=visits, last=last,
+                      useful=useful[None], lane_steps=(out.iters * W)[None])
         if cfg.return_q:
-            result["q"] = out.q[:n]
+            result["q"] = out.q.reshape(n + 1, n_states, n_actions)[:n]
         return result
 
     return run
+
+
+def _materialise(x, one):
+    """``x`` unchanged (``x / 1.0`` is exact; small ints survive the float round trip), computed
+    once. XLA:CPU fuses cheap element-wise producers into every consumer, so the
+    epsilon-greedy choice (a ~60-op chain over the A columns) was recomputed in each of the
+    three fusions that use it; a division is "expensive" to XLA's fusion pass, which then
+    materialises it once instead. ``one`` must be a runtime 1.0 (a constant would be folded).
+    Measured: 22 -> 10 ns a lane for the choice and its three consumers."""
+    if jnp.issubdtype(x.dtype, jnp.integer):
+        return (x.astype(jnp.float32) / one).astype(x.dtype)
+    return x / one
+
+
+def _local_loop(env: GridWorld, cfg: Config, n: int):
+    """The per-device learning loop over ``n`` agent slots: ``(params, queue) -> outputs``."""
+    return _group_loop(env, cfg, n)
 
 
 _ENVS: dict = {}
