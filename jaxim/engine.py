@@ -216,37 +216,66 @@ class Results:
                           for k, v in fields.items()})
 
 
-class _Lanes(NamedTuple):
-    agent: jax.Array   # int32 [W]: local agent id, n = idle
-    s: jax.Array       # int32 [W]: current state
-    a: jax.Array       # int32 [W]: action chosen at s
-    qsa: jax.Array     # f32 [W]: Q(s, a) now (saves a gather from the Q tables)
-    e: jax.Array       # int32 [W]: episode index
-    t: jax.Array       # int32 [W]: steps taken this episode
-    ret: jax.Array     # f32 [W]: external return so far
-    iret: jax.Array    # f32 [W]: intrinsic return so far
-    nreloc: jax.Array  # int32 [W]: relocations this episode
-    restart: jax.Array  # bool [W]: next iteration only chooses the first action at S
-    ctr: jax.Array     # uint32 [W]: the agent's own iteration counter (its RNG position)
-    target: jax.Array  # int32 [W, 2]: relocating target
-    tvisits: jax.Array  # int32 [W]: visits to the target since it moved
-    # The lane's agent's parameters, loaded with the agent: one gather per refill instead of
-    # a gather per parameter per iteration.
-    key: jax.Array     # uint32 [W]: RNG stream key
-    eps: jax.Array     # f32 [W]
-    alpha: jax.Array   # f32 [W]
-    gamma: jax.Array   # f32 [W]
-    c: jax.Array       # f32 [W]
-    beta: jax.Array    # f32 [W]
+# Loop-carried per-lane state. XLA:CPU gives every loop-carried array its own copy and update
+# kernel each iteration (~1 ns a lane each); the fields are therefore packed, as int32 bits, into
+# [W, <= 8] arrays (XLA:CPU fuses a concatenate of at most 8 operands into one kernel, measured:
+# 9 operands -> one kernel per operand plus the concatenate). Fields a configuration does not
+# use (the moving target outside the relocating world, the intrinsic return without an
+# intrinsic reward) are constants, not carried.
+_LANE_FIELDS = {
+    "s": jnp.int32,        # current state
+    "a": jnp.int32,        # action chosen at s
+    "qsa": jnp.float32,    # Q(s, a) now (saves a gather from the Q tables)
+    "e": jnp.int32,        # episode index
+    "t": jnp.int32,        # steps taken this episode; -1: the next iteration only chooses the
+                           # first action at S (after a time-out or a new agent)
+    "ret": jnp.float32,    # external return so far
+    "ctr": jnp.uint32,     # the agent's own iteration counter (its RNG position)
+    "iret": jnp.float32,   # intrinsic return so far
+    "nreloc": jnp.int32,   # relocations this episode
+    "target_r": jnp.int32,  # relocating target, row
+    "target_c": jnp.int32,  # relocating target, column
+    "tvisits": jnp.int32,  # visits to the target since it moved
+}
+# The lane's agent and its parameters: loaded with the agent (one gather per refill instead of
+# a gather per parameter per iteration); row n of the table (idle lanes) is zeros, so alpha = 0.
+_AGENT_FIELDS = {"agent": jnp.int32, "key": jnp.uint32, "eps": jnp.float32,
+                 "alpha": jnp.float32, "gamma": jnp.float32, "c": jnp.float32,
+                 "beta": jnp.float32}
+_MAX_CONCAT = 8
+
+
+def _to_bits(x, dtype):
+    x = jnp.asarray(x).astype(dtype)
+    return x if dtype == jnp.int32 else lax.bitcast_convert_type(x, jnp.int32)
+
+
+def _from_bits(x, dtype):
+    return x if dtype == jnp.int32 else lax.bitcast_convert_type(x, dtype)
+
+
+def _pack(values: dict, types: dict) -> tuple:
+    """Fields (``[W]`` arrays) as a tuple of int32 ``[W, <= 8]`` arrays, in ``types`` order."""
+    names = list(types)
+    rows = [_to_bits(values[k], types[k]) for k in names]
+    return tuple(jnp.stack(rows[i:i + _MAX_CONCAT], axis=-1)
+                 for i in range(0, len(rows), _MAX_CONCAT))
+
+
+def _unpack(packed: tuple, types: dict) -> dict:
+    names = list(types)
+    cols = [p[:, j] for p in packed for j in range(p.shape[1])]
+    return {k: _from_bits(c, types[k]) for k, c in zip(names, cols)}
 
 
 class _Carry(NamedTuple):
-    lanes: _Lanes
-    ptr: jax.Array
-    q: jax.Array
-    stats: jax.Array
-    visits: jax.Array
-    last: jax.Array
+    lanes: tuple       # packed lane fields
+    agents: tuple      # packed agent fields
+    ptr: jax.Array     # next queue position
+    q: jax.Array       # f32 [(n + 1) * S, A]: every agent's Q table, row agent * S + state
+    stats: jax.Array   # f32 [n + 1, E + 1, _NSTAT]: per-episode statistics (column E: scratch)
+    visits: jax.Array  # int32 [(n + 1) * S]
+    last: jax.Array    # int32 [(n + 1) * S]
     hist: jax.Array
     hist_n: jax.Array
     iters: jax.Array
@@ -258,16 +287,20 @@ def _epsilon(cfg: Config, eps_param, episode):
     return eps_param
 
 
-def _bits(x):
-    return lax.bitcast_convert_type(x, jnp.int32)
+def _materialise(x, one):
+    """``x`` unchanged (``x / 1.0`` is exact; small ints survive the float round trip), computed
+    once. XLA:CPU fuses cheap element-wise producers into every consumer, so the
+    epsilon-greedy choice (a ~60-op chain over the A columns) was recomputed in each of the
+    three fusions that use it; a division is "expensive" to XLA's fusion pass, which then
+    materialises it once instead. ``one`` must be a runtime 1.0 (a constant would be folded).
+    Measured: 22 -> 10 ns a lane for the choice and its three consumers."""
+    if jnp.issubdtype(x.dtype, jnp.integer):
+        return (x.astype(jnp.float32) / one).astype(x.dtype)
+    return x / one
 
 
-def _floats(x):
-    return lax.bitcast_convert_type(x, jnp.float32)
-
-
-def _group_loop(env: GridWorld, cfg: Config, n: int):
-    """One lane pool's learning loop over ``n`` agent slots: ``(params, queue) -> outputs``."""
+def _local_loop(env: GridWorld, cfg: Config, n: int):
+    """The per-device learning loop over ``n`` agent slots: ``(params, queue) -> outputs``."""
     nxt_np, rew_np, term_np = env.tables()
     n_states, n_actions = nxt_np.shape
     E, H = cfg.episodes, cfg.horizon
@@ -282,34 +315,34 @@ def _group_loop(env: GridWorld, cfg: Config, n: int):
     # instead of three.
     env_np = np.stack([nxt_np, rew_np.astype(np.float32).view(np.int32), term_np],
                       axis=-1).reshape(n_states * n_actions, 3).astype(np.int32)
+    init_target = tuple(int(v) for v in env.initial_target)
+    lane_types = {k: v for k, v in _LANE_FIELDS.items()
+                  if (k != "iret" or kind != "none")
+                  and (k not in ("nreloc", "target_r", "target_c", "tvisits") or reloc)}
+    lane_consts = dict(iret=0.0, nreloc=0, target_r=init_target[0], target_c=init_target[1],
+                       tvisits=0)
 
     def run(params: Params, queue):
         envtab = jnp.asarray(env_np)
         pstar = jnp.asarray(env.optimal_steps, jnp.float32)
-        init_target = jnp.asarray(env.initial_target, jnp.int32)
-
-        # Per-agent parameters as one [n + 1, 6] int32 table (floats as bits); row n, for idle
-        # lanes, is zeros, so alpha = 0 there.
-        ptab = jnp.stack([_bits(rng.seed_key(params.seed)), _bits(params.epsilon), _bits(params.alpha), _bits(params.gamma),
-                          _bits(params.c), _bits(params.beta)], axis=-1)
-        ptab = jnp.concatenate([ptab, jnp.zeros((1, 6), jnp.int32)])
+        ptab = _pack(dict(agent=jnp.arange(n, dtype=jnp.int32), key=rng.seed_key(params.seed),
+                          eps=params.epsilon, alpha=params.alpha, gamma=params.gamma,
+                          c=params.c, beta=params.beta), _AGENT_FIELDS)
+        ptab = tuple(jnp.concatenate([p, jnp.zeros((1,) + p.shape[1:], p.dtype)]) for p in ptab)
+        ptab = (ptab[0].at[n, 0].set(n),) + ptab[1:]  # the idle row's agent id is n
 
         def load(agent):
-            p = ptab[agent]
-            return dict(key=lax.bitcast_convert_type(p[:, 0], jnp.uint32), eps=_floats(p[:, 1]),
-                        alpha=_floats(p[:, 2]), gamma=_floats(p[:, 3]), c=_floats(p[:, 4]),
-                        beta=_floats(p[:, 5]))
+            return tuple(p[agent] for p in ptab)
 
         n_real = jnp.sum((queue < n).astype(jnp.int32))
         one = jnp.where(n_real >= 0, 1.0, 2.0).astype(jnp.float32)  # 1.0, unknown to XLA
         agent0 = queue[:W].astype(jnp.int32)
         zi = jnp.zeros((W,), jnp.int32)
-        zf = jnp.zeros((W,), jnp.float32)
-        lanes = _Lanes(agent=agent0, s=zi + start, a=zi, qsa=zf, e=zi, t=zi, ret=zf, iret=zf,
-                       nreloc=zi, restart=jnp.ones((W,), bool), ctr=jnp.zeros((W,), jnp.uint32),
-                       target=jnp.broadcast_to(init_target, (W, 2)), tvisits=zi, **load(agent0))
+        lanes = dict(s=zi + start, a=zi, qsa=zi, e=zi, t=zi - 1, ret=zi, ctr=zi, iret=zi,
+                     nreloc=zi, target_r=zi + init_target[0], target_c=zi + init_target[1],
+                     tvisits=zi)
         carry = _Carry(
-            lanes=lanes, ptr=jnp.int32(W),
+            lanes=_pack(lanes, lane_types), agents=load(agent0), ptr=jnp.int32(W),
             q=jnp.zeros(((n + 1) * n_states, n_actions), jnp.float32),
             stats=jnp.zeros((n + 1, E + 1, _NSTAT), jnp.float32),
             visits=jnp.zeros(((n + 1) * n_states,), jnp.int32),
@@ -323,34 +356,39 @@ def _group_loop(env: GridWorld, cfg: Config, n: int):
             return cs.ptr - W < n_real
 
         def body(cs: _Carry):
-            L = cs.lanes
-            aid = L.agent
+            L = _unpack(cs.lanes, lane_types)
+            for k, v in lane_consts.items():
+                L.setdefault(k, jnp.full((W,), v, _LANE_FIELDS[k]))
+            P_ = _unpack(cs.agents, _AGENT_FIELDS)
+            aid = P_["agent"]
             live = aid < n
-            real = live & ~L.restart  # lanes that take an environment step
+            real = live & (L["t"] >= 0)  # lanes that take an environment step
             # u[:, 0]: explore?; u[:, 1]: which random action or which tied maximiser (only one
             # is used in a step); u[:, 2]: the relocation draw.
-            u = rng.uniforms(L.key, L.ctr, 3 if reloc else 2)
+            u = rng.uniforms(P_["key"], L["ctr"], 3 if reloc else 2)
 
             # --- the environment step, from the tables derived from GridWorld.step
-            step = envtab[L.s * n_actions + L.a]
-            s2, r, tid = step[:, 0], _floats(step[:, 1]), step[:, 2]
+            s, a, qsa_old = L["s"], L["a"], L["qsa"]
+            step = envtab[s * n_actions + a]
+            s2, r, tid = step[:, 0], _from_bits(step[:, 1], jnp.float32), step[:, 2]
             goal = tid
-            target, tvisits, relocated = L.target, L.tvisits, jnp.zeros((W,), bool)
+            target = jnp.stack([L["target_r"], L["target_c"]], axis=-1)
+            tvisits, relocated = L["tvisits"], jnp.zeros((W,), bool)
             if reloc:
-                tcell = L.target[:, 0] * width + L.target[:, 1]
+                tcell = L["target_r"] * width + L["target_c"]
                 hit = (s2 == tcell) & real
                 tid = jnp.where(hit, 0, -1)
                 goal = jnp.where(hit, tcell, -1)
                 r = r + jnp.where(hit, float(env.terminal_rewards[0]), 0.0)
                 tvisits, target, relocated = jax.vmap(env.visit_target)(
-                    L.tvisits, L.target, hit, u[:, 2])
+                    tvisits, target, hit, u[:, 2])
             s2 = jnp.where(real, s2, start)
             r = jnp.where(real, r, 0.0)
             terminated = real & (tid >= 0)
-            t1 = L.t + 1
+            t1 = L["t"] + 1
             truncated = real & ~terminated & (t1 >= H)
             ended = terminated | truncated
-            srow = aid * n_states  # first row of the agent's table in the flat arrays
+            srow = aid * n_states  # the agent's first row in the flat tables
 
             # --- intrinsic reward (§3.4), on reaching a terminal (count bonus: every step)
             ri = jnp.zeros((W,), jnp.float32)
@@ -359,26 +397,27 @@ def _group_loop(env: GridWorld, cfg: Config, n: int):
                 g = jnp.maximum(goal, 0)
                 lg = intrinsic.misachievement(pstar[g], t1, cfg.band)
                 if kind == "im":
-                    ri = intrinsic.im_reward(lg, L.c)
+                    ri = intrinsic.im_reward(lg, P_["c"])
                 elif kind == "cm":
-                    ri = intrinsic.cm_reward(lg, L.c)
+                    ri = intrinsic.cm_reward(lg, P_["c"])
                 else:
                     n_prev = hist_n[aid, g]
                     k = jnp.minimum(n_prev, theta)
                     window = hist[aid, g]  # [W, theta]
                     valid = jnp.arange(theta) < k[:, None]
                     mean = col_sum(jnp.where(valid, window, 0.0)) / jnp.maximum(k, 1)
-                    ri = intrinsic.cpm_reward(lg, mean, k, L.c)
+                    ri = intrinsic.cpm_reward(lg, mean, k, P_["c"])
                     widx = jnp.where(terminated, aid, n)
                     hist = hist.at[widx, g, n_prev % theta].set(lg)
                     hist_n = hist_n.at[widx, g].add(1)
                 ri = jnp.where(terminated, ri, 0.0)
             elif kind == "count":
-                ri = jnp.where(real, intrinsic.count_reward(cs.visits[srow + s2], L.beta), 0.0)
+                ri = jnp.where(real, intrinsic.count_reward(cs.visits[srow + s2], P_["beta"]),
+                               0.0)
 
             # --- the next action (Alg. 3): at S after a terminal, else at s2
             s_sel = jnp.where(terminated, start, s2)
-            eps_sel = _epsilon(cfg, L.eps, L.e + terminated)
+            eps_sel = _epsilon(cfg, P_["eps"], L["e"] + terminated)
             row = cs.q[srow + s_sel]  # [W, A]
             a2 = exploration.epsilon_greedy(row, eps_sel, u[:, 0], u[:, 1], u[:, 1],
                                             cfg.random_ties)
@@ -386,7 +425,7 @@ def _group_loop(env: GridWorld, cfg: Config, n: int):
             q_next = _materialise(col_select(row, a2), one)
 
             # --- the TD update (Alg. 1/2): a terminal does not bootstrap, a time-out does
-            discount = jnp.where(terminated, 0.0, L.gamma)
+            discount = jnp.where(terminated, 0.0, P_["gamma"])
             r_total = r + ri
             if cfg.method.td == "sarsa":
                 target_v = r_total + discount * q_next  # td.sarsa_target, its gather reused
@@ -395,58 +434,58 @@ def _group_loop(env: GridWorld, cfg: Config, n: int):
             else:
                 probs = exploration.policy_probs(row, eps_sel, cfg.random_ties)
                 target_v = td.expected_sarsa_target(r_total, discount, row, probs)
-            delta = jnp.where(real, td.td_update(L.qsa, target_v, L.alpha) - L.qsa, 0.0)
-            q = cs.q.at[srow + L.s, L.a].add(delta)
+            delta = jnp.where(real, td.td_update(qsa_old, target_v, P_["alpha"]) - qsa_old, 0.0)
+            q = cs.q.at[srow + s, a].add(delta)
             # Q(s_sel, a2) for the next update: the row was read before this update, so where
             # the next pair is the one just updated, take the updated value.
-            same = real & (s_sel == L.s) & (a2 == L.a)
-            qsa = jnp.where(same, L.qsa + delta, q_next)
+            same = real & (s_sel == s) & (a2 == a)
+            qsa = jnp.where(same, qsa_old + delta, q_next)
 
             vidx = srow + s2
             visits = cs.visits.at[vidx].add(real.astype(jnp.int32))
-            last = cs.last.at[jnp.where(real, vidx, n * n_states)].set(L.e)  # episodes only increase
+            # episodes only increase, so the last write is the last visit
+            last = cs.last.at[jnp.where(real, vidx, n * n_states)].set(L["e"])
 
             # --- per-episode statistics, written at the agent's episode index
-            ret = L.ret + r
-            iret = L.iret + ri
-            nreloc = L.nreloc + relocated.astype(jnp.int32)
+            ret = L["ret"] + r
+            iret = L["iret"] + ri
+            nreloc = L["nreloc"] + relocated.astype(jnp.int32)
             stat_row = jnp.stack([ret, iret, t1.astype(jnp.float32),
                                   jnp.where(terminated, tid, -1).astype(jnp.float32),
-                                  _epsilon(cfg, L.eps, L.e) * jnp.ones((W,), jnp.float32),
+                                  _epsilon(cfg, P_["eps"], L["e"]) * jnp.ones((W,), jnp.float32),
                                   nreloc.astype(jnp.float32)], axis=-1)
-            stats = cs.stats.at[aid, jnp.where(ended, L.e, E)].set(stat_row)
+            stats = cs.stats.at[aid, jnp.where(ended, L["e"], E)].set(stat_row)
 
             # --- advance the lanes; a lane whose agent is done loads the next from the queue
-            e = L.e + ended.astype(jnp.int32)
+            e = L["e"] + ended.astype(jnp.int32)
             finished = live & (e >= E)
-            cached = dict(key=L.key, eps=L.eps, alpha=L.alpha, gamma=L.gamma, c=L.c, beta=L.beta)
 
             def refill(_):
                 slot = cs.ptr + jnp.cumsum(finished.astype(jnp.int32)) - 1
                 new_agent = jnp.where(slot < n, queue[jnp.clip(slot, 0, n - 1)], n)
-                agent = jnp.where(finished, new_agent.astype(jnp.int32), aid)
-                return agent, load(agent), cs.ptr + jnp.sum(finished.astype(jnp.int32))
+                loaded = load(jnp.where(finished, new_agent, aid).astype(jnp.int32))
+                return loaded, cs.ptr + jnp.sum(finished.astype(jnp.int32))
 
             # Agents finish rarely (once per E episodes), so the queue's cumsum (a slow
             # reduce-window on XLA:CPU, ~8 ns a lane) and the parameter gather run only then.
-            agent, loaded, ptr = lax.cond(jnp.any(finished), refill,
-                                          lambda _: (aid, cached, cs.ptr), None)
+            agents, ptr = lax.cond(jnp.any(finished), refill, lambda _: (cs.agents, cs.ptr),
+                                   None)
             reset_ep = ended | finished
-            lanes = _Lanes(
-                agent=agent,
+            lanes = dict(
                 s=jnp.where(finished, start, s_sel),
                 a=jnp.where(finished, 0, a2),
                 qsa=jnp.where(finished, 0.0, qsa),
                 e=jnp.where(finished, 0, e),
-                t=jnp.where(reset_ep | ~real, 0, t1),
+                # -1: a time-out or a new agent spends the next iteration choosing at S
+                t=jnp.where(truncated | finished, -1, jnp.where(reset_ep | ~real, 0, t1)),
                 ret=jnp.where(reset_ep, 0.0, ret),
+                ctr=jnp.where(finished, jnp.uint32(0), L["ctr"] + jnp.uint32(1)),
                 iret=jnp.where(reset_ep, 0.0, iret),
                 nreloc=jnp.where(reset_ep, 0, nreloc),
-                restart=truncated | finished,
-                ctr=jnp.where(finished, jnp.uint32(0), L.ctr + jnp.uint32(1)),
-                target=jnp.where(finished[:, None], init_target, target),
-                tvisits=jnp.where(finished, 0, tvisits), **loaded)
-            return _Carry(lanes=lanes, ptr=ptr, q=q,
+                target_r=jnp.where(finished, init_target[0], target[:, 0]),
+                target_c=jnp.where(finished, init_target[1], target[:, 1]),
+                tvisits=jnp.where(finished, 0, tvisits))
+            return _Carry(lanes=_pack(lanes, lane_types), agents=agents, ptr=ptr, q=q,
                           stats=stats, visits=visits, last=last, hist=hist, hist_n=hist_n,
                           iters=cs.iters + 1)
 
@@ -464,23 +503,6 @@ def _group_loop(env: GridWorld, cfg: Config, n: int):
         return result
 
     return run
-
-
-def _materialise(x, one):
-    """``x`` unchanged (``x / 1.0`` is exact; small ints survive the float round trip), computed
-    once. XLA:CPU fuses cheap element-wise producers into every consumer, so the
-    epsilon-greedy choice (a ~60-op chain over the A columns) was recomputed in each of the
-    three fusions that use it; a division is "expensive" to XLA's fusion pass, which then
-    materialises it once instead. ``one`` must be a runtime 1.0 (a constant would be folded).
-    Measured: 22 -> 10 ns a lane for the choice and its three consumers."""
-    if jnp.issubdtype(x.dtype, jnp.integer):
-        return (x.astype(jnp.float32) / one).astype(x.dtype)
-    return x / one
-
-
-def _local_loop(env: GridWorld, cfg: Config, n: int):
-    """The per-device learning loop over ``n`` agent slots: ``(params, queue) -> outputs``."""
-    return _group_loop(env, cfg, n)
 
 
 _ENVS: dict = {}
