@@ -17,7 +17,6 @@ import dataclasses
 import os
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -126,10 +125,9 @@ def run(env, cfg, params=PARAMS, **kw):
 NAN_WORLDS = (("gridworld", "two-goals", "traps"), ("relocating", "market"))
 
 
-def _spawn(*args, env=None):
+def _spawn(out, *args, env=None):
     """``python tests/test_engine.py JOB OUT ARGS...`` in the background, importing the same
     jaxim as this process."""
-    out = Path(tempfile.mkdtemp(prefix="jaxim-test-")) / "out.npz"
     root = str(Path(jaxim.__file__).resolve().parent.parent)
     path = os.pathsep.join([root] + [p for p in [os.environ.get("PYTHONPATH")] if p])
     proc = subprocess.Popen([sys.executable, str(HERE), args[0], str(out), *args[1:]],
@@ -139,17 +137,19 @@ def _spawn(*args, env=None):
 
 
 @pytest.fixture(scope="module", autouse=True)
-def background(request):
+def background(request, tmp_path_factory):
     """Start the subprocess jobs that the selected tests need, first thing."""
+    tmp = tmp_path_factory.mktemp("engine-jobs")
     selected = {item.originalname for item in request.session.items
                 if getattr(item, "module", None) is sys.modules[__name__]}
     jobs = {}
     if "test_two_devices_equal_one" in selected:
         flags = (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2")
-        jobs["devices"] = _spawn("devices", env={"XLA_FLAGS": flags.strip()})
+        jobs["devices"] = _spawn(tmp / "devices.npz", "devices",
+                                 env={"XLA_FLAGS": flags.strip()})
     if "test_no_nan_or_inf_anywhere" in selected:
         for i, worlds in enumerate(NAN_WORLDS):
-            jobs[f"nan{i}"] = _spawn("nan", *worlds)
+            jobs[f"nan{i}"] = _spawn(tmp / f"nan{i}.npz", "nan", *worlds)
     yield jobs
     for proc, _ in jobs.values():
         if proc.poll() is None:
