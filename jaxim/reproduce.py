@@ -456,6 +456,8 @@ class Runner:
         self.t0 = time.perf_counter()
         self.agent_steps = 0
         self.envs = {}
+        self.batches = 0
+        self.reused = 0  # batches whose every chunk came from --cache-dir
 
     def log(self, text):
         if not self.quiet:
@@ -485,15 +487,20 @@ class Runner:
         env = self.env(scenario, **env_kw)
         t = time.perf_counter()
         cache = None
+        before = 0
         if self.cache_dir:
             cache = os.path.join(self.cache_dir, scenario)
             os.makedirs(cache, exist_ok=True)
+            before = len(os.listdir(cache))
         g = sweep.run_grid(env, method, epsilon=list(epsilon), alpha=list(alpha),
                            gamma=list(gamma), c=None if c is None else list(c), seeds=seeds,
                            episodes=episodes, horizon=horizon, seed=seed, beta=beta, td=td,
                            max_batch=_default_max_batch(env, episodes), cache_dir=cache,
                            return_q=False, **cfg)
         self.agent_steps += g.agent_steps
+        self.batches += 1
+        if cache is not None and len(os.listdir(cache)) == before:
+            self.reused += 1
         self.log(f"{scenario} {method}{'/' + td if td else ''} {label}: "
                  f"{int(np.prod(g.shape))} agents, {g.agent_steps / 1e6:.1f} M steps, "
                  f"{time.perf_counter() - t:.1f} s")
@@ -553,7 +560,7 @@ def choose_settings(runner, args, sizes):
                                           f"parameter study here (mean return {ret:.2f}, "
                                           f"steps {steps:.0f})")
             if scen == "traps" and m == "sarsa":
-                traps_study = (g.returns, {k: v for k, v in g.axes.items()})
+                traps_study = (g.returns, dict(g.axes), g.steps)
         if scen == "traps" and traps_study is None:
             arrays = os.path.join(args.results_dir, scen, "arrays.npz")
             if loaded and os.path.exists(arrays):
@@ -562,13 +569,14 @@ def choose_settings(runner, args, sizes):
                         ax = dict(loaded["parameter_study"]["sarsa"]["grid"])
                         r = z["study_sarsa_returns"]
                         ax["seed"] = list(range(r.shape[-2]))
-                        traps_study = (r, ax)
+                        traps_study = (r, ax, z["study_sarsa_steps"]
+                                       if "study_sarsa_steps" in z.files else None)
             if traps_study is None:
                 grid = _study_grid(sizes)
                 g = runner.grid(scen, "sarsa", grid["epsilon"], grid["alpha"], grid["gamma"],
                                 sizes["study_seeds"], seed=0, horizon=sizes["study_horizon"],
                                 label="parameter study (Fig A.5)")
-                traps_study = (g.returns, dict(g.axes))
+                traps_study = (g.returns, dict(g.axes), g.steps)
     return settings, traps_study
 
 
@@ -696,12 +704,10 @@ def run_findings(runner, settings, traps_study, sizes, fig):
         "0\"", rule_fewer_steps.__doc__, js, [figs[("traps", "thesis")], figs[("traps", "study")]]))
     from . import plots
 
-    r_study, ax_study = traps_study
-    steps_dummy = np.zeros_like(r_study)
+    r_study, ax_study, s_study = traps_study
     f3c = "traps_study_sarsa.png"
-    plots.parameter_study(r_study, steps_dummy + 1, ax_study,
-                          "scenario 2: SARSA parameter study (reward; steps panel unused)",
-                          fig(f3c))
+    plots.parameter_study(r_study, np.ones_like(r_study) if s_study is None else s_study,
+                          ax_study, "scenario 2: SARSA parameter study (as Fig A.5)", fig(f3c))
     j = rule_study_preference(r_study, ax_study)
     out.append(FindingResult(
         "F3c", "§3.3.2, §4.1, Fig A.5", "\"indicates the use of a high γ, while using a very high "
@@ -1004,7 +1010,8 @@ def write_report(path, args, argv, sizes, settings, findings, sens, future, runn
     cmd = "python -m jaxim.reproduce" + ("" if not argv else " " + " ".join(argv))
     L = ["# Reproduction report: the thesis's findings in jaxim", ""]
     L += [f"> **Generated file — do not edit by hand.** Written by `{cmd}` on {now}, in "
-          f"{seconds / 60:.1f} min ({runner.agent_steps / 1e6:.0f} M agent-steps).",
+          f"{seconds / 60:.1f} min ({runner.agent_steps / 1e6:.0f} M agent-steps; "
+          f"{runner.reused} of {runner.batches} batches reused from --cache-dir).",
           f"> Versions and machine: {_environment_text()}.", ""]
     if args.quick:
         L += ["> **QUICK MODE**: tiny sizes (few seeds, few episodes, short horizon, a tiny "

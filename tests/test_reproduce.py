@@ -48,7 +48,7 @@ def test_quick_report_every_finding_has_a_verdict(quick_report):
     keys = [b.split(".", 1)[0] for b in blocks]
     assert keys == list(rp.FINDINGS)
     for b in blocks:
-        verdicts = re.findall(r"\*\*Verdict \([^)]*\): (reproduced|partly|not reproduced)\*\*", b)
+        verdicts = re.findall(r"\*\*Verdict \(.*?\): (reproduced|partly|not reproduced)\*\*", b)
         assert verdicts, b[:200]
         assert "**Thesis**" in b and "**Rule:**" in b
     table = text.split("\n## Verdicts")[1].split("\n## Findings")[0]
