@@ -299,7 +299,7 @@ def _materialise(x, one):
     return x / one
 
 
-def _phase_widths(w0: int, min_width: int = 32, phases: int = 4) -> tuple:
+def _phase_widths(w0: int, min_width: int = 16, phases: int = 5) -> tuple:
     """Lane-pool widths of the successive phases: halving from ``w0``, at most ``phases``, none
     below ``min_width`` (a narrower pool costs more per lane than its idle lanes save)."""
     widths = [w0]
@@ -563,11 +563,18 @@ def default_devices() -> tuple:
 
 def cost_order(params: Params) -> np.ndarray:
     """Queue order, longest predicted agents first (DESIGN.md §4: starting the long agents first
-    keeps the lanes busy to the end). Agents that cannot learn (alpha = 0) or look only one step
-    ahead (gamma = 0) tend to time out; more exploration makes episodes longer. A heuristic: it
-    changes speed only, never results."""
-    cost = ((params.alpha == 0) * 4.0 + (params.gamma == 0) * 2.0 + params.epsilon
-            - 0.1 * params.alpha)
+    keeps the lanes busy to the end). A heuristic fitted to the first grid world's appendix
+    study (mean steps over 100 episodes, horizon 5000, per alpha x gamma x epsilon cell): agents
+    that learn slowly (small alpha) with 0 < gamma < 1 and some exploration are the longest
+    (~460k steps at alpha 0.25, epsilon 0.1), non-learners (alpha = 0: ~170k) and myopic ones
+    (gamma = 0: ~110k) come next, gamma = 1 and tiny epsilon are short (~20-70k). It changes
+    speed only, never results."""
+    eps = np.asarray(params.epsilon, np.float64)
+    alpha = np.asarray(params.alpha, np.float64)
+    gamma = np.asarray(params.gamma, np.float64)
+    learner = 22 + 440 * np.minimum(np.sqrt(eps / 0.05), 1.0)
+    learner = learner * (1 - 0.6 * alpha ** 2) * np.where(gamma >= 1, 0.2, 1.0)
+    cost = np.where(alpha == 0, 167.0, np.where(gamma == 0, 110.0, learner))
     return np.argsort(-cost, kind="stable")
 
 
