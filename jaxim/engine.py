@@ -344,7 +344,7 @@ def _local_loop(env: GridWorld, cfg: Config, n: int):
         def load(agent):
             return tuple(p[agent] for p in ptab)
 
-        n_real = jnp.sum((queue < n).astype(jnp.int32))
+        n_real = jnp.sum(queue < n, dtype=jnp.int32)
         one = jnp.where(n_real >= 0, 1.0, 2.0).astype(jnp.float32)  # 1.0, unknown to XLA
         agent0 = queue[:W0].astype(jnp.int32)
         zi = jnp.zeros((W0,), jnp.int32)
@@ -479,7 +479,7 @@ def _local_loop(env: GridWorld, cfg: Config, n: int):
                 slot = cs.ptr + jnp.cumsum(finished.astype(jnp.int32)) - 1
                 new_agent = jnp.where(slot < n, queue[jnp.clip(slot, 0, n - 1)], n)
                 loaded = load(jnp.where(finished, new_agent, aid).astype(jnp.int32))
-                return loaded, cs.ptr + jnp.sum(finished.astype(jnp.int32))
+                return loaded, cs.ptr + jnp.sum(finished, dtype=jnp.int32)  # int32 under x64 too
 
             # Agents finish rarely (once per E episodes), so the queue's cumsum (a slow
             # reduce-window on XLA:CPU, ~8 ns a lane) and the parameter gather run only then.
@@ -527,7 +527,7 @@ def _local_loop(env: GridWorld, cfg: Config, n: int):
         last = out.last.reshape(n + 1, n_states)[:n].at[:, start].set(E - 1)
         stats = out.stats[:n, :E]
         # Every real step belongs to a finished episode: the useful steps are the steps column.
-        useful = jnp.sum(stats[..., _STEPS].astype(jnp.int32))
+        useful = jnp.sum(stats[..., _STEPS].astype(jnp.int32), dtype=jnp.int32)
         result = dict(stats=stats, visits=visits, last=last,
                       useful=useful[None], lane_steps=lane_steps[None])
         if cfg.return_q:
