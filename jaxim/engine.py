@@ -38,6 +38,7 @@ from .envs.grid import GridWorld
 TD_RULES = ("sarsa", "qlearning", "expected_sarsa")
 SCHEDULES = ("constant", "tde")
 INTRINSICS = ("none", "im", "cm", "cpm", "count")
+CPM_FIRST = ("zero-reward", "zero-mean")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,7 +71,9 @@ class Config:
     episodes: E episodes per agent; horizon: H steps before a time-out (§3.2: 5000);
     theta: CPM's window (§3.4.3: 10); tau: TDE's decay (DESIGN.md §3.7); epsilon0: TDE's start
     (§3.3.5: 0.5); band: ranged misachievement (0 = the thesis); random_ties: break argmax ties
-    uniformly (else first index); lanes: size of the lane pool; return_q: bring Q tables back.
+    uniformly (else first index); lanes: size of the lane pool; return_q: bring Q tables back;
+    cpm_first: CPM's first visit to a goal, "zero-reward" (r_i = 0) or "zero-mean" (the empty
+    mean taken as 0), see ``agents.intrinsic.cpm_reward``.
     """
 
     method: Method = Method()
@@ -83,6 +86,7 @@ class Config:
     random_ties: bool = True
     lanes: int = 512
     return_q: bool = True
+    cpm_first: str = "zero-reward"
 
 
 class Params(NamedTuple):
@@ -138,6 +142,8 @@ def validate_config(cfg: Config) -> Config:
         raise ValueError(f"epsilon0 must be in [0, 1], got {cfg.epsilon0!r}")
     if not (cfg.band >= 0 and math.isfinite(cfg.band)):
         raise ValueError(f"band must be a non-negative number, got {cfg.band!r}")
+    if cfg.cpm_first not in CPM_FIRST:
+        raise ValueError(f"cpm_first must be one of {', '.join(CPM_FIRST)}, got {cfg.cpm_first!r}")
     return cfg
 
 
@@ -421,7 +427,7 @@ def _local_loop(env: GridWorld, cfg: Config, n: int):
                     window = hist[aid, g]  # [W, theta]
                     valid = jnp.arange(theta) < k[:, None]
                     mean = col_sum(jnp.where(valid, window, 0.0)) / jnp.maximum(k, 1)
-                    ri = intrinsic.cpm_reward(lg, mean, k, P_["c"])
+                    ri = intrinsic.cpm_reward(lg, mean, k, P_["c"], cfg.cpm_first)
                     widx = jnp.where(terminated, aid, n)
                     hist = hist.at[widx, g, n_prev % theta].set(lg)
                     hist_n = hist_n.at[widx, g].add(1)
@@ -635,8 +641,18 @@ def run_chunk(env: GridWorld, config: Config, params: Params, idx: np.ndarray, d
     # Filled slots come first on each device (r // D increases), so the queue is in cost order.
     fn, mesh = compiled(env, config, per_dev, devices)
     sharding = NamedSharding(mesh, P("agents"))
-    args = jax.device_put((local_params, queue), sharding)
-    out = jax.device_get(fn(*args))
+    # make_array_from_callback builds the global arrays from each process's own shards, so the
+    # same code serves one process and N cooperating ones (jax.distributed); every process
+    # passes the same host arrays, and gets the whole result back.
+    args = jax.tree.map(lambda x: jax.make_array_from_callback(x.shape, sharding,
+                                                               lambda i, x=x: x[i]),
+                        (local_params, queue))
+    out = fn(*args)
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        out = multihost_utils.process_allgather(out, tiled=True)
+    out = jax.device_get(out)
     sel = flat_pos
     stats = out["stats"][sel]
     res = Results(

@@ -305,3 +305,17 @@ def test_intrinsic_rewards_never_nan_or_inf():
     for c in (-100.0, -200.0, 0.0, 100.0):
         for out in everything(f32(c)):
             assert np.isfinite(np.asarray(out)).all()
+
+
+def test_cpm_first_visit_readings():
+    """Alg. 6 leaves the first visit open: 'zero-reward' gives 0, 'zero-mean' takes the empty
+    mean as 0, so r_i = c / (0 - l) = -c / l (and c where l = 0)."""
+    from jaxim.agents import cpm_reward
+
+    l = jnp.array([4.0, 0.0, 2.0])
+    n = jnp.array([0, 0, 3])
+    mean = jnp.array([9.0, 9.0, 3.0])
+    np.testing.assert_allclose(cpm_reward(l, mean, n, -100.0), [0.0, 0.0, -100.0])
+    np.testing.assert_allclose(cpm_reward(l, mean, n, -100.0, "zero-mean"), [25.0, -100.0, -100.0])
+    with pytest.raises(ValueError, match="first_visit"):
+        cpm_reward(l, mean, n, -100.0, "bogus")

@@ -29,6 +29,7 @@ def epsilon_greedy(q, epsilon, u_explore, u_action, u_tie, random_ties: bool = T
     the same number for both). ``q``: [..., A]; returns int32 [...].
     """
     n_actions = q.shape[-1]
+    u_action, u_tie = jnp.asarray(u_action), jnp.asarray(u_tie)
     mask = columns(greedy_mask(q, random_ties))
     n_ties = sum(c.astype(jnp.int32) for c in mask)
     k = jnp.minimum((u_tie * n_ties).astype(jnp.int32), n_ties - 1)

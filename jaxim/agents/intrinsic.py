@@ -32,11 +32,19 @@ def cm_reward(l, c=-100.0):
     return _guarded_ratio(-jnp.asarray(c, jnp.float32), l)
 
 
-def cpm_reward(l, mean_previous, n_previous, c=-100.0):
+def cpm_reward(l, mean_previous, n_previous, c=-100.0, first_visit="zero-reward"):
     """Competence progress motivation (Alg. 6): ``c / (mean_l - l_g)``, ``c`` if the difference
     is 0, with ``mean_l`` the mean misachievement of the previous (at most theta) visits to g.
-    With no previous visit (``n_previous = 0``) the reward is 0 (DESIGN.md §3.6)."""
-    r = _guarded_ratio(jnp.asarray(c, jnp.float32), mean_previous - l)
+
+    Alg. 6 leaves the first visit open (no previous visit, ``n_previous = 0``):
+    ``first_visit="zero-reward"`` gives r_i = 0 there (DESIGN.md §3.6, the default);
+    ``"zero-mean"`` takes the empty mean as 0, so r_i = c / (0 - l_g) = -c / l_g (c if l_g = 0)."""
+    c = jnp.asarray(c, jnp.float32)
+    if first_visit == "zero-mean":
+        return _guarded_ratio(c, jnp.where(n_previous > 0, mean_previous, 0.0) - l)
+    if first_visit != "zero-reward":
+        raise ValueError(f"first_visit must be 'zero-reward' or 'zero-mean', got {first_visit!r}")
+    r = _guarded_ratio(c, mean_previous - l)
     return jnp.where(n_previous > 0, r, 0.0)
 
 
