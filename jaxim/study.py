@@ -551,7 +551,7 @@ def main(argv=None) -> int:
         check_args(args)
     except StudyError as e:
         parser.error(str(e))  # exit code 2
-    if args.coordinator or args.num_processes:
+    if args.coordinator or args.num_processes or os.environ.get("JAXIM_DISTRIBUTED"):
         from .distributed import initialize
 
         initialize(args.coordinator, args.num_processes, args.process_id)
