@@ -99,10 +99,35 @@ def _env_with_devices(n: int) -> dict:
     return env
 
 
-def peak_rss_mb() -> float:
-    """This process's peak resident memory so far (``ru_maxrss``; kB on Linux)."""
+def ru_maxrss_mb() -> float:
+    """``resource.getrusage(RUSAGE_SELF).ru_maxrss`` in MB (kB on Linux, bytes on macOS): the
+    process's peak so far. On Linux it survives ``fork`` + ``exec``, so a subprocess starts with
+    its parent's figure; :func:`peak_rss_mb` does not."""
     r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return r / (1024.0 * 1024.0) if sys.platform == "darwin" else r / 1024.0
+
+
+def reset_peak_rss() -> bool:
+    """Start a new peak: Linux resets ``VmHWM`` to the current RSS on ``5 > clear_refs``."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory (``VmHWM`` of ``/proc/self/status``: since the last
+    :func:`reset_peak_rss`, else since the process started); ``ru_maxrss`` where there is none."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    return ru_maxrss_mb()
 
 
 def machine_info() -> dict:
@@ -218,6 +243,7 @@ def time_jaxim(env, cfg, params, devices=None) -> dict:
 
     listening = _listen_for_compiles()
     env.tables(), env.optimal_steps  # the world's own one-time setup is not the engine's
+    reset = reset_peak_rss()
     load0 = os.getloadavg()[0]
     n_events = len(_COMPILE_EVENTS)
     t0 = time.perf_counter()
@@ -243,7 +269,8 @@ def time_jaxim(env, cfg, params, devices=None) -> dict:
         mean_episode_steps=float(res.steps.mean()),
         timeouts=float((res.terminal < 0).mean()),
         repeatable=bool(np.array_equal(first.steps, res.steps)),
-        peak_rss_mb=peak_rss_mb(), loadavg=[load0, os.getloadavg()[0]],
+        peak_rss_mb=peak_rss_mb(), peak_rss_since="measurement" if reset else "process start",
+        ru_maxrss_mb=ru_maxrss_mb(), loadavg=[load0, os.getloadavg()[0]],
         _results=res)
 
 
@@ -257,6 +284,7 @@ def _method_name(method) -> str:
 
 def time_baseline(fn, env, params, episodes, horizon) -> dict:
     tables = env.tables()
+    reset = reset_peak_rss()
     load0 = os.getloadavg()[0]
     t0, c0 = time.perf_counter(), time.process_time()
     steps, returns = fn(tables, env.start_index, params.epsilon, params.alpha,
@@ -267,7 +295,8 @@ def time_baseline(fn, env, params, episodes, horizon) -> dict:
                 wall_s=wall, cpu_s=cpu, steps_per_s=total / wall,
                 steps_per_cpu_s=total / max(cpu, 1e-9), ns_per_step=wall / max(total, 1) * 1e9,
                 mean_episode_steps=float(steps.mean()), peak_rss_mb=peak_rss_mb(),
-                loadavg=[load0, os.getloadavg()[0]], _steps=steps)
+                peak_rss_since="measurement" if reset else "process start",
+                ru_maxrss_mb=ru_maxrss_mb(), loadavg=[load0, os.getloadavg()[0]], _steps=steps)
 
 
 def run_device_worker(sizes: dict, n_devices: int) -> dict:

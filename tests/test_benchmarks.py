@@ -197,7 +197,7 @@ def test_quick_benchmark_writes_a_sane_report(quick_run):
             r["devices"]["1"], r["devices"]["2"]]
     for d in runs:
         _positive(d, "agents", "episodes", "agent_steps", "wall_s", "steps_per_s", "ns_per_step",
-                  "peak_rss_mb", "first_call_s")
+                  "peak_rss_mb", "ru_maxrss_mb", "first_call_s")
         assert d["compile_s"] >= 0
         assert 0 < d["useful_fraction"] <= 1
         assert d["repeatable"]
