@@ -55,7 +55,7 @@ SIZES = {
         market=dict(seeds=5, episodes=300, horizon=5000),
         scaling=dict(sizes=(1, 30, 300, 3000, 30000), episodes=5, horizon=5000),
         devices=dict(agents=3000, episodes=5, horizon=5000),
-        numpy_agents=20,
+        numpy_agents=20, min_time=3.0,
     ),
     "quick": dict(
         grid=dict(epsilon=(0.01, 0.1), alpha=(0.5, 1.0), gamma=(0.5, 1.0), seeds=2),
@@ -64,7 +64,7 @@ SIZES = {
                     gamma=(0.5, 1.0)),
         scaling=dict(sizes=(1, 100), episodes=3, horizon=300),
         devices=dict(agents=64, episodes=3, horizon=300),
-        numpy_agents=4,
+        numpy_agents=4, min_time=0.0,
     ),
 }
 #: the scaling / devices batch: every agent the same setting, so episode lengths are similar
@@ -228,8 +228,12 @@ def _listen_for_compiles() -> bool:
     return True
 
 
-def time_jaxim(env, cfg, params, devices=None) -> dict:
+def time_jaxim(env, cfg, params, devices=None, min_time=0.0, max_repeats=5) -> dict:
     """Compile + run, then run again (already compiled) and time that.
+
+    A short workload is timed again until ``min_time`` seconds have been spent on the timed
+    calls (at most ``max_repeats`` calls); the fastest counts (``wall_s``; every call's time is
+    in ``timed_calls_s``): on a shared machine the other processes only ever slow a call down.
 
     ``compile_s`` is jax's own compile time during the first call (its ``jax.monitoring``
     events: tracing, lowering, XLA compile), which a busy machine does not distort;
@@ -250,11 +254,16 @@ def time_jaxim(env, cfg, params, devices=None) -> dict:
     first = engine.learn(env, cfg, params, devices=devices)
     t1 = time.perf_counter()
     compile_events = sum(_COMPILE_EVENTS[n_events:])
-    c1 = time.process_time()
-    res = engine.learn(env, cfg, params, devices=devices)
-    t2 = time.perf_counter()
-    cpu = time.process_time() - c1
-    first_s, wall = t1 - t0, t2 - t1
+    walls, cpus = [], []
+    while True:  # timed, compiled calls: at least one, more while they are short
+        c1, w1 = time.process_time(), time.perf_counter()
+        res = engine.learn(env, cfg, params, devices=devices)
+        walls.append(time.perf_counter() - w1)
+        cpus.append(time.process_time() - c1)
+        if sum(walls) >= min_time or len(walls) >= max_repeats:
+            break
+    best = int(np.argmin(walls))
+    first_s, wall, cpu = t1 - t0, walls[best], cpus[best]
     n = int(params.seed.shape[0])
     return dict(
         agents=n, episodes=cfg.episodes, horizon=cfg.horizon, method=_method_name(cfg.method),
@@ -262,7 +271,8 @@ def time_jaxim(env, cfg, params, devices=None) -> dict:
         agent_steps=res.agent_steps, wall_s=wall, cpu_s=cpu, first_call_s=first_s,
         compile_s=compile_events if listening else max(first_s - wall, 0.0),
         compile_measured_by="jax.monitoring" if listening else "first - second",
-        first_minus_second_s=first_s - wall, steps_per_s=res.agent_steps / wall,
+        first_minus_second_s=first_s - walls[0], timed_calls_s=walls,
+        steps_per_s=res.agent_steps / wall,
         steps_per_cpu_s=res.agent_steps / max(cpu, 1e-9),
         ns_per_step=wall / max(res.agent_steps, 1) * 1e9,
         useful_fraction=res.useful_fraction,
@@ -310,7 +320,8 @@ def run_device_worker(sizes: dict, n_devices: int) -> dict:
         raise SystemExit(f"asked for {n_devices} devices, jax has {got}")
     d = sizes["devices"]
     cfg = engine.Config(episodes=d["episodes"], horizon=d["horizon"])
-    out = time_jaxim(jaxim.make("gridworld"), cfg, same_setting(d["agents"]))
+    out = time_jaxim(jaxim.make("gridworld"), cfg, same_setting(d["agents"]),
+                     min_time=sizes["min_time"])
     out.pop("_results")
     return out
 
@@ -488,7 +499,7 @@ def run_benchmark(args) -> dict:
         scfg = engine.Config(episodes=s["episodes"], horizon=s["horizon"])
         for n in s["sizes"]:
             say(f"scaling: {n} agents x {s['episodes']} episodes ...")
-            d = time_jaxim(env, scfg, same_setting(n))
+            d = time_jaxim(env, scfg, same_setting(n), min_time=sz["min_time"])
             d.pop("_results")
             report["scaling"].append(d)
             say(f"  {d['ns_per_step']:.4g} ns/agent-step, useful {d['useful_fraction']:.3f}")
