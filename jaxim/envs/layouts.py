@@ -157,6 +157,16 @@ def _where(rows: list[str], ch: str) -> list[tuple[int, int]]:
     return [(x, y) for x, row in enumerate(rows) for y, c in enumerate(row) if c == ch]
 
 
+def _at_most_once(rows: list[str], ch: str):
+    """The one cell holding ``ch`` (None if absent); ValueError naming every cell if several."""
+    cells = _where(rows, ch)
+    if len(cells) > 1:
+        raise ValueError(f"layout has {len(cells)} {ch!r} ({LEGEND[ch]}) cells (at "
+                         + ", ".join(f"row {x}, column {y}" for x, y in cells)
+                         + "); each may appear once")
+    return cells[0] if cells else None
+
+
 def parse_layout(text: str) -> Layout:
     """Parse layout text into a :class:`Layout`, or raise ``ValueError`` naming row and column.
 
@@ -193,24 +203,16 @@ def parse_layout(text: str) -> Layout:
     traps = grid == "^"
     targets = {}
     for ch in TARGET_CHARS:
-        cells = _where(rows, ch)
-        if len(cells) > 1:
-            raise ValueError(f"layout has {len(cells)} {ch!r} cells (at "
-                             + ", ".join(f"row {x}, column {y}" for x, y in cells)
-                             + "); each target character may appear once")
-        if cells:
-            targets[ch] = cells[0]
+        cell = _at_most_once(rows, ch)
+        if cell is not None:
+            targets[ch] = cell
     fruits = -np.ones((3, 2), dtype=np.int32)
     merchants = -np.ones((3, 2), dtype=np.int32)
     for i, (fc, mc) in enumerate(zip(FRUIT_CHARS, MERCHANT_CHARS)):
         for ch, arr in ((fc, fruits), (mc, merchants)):
-            cells = _where(rows, ch)
-            if len(cells) > 1:
-                raise ValueError(f"layout has {len(cells)} {ch!r} ({LEGEND[ch]}) cells (at "
-                                 + ", ".join(f"row {x}, column {y}" for x, y in cells)
-                                 + "); each may appear once")
-            if cells:
-                arr[i] = cells[0]
+            cell = _at_most_once(rows, ch)
+            if cell is not None:
+                arr[i] = cell
         has_f, has_m = fruits[i, 0] >= 0, merchants[i, 0] >= 0
         if has_f != has_m:
             present, missing = (fc, mc) if has_f else (mc, fc)
