@@ -326,15 +326,48 @@ def run_device_worker(sizes: dict, n_devices: int) -> dict:
     return out
 
 
-def device_subprocess(n: int, quick: bool) -> dict:
-    cmd = [sys.executable, "-m", "benchmarks.throughput", "--worker-devices", str(n)]
-    if quick:
-        cmd.append("--quick")
-    proc = subprocess.run(cmd, cwd=_ROOT, env=_env_with_devices(n), capture_output=True,
-                          text=True)
+def pin_to_one_core() -> int | None:
+    """Restrict this process to one CPU (the first it may use), before jax starts its threads.
+    Returns the CPU, or None where affinity cannot be set."""
+    try:
+        cpu = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpu})
+        return cpu
+    except (AttributeError, OSError):
+        return None
+
+
+def run_pinned_worker(sizes: dict) -> dict:
+    """In a subprocess pinned to one core: the headline workload, timed (a per-core figure to
+    set beside the single-threaded numba loop)."""
+    cpu = pin_to_one_core()
+    import jaxim
+    from jaxim import engine
+    g = sizes["grid"]
+    cfg = engine.Config(method=engine.METHODS["sarsa"], episodes=sizes["episodes"],
+                        horizon=sizes["horizon"])
+    out = time_jaxim(jaxim.make("gridworld"), cfg,
+                     grid(g["epsilon"], g["alpha"], g["gamma"], g["seeds"]))
+    out.pop("_results")
+    out["pinned_cpu"] = cpu
+    return out
+
+
+def worker_subprocess(flags: list, quick: bool, env: dict, what: str) -> dict:
+    cmd = [sys.executable, "-m", "benchmarks.throughput", *flags] + (["--quick"] if quick else [])
+    proc = subprocess.run(cmd, cwd=_ROOT, env=env, capture_output=True, text=True)
     if proc.returncode != 0:
-        raise RuntimeError(f"device worker ({n}) failed:\n{proc.stderr[-3000:]}")
+        raise RuntimeError(f"{what} worker failed:\n{proc.stderr[-3000:]}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def device_subprocess(n: int, quick: bool) -> dict:
+    return worker_subprocess(["--worker-devices", str(n)], quick, _env_with_devices(n),
+                             f"{n}-device")
+
+
+def pinned_subprocess(quick: bool) -> dict:
+    return worker_subprocess(["--worker-pinned"], quick, _env_with_devices(1), "pinned")
 
 
 # ----------------------------------------------------------------------------- report
@@ -370,6 +403,7 @@ def format_table(report: dict) -> str:
                      f"{d['peak_rss_mb']:.0f}"))
 
     add("jaxim headline (gridworld sarsa)", report["headline"].get("gridworld_sarsa"))
+    add("jaxim headline, pinned to 1 core", report["headline"].get("gridworld_sarsa_1core"))
     add("numba loop, same workload", report["baselines"].get("numba"))
     add("NumPy loop, stratified subset", report["baselines"].get("numpy"))
     add("jaxim market im", report["headline"].get("market_im"))
@@ -455,6 +489,13 @@ def run_benchmark(args) -> dict:
         nb["first_call_s"] = warm  # numba import + compile (or cache load) on a tiny call
         report["baselines"]["numba"] = nb
         say(f"  {nb['steps_per_s'] / 1e6:.3g} Msteps/s")
+    if args.skip_pinned:
+        report["headline"]["gridworld_sarsa_1core"] = dict(skipped="--skip-pinned")
+    else:
+        say("headline again, in a subprocess pinned to one core ...")
+        pin = pinned_subprocess(args.quick)
+        report["headline"]["gridworld_sarsa_1core"] = pin
+        say(f"  {pin['steps_per_s'] / 1e6:.3g} Msteps/s on CPU {pin['pinned_cpu']}")
     if args.skip_numpy:
         report["baselines"]["numpy"] = dict(skipped="--skip-numpy")
     else:
@@ -524,14 +565,19 @@ def finish(report: dict) -> None:
     nb = report["baselines"].get("numba") or {}
     npl = report["baselines"].get("numpy") or {}
     dev = report.get("devices") or {}
+    pin = report["headline"].get("gridworld_sarsa_1core") or {}
     ratios = dict(
         jaxim_over_numba=_ratio(rate, nb.get("steps_per_s")),
         jaxim_over_numpy=_ratio(rate, npl.get("steps_per_s")),
         numba_over_numpy=_ratio(nb.get("steps_per_s"), npl.get("steps_per_s")),
+        # per core: jaxim restricted to one core (numba and the NumPy loop use one)
+        jaxim_1core_over_numba=_ratio(pin.get("steps_per_s"), nb.get("steps_per_s")),
+        jaxim_1core_over_numpy=_ratio(pin.get("steps_per_s"), npl.get("steps_per_s")),
         dev2_over_dev1=_ratio((dev.get("2") or {}).get("steps_per_s"),
                               (dev.get("1") or {}).get("steps_per_s")),
-        # the same ratios on CPU time (all threads of the process), less sensitive to a busy
-        # machine than wall time; not meaningful for devices (same total work)
+        # the same on CPU time (all threads of the process). Caution: jaxim's CPU time counts
+        # its runtime's other busy thread too (cpu_s / wall_s reaches ~1.8 on 2 cores), so this
+        # is CPU spent, not work done
         jaxim_over_numba_cpu=_ratio(head.get("steps_per_cpu_s"), nb.get("steps_per_cpu_s")),
         jaxim_over_numpy_cpu=_ratio(head.get("steps_per_cpu_s"), npl.get("steps_per_cpu_s")))
     scal = [d for d in report.get("scaling", []) if 300 <= d["agents"] <= 30000]
@@ -567,8 +613,11 @@ def parse_args(argv=None):
     p.add_argument("--skip-numba", action="store_true")
     p.add_argument("--skip-scaling", action="store_true")
     p.add_argument("--skip-devices", action="store_true")
+    p.add_argument("--skip-pinned", action="store_true",
+                   help="leave out the headline pinned to one core")
     p.add_argument("--quiet", action="store_true", help="no progress lines (the table still prints)")
     p.add_argument("--worker-devices", type=int, help=argparse.SUPPRESS)
+    p.add_argument("--worker-pinned", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
     return args
@@ -579,6 +628,9 @@ def main(argv=None) -> int:
     if args.worker_devices:  # internal: one device-count measurement, JSON on stdout
         out = run_device_worker(SIZES["quick" if args.quick else "full"], args.worker_devices)
         print(json.dumps(out))
+        return 0
+    if args.worker_pinned:  # internal: the headline pinned to one core, JSON on stdout
+        print(json.dumps(run_pinned_worker(SIZES["quick" if args.quick else "full"])))
         return 0
     set_device_count(args.devices)  # before the first jax import (in run_benchmark)
     report = run_benchmark(args)

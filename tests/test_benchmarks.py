@@ -193,7 +193,8 @@ def test_quick_benchmark_writes_a_sane_report(quick_run):
     assert r["machine"]["cpu_model"] and r["machine"]["cores"] >= 1
     for k in ("jax", "numpy", "python"):
         assert r["versions"][k]
-    runs = [r["headline"]["gridworld_sarsa"], r["headline"]["market_im"], *r["scaling"],
+    runs = [r["headline"]["gridworld_sarsa"], r["headline"]["gridworld_sarsa_1core"],
+            r["headline"]["market_im"], *r["scaling"],
             r["devices"]["1"], r["devices"]["2"]]
     for d in runs:
         _positive(d, "agents", "episodes", "agent_steps", "wall_s", "steps_per_s", "ns_per_step",
@@ -208,7 +209,10 @@ def test_quick_benchmark_writes_a_sane_report(quick_run):
     if numba_loop.available():
         _positive(r["baselines"]["numba"], "agents", "agent_steps", "wall_s", "steps_per_s")
         _positive(r["ratios"], "jaxim_over_numba")
-    _positive(r["ratios"], "jaxim_over_numpy", "dev2_over_dev1")
+        _positive(r["ratios"], "jaxim_1core_over_numba")
+    _positive(r["ratios"], "jaxim_over_numpy", "jaxim_1core_over_numpy", "dev2_over_dev1")
+    assert r["headline"]["gridworld_sarsa_1core"]["agent_steps"] == \
+        r["headline"]["gridworld_sarsa"]["agent_steps"]  # same work, bit-identical engine
     assert set(r["targets"]) == set(throughput.TARGETS)
     for t in r["targets"].values():
         assert t["met"] in (True, False, None) and "description" in t
