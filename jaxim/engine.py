@@ -515,7 +515,9 @@ def _local_loop(env: GridWorld, cfg: Config, n: int):
         # (3000 agents, 2 devices): one 512-lane pool spends 39% of its lane-iterations idle
         # while the last long agents finish; the per-lane cost stays that of a wide pool for
         # the bulk of the work.
-        lane_steps = jnp.zeros((), jnp.int32)
+        # float32: iterations x lanes can pass 2**31 on big batches (7 significant digits are
+        # plenty for a fraction)
+        lane_steps = jnp.zeros((), jnp.float32)
         for k, W in enumerate(widths):
             w_next = widths[k + 1] if k + 1 < len(widths) else None
             if k:
@@ -526,16 +528,13 @@ def _local_loop(env: GridWorld, cfg: Config, n: int):
                                        iters=jnp.zeros((), jnp.int32))
             carry = lax.while_loop(functools.partial(cond, w_next=w_next),
                                    functools.partial(body, W=W), carry)
-            lane_steps = lane_steps + carry.iters * W
+            lane_steps = lane_steps + carry.iters.astype(jnp.float32) * W
         out = carry
         # Every episode starts on S: count those occupations too.
         visits = out.visits.reshape(n + 1, n_states)[:n].at[:, start].add(E)
         last = out.last.reshape(n + 1, n_states)[:n].at[:, start].set(E - 1)
         stats = out.stats[:n, :E]
-        # Every real step belongs to a finished episode: the useful steps are the steps column.
-        useful = jnp.sum(stats[..., _STEPS].astype(jnp.int32), dtype=jnp.int32)
-        result = dict(stats=stats, visits=visits, last=last,
-                      useful=useful[None], lane_steps=lane_steps[None])
+        result = dict(stats=stats, visits=visits, last=last, lane_steps=lane_steps[None])
         if cfg.return_q:
             result["q"] = out.q.reshape(n + 1, n_states, n_actions)[:n]
         return result
@@ -661,8 +660,10 @@ def run_chunk(env: GridWorld, config: Config, params: Params, idx: np.ndarray, d
         epsilon=stats[..., _EPS], relocations=stats[..., _RELOC].astype(np.int32),
         visits=out["visits"][sel], last_visit=out["last"][sel],
         q=out["q"][sel] if config.return_q else None,
-        useful_steps=int(out["useful"].astype(np.int64).sum()),
-        lane_steps=int(out["lane_steps"].astype(np.int64).sum()))
+        # Every real step belongs to a finished episode: the useful steps are the steps column
+        # (summed here in int64; a device-side int32 sum overflows on big studies).
+        useful_steps=int(stats[..., _STEPS].astype(np.int64).sum()),
+        lane_steps=int(round(float(out["lane_steps"].astype(np.float64).sum()))))
     return res
 
 
