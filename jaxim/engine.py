@@ -595,26 +595,46 @@ def learn(env: GridWorld, config: Config, params: Params, devices=None,
     if not isinstance(params, Params):
         raise TypeError("params must be a jaxim.engine.Params (see make_params)")
     devices = tuple(devices or default_devices())
-    n_dev = len(devices)
+
+    def run_one(idx, per_dev):
+        return run_chunk(env, config, params, idx, devices, per_dev)
+
+    def report(done, total, seconds, steps):
+        if progress is not None:
+            progress(done, total)
+
+    return run_chunks(params, len(devices), run_one, max_batch=max_batch, progress=report)
+
+
+def run_chunks(params: Params, n_devices: int, run_one, *, max_batch: int | None = None,
+               slots=None, progress=None) -> Results:
+    """The chunk loop shared by :func:`learn` and :func:`jaxim.sweep.run_agents`: order the
+    agents by :func:`cost_order`, split them into calls of at most ``max_batch``, get each
+    call's :class:`Results` from ``run_one(idx, slots_per_device)`` (which may run it or load it
+    from a file), and merge them back into the order of ``params``. ``slots(n)`` may round the
+    slots per device up (so calls of nearby sizes share a compile). ``progress(done, total,
+    seconds, agent_steps)`` is called after each call."""
+    import time
+
     total = int(params.seed.shape[0])
     if total == 0:
         raise ValueError("no agents to run")
     order = cost_order(params)
-    chunk = total if max_batch is None else _positive_int("max_batch", max_batch)
-    chunk = min(chunk, total)
-    per_dev = -(-chunk // n_dev)
+    chunk = total if max_batch is None else min(_positive_int("max_batch", max_batch), total)
+    per_dev = -(-chunk // n_devices)
+    if slots is not None:
+        per_dev = slots(per_dev)
     outs = []
-    useful = lane_steps = 0
     for lo in range(0, total, chunk):
         idx = order[lo:lo + chunk]
-        out = run_chunk(env, config, params, idx, devices, per_dev)
+        t0 = time.perf_counter()
+        out = run_one(idx, per_dev)
         outs.append((idx, out))
-        useful += out.useful_steps
-        lane_steps += out.lane_steps
         if progress is not None:
-            progress(min(lo + chunk, total), total)
+            progress(min(lo + chunk, total), total, time.perf_counter() - t0, out.agent_steps)
     res = _merge(outs, total)
-    res.useful_steps, res.lane_steps = useful, lane_steps
+    res.useful_steps = sum(o.useful_steps for _, o in outs)
+    res.lane_steps = sum(o.lane_steps for _, o in outs)
     return res
 
 

@@ -162,39 +162,27 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
     """:func:`engine.learn` with exact de-duplication and, with ``cache_dir``, chunk files that
     make an interrupted run resumable. ``progress(done, total, seconds, agent_steps)`` is
     called after every chunk."""
-    import time
-
     devices = tuple(devices or engine.default_devices())
     unique, back = _dedupe(params) if dedupe else (params, np.arange(len(params.seed)))
-    total = len(unique.seed)
-    order = engine.cost_order(unique)
-    chunk = total if max_batch is None else min(engine._positive_int("max_batch", max_batch),
-                                                total)
-    per_dev = _slots(-(-chunk // len(devices)))
     want_q = cfg.return_q
     # One compile serves calls with and without Q tables, and small calls of similar size.
     cfg = dataclasses.replace(cfg, return_q=True)
-    outs = []
-    for lo in range(0, total, chunk):
-        idx = order[lo:lo + chunk]
+
+    def run_one(idx, per_dev):
         path = None
         if cache_dir is not None:
             path = os.path.join(cache_dir, f"chunk-{_fingerprint(env, cfg, unique, idx)}.npz")
-        t0 = time.perf_counter()
         if path is not None and _cached(path):
-            out = load_results(path)
-        else:
-            out = engine.run_chunk(env, cfg, unique, idx, devices, per_dev)
-            if not want_q:
-                out.q = None
-            if path is not None and _is_main_process():
-                save_results(path, out)
-        outs.append((idx, out))
-        if progress is not None:
-            progress(min(lo + chunk, total), total, time.perf_counter() - t0, out.agent_steps)
-    res = engine._merge(outs, total)
-    res.useful_steps = sum(o.useful_steps for _, o in outs)
-    res.lane_steps = sum(o.lane_steps for _, o in outs)
+            return load_results(path)
+        out = engine.run_chunk(env, cfg, unique, idx, devices, per_dev)
+        if not want_q:
+            out.q = None
+        if path is not None and _is_main_process():
+            save_results(path, out)
+        return out
+
+    res = engine.run_chunks(unique, len(devices), run_one, max_batch=max_batch, slots=_slots,
+                            progress=progress)
     return res.take(back) if dedupe else res
 
 
