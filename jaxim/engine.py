@@ -557,7 +557,7 @@ def _compiled_for(env_key, cfg: Config, n: int, devices: tuple):
 def compiled(env: GridWorld, cfg: Config, n: int, devices: tuple):
     """The jitted, sharded loop for ``n`` agent slots per device, cached by the world's content
     (two equal worlds share one compile)."""
-    key = _env_key(env)
+    key = env.content_key
     _ENVS.setdefault(key, env)
     return _compiled_for(key, cfg, n, tuple(devices))
 
@@ -700,8 +700,3 @@ def _merge(outs, total: int) -> Results:
         else:
             merged[f.name] = v
     return Results(**merged)
-
-
-def _env_key(env: GridWorld):
-    return (env.layout.text, tuple(env.terminal_rewards.tolist()), env.relocate_every,
-            env.wall_reward, env.trap_reward, tuple(env.layout.fruits.ravel().tolist()))

@@ -79,14 +79,9 @@ def key_for_seed(seed: int) -> jax.Array:
 _FNS: dict = {}
 
 
-def _world_key(world: GridWorld):
-    return (world.layout.text, tuple(world.terminal_rewards.tolist()), world.relocate_every,
-            world.wall_reward, world.trap_reward, tuple(world.layout.fruits.ravel().tolist()))
-
-
 def _functions(world: GridWorld):
     """``(reset, restart, step)`` jitted for this world's content (equal worlds share them)."""
-    key = _world_key(world)
+    key = world.content_key
     fns = _FNS.get(key)
     if fns is None:
         def view(state, terminal, goal, relocated):  # what the host needs after a call

@@ -222,7 +222,7 @@ def _slots(n: int) -> int:
 
 def _fingerprint(env, cfg, params, idx) -> str:
     h = hashlib.sha256()
-    h.update(repr(engine._env_key(env)).encode())
+    h.update(repr(env.content_key).encode())
     h.update(repr(dataclasses.asdict(cfg)).encode())
     for p in params:
         h.update(np.ascontiguousarray(np.asarray(p)[idx]).tobytes())

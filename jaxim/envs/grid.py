@@ -287,6 +287,13 @@ class GridWorld:
                 + (f", relocate_every={self.relocate_every}" if self.relocate_every else "") + ")")
 
     @property
+    def content_key(self) -> tuple:
+        """Everything that defines the world's dynamics, as a hashable tuple: equal worlds (two
+        ``make("market")`` calls, say) share compiled functions and cached results through it."""
+        return (self.layout.text, tuple(self.terminal_rewards.tolist()), self.relocate_every,
+                self.wall_reward, self.trap_reward, tuple(self.layout.fruits.ravel().tolist()))
+
+    @property
     def action_names(self) -> tuple:
         """Names of the actions, by action id (Fig 3.2's king moves, then pick)."""
         return ACTION_NAMES[: self.num_actions]
