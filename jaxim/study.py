@@ -201,10 +201,57 @@ def check_args(args) -> None:
     if probe and (not os.path.isdir(probe) or not os.access(probe, os.W_OK)):
         raise StudyError(f"--out {out!r} is not writable ({probe!r} is "
                          + ("not a folder" if not os.path.isdir(probe) else "read-only") + ")")
+    if args.force:
+        check_force_target(out)
     if os.path.isdir(out) and not (args.resume or args.force):
         if any(os.path.exists(os.path.join(out, f)) for f in ("summary.json", "chunks")):
             raise StudyError(f"--out {out!r} already holds results; pass --resume to continue "
                              "them or --force to overwrite them")
+
+
+#: What a study writes into --out: --force removes these and nothing else.
+OWN_FILES = ("summary.json", "curves.csv", "arrays.npz")
+OWN_DIRS = ("chunks",)
+
+
+OWN_FIGURES = ("layout.png", "comparison.png", "relocations.png")
+OWN_FIGURE_PREFIXES = ("study_", "heatmap_", "policy_")
+
+
+def _own_entry(name: str) -> bool:
+    if name in OWN_FILES or name in OWN_DIRS or name in OWN_FIGURES or name.startswith(".tmp-"):
+        return True
+    return name.endswith(".png") and name.startswith(OWN_FIGURE_PREFIXES)
+
+
+def check_force_target(out: str) -> None:
+    """Refuse ``--force`` on a folder jaxim would not have written: the current directory or an
+    ancestor of it, or a non-empty folder holding none of a study's own files."""
+    real = os.path.realpath(out)
+    cwd = os.path.realpath(os.getcwd())
+    if cwd == real or cwd.startswith(real.rstrip(os.sep) + os.sep):
+        raise StudyError(f"--out {out!r} is the current directory or one of its parents; "
+                         "--force never clears it: name a results folder of its own")
+    if not os.path.isdir(out):
+        return
+    names = os.listdir(out)
+    if names and not any(n in OWN_FILES or n in OWN_DIRS for n in names):
+        raise StudyError(f"--out {out!r} is not empty and holds no study results "
+                         f"(found e.g. {sorted(names)[0]!r}); --force only replaces a study's "
+                         "own files: choose another --out")
+
+
+def remove_own_outputs(out: str) -> None:
+    """Delete what a study writes (its result files, figures and ``chunks/``), nothing else."""
+    for name in os.listdir(out):
+        if not _own_entry(name):
+            continue
+        path = os.path.join(out, name)
+        if os.path.isdir(path) and not os.path.islink(path):
+            if name in OWN_DIRS:
+                shutil.rmtree(path)
+        else:
+            os.remove(path)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -340,9 +387,7 @@ def run(args, progress: Progress | None = None) -> dict:
     out = args.out
     chunks = os.path.join(out, "chunks")
     if args.force and os.path.isdir(out) and main:
-        for name in os.listdir(out):
-            path = os.path.join(out, name)
-            shutil.rmtree(path) if os.path.isdir(path) else os.remove(path)
+        remove_own_outputs(out)
     os.makedirs(chunks, exist_ok=True)
     devices = engine.default_devices()
     progress.stage(f"{args.scenario}: {env!r}; {distributed.describe()}; methods "

@@ -157,3 +157,38 @@ def test_params_thesis_skips_the_study(tmp_path):
         s = json.load(f)
     assert s["parameter_study"] == {}
     assert s["chosen_settings"]["sarsa"]["gamma"] == 1.0
+
+
+def test_force_refuses_a_folder_without_study_results(tmp_path):
+    out = tmp_path / "thesis"
+    (out / ".git").mkdir(parents=True)
+    (out / "thesis.tex").write_text("my thesis")
+    with pytest.raises(SystemExit) as e:
+        study.main(["--scenario", "two-goals", "--quick", "--out", str(out), "--force"])
+    assert e.value.code == 2
+    assert (out / "thesis.tex").read_text() == "my thesis" and (out / ".git").is_dir()
+
+
+def test_force_refuses_the_current_directory_and_its_parents(tmp_path, monkeypatch):
+    sub = tmp_path / "a" / "b"
+    sub.mkdir(parents=True)
+    (tmp_path / "a" / "keep.txt").write_text("x")
+    monkeypatch.chdir(sub)
+    for out in (".", "..", str(tmp_path)):
+        with pytest.raises(SystemExit) as e:
+            study.main(["--scenario", "two-goals", "--quick", "--out", out, "--force"])
+        assert e.value.code == 2
+    assert (tmp_path / "a" / "keep.txt").exists() and sub.is_dir()
+
+
+def test_force_replaces_only_the_study_own_files(tmp_path):
+    out = tmp_path / "res"
+    args = ["--scenario", "gridworld", "--quick", "--out", str(out), "--no-figures",
+            "--methods", "sarsa"]
+    assert study.main(args) == 0
+    (out / "notes.txt").write_text("mine")
+    (out / "plot_mine.png").write_bytes(b"png")
+    assert study.main(args + ["--force"]) == 0
+    assert (out / "notes.txt").read_text() == "mine"
+    assert (out / "plot_mine.png").read_bytes() == b"png"
+    assert (out / "summary.json").exists()
