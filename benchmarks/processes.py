@@ -28,8 +28,8 @@ WORKER = textwrap.dedent("""
         from jaxim import distributed
         distributed.initialize(coord, nproc, pid, timeout_s=120)
     import jax, jaxim
-    from jaxim import sweep
-    grid = dict(epsilon=sweep.STUDY_EPSILON, alpha=sweep.STUDY_ALPHA, gamma=sweep.STUDY_GAMMA,
+    from jaxim import sweep, thesis
+    grid = dict(epsilon=thesis.STUDY_EPSILON, alpha=thesis.STUDY_ALPHA, gamma=thesis.STUDY_GAMMA,
                 seeds=2 if quick else 20, episodes=10 if quick else 100,
                 horizon=500 if quick else 5000)
     env = jaxim.make("gridworld")

@@ -42,7 +42,7 @@ if __package__ in (None, ""):  # run as a script: python benchmarks/throughput.p
 
 DEVICE_FLAG = "--xla_force_host_platform_device_count"
 
-# The appendix study's grid (jaxim.sweep.STUDY_*; repeated here so no jax import is needed
+# The appendix study's grid (jaxim.thesis.STUDY_*; repeated here so no jax import is needed
 # before the flags are set; checked against jaxim.sweep at run time).
 STUDY_EPSILON = (0.0001, 0.001, 0.01, 0.05, 0.1, 0.5)
 STUDY_ALPHA = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -433,11 +433,11 @@ def run_benchmark(args) -> dict:
     import numpy as np
 
     import jaxim
-    from jaxim import engine, sweep
+    from jaxim import engine, sweep, thesis
     from benchmarks.baselines import numba_loop, numpy_loop
 
-    assert (sweep.STUDY_EPSILON, sweep.STUDY_ALPHA, sweep.STUDY_GAMMA) == \
-        (STUDY_EPSILON, STUDY_ALPHA, STUDY_GAMMA), "the appendix grid changed in jaxim.sweep"
+    assert (thesis.STUDY_EPSILON, thesis.STUDY_ALPHA, thesis.STUDY_GAMMA) == \
+        (STUDY_EPSILON, STUDY_ALPHA, STUDY_GAMMA), "the appendix grid changed in jaxim.thesis"
     mode = "quick" if args.quick else "full"
     sz = SIZES[mode]
     if args.market_seeds is not None:

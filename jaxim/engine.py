@@ -30,7 +30,7 @@ import numpy as np
 from jax import lax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-from . import rng
+from . import rng, thesis
 from .agents import exploration, intrinsic, td
 from .agents.columns import col_select, col_sum
 from .envs.grid import GridWorld
@@ -61,7 +61,7 @@ METHODS = {
     "expected-sarsa": Method("expected_sarsa", "constant", "none"),
     "count": Method("sarsa", "constant", "count"),
 }
-THESIS_METHODS = ("sarsa", "tde", "im", "cm", "cpm")
+THESIS_METHODS = thesis.THESIS_METHODS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,9 +79,9 @@ class Config:
     method: Method = Method()
     episodes: int = 100
     horizon: int = 5000
-    theta: int = 10
-    tau: float = 0.1
-    epsilon0: float = 0.5
+    theta: int = thesis.THETA
+    tau: float = thesis.TDE_TAU
+    epsilon0: float = thesis.TDE_EPSILON0
     band: float = 0.0
     random_ties: bool = True
     lanes: int = 512

@@ -2,7 +2,7 @@
 the thesis's findings, judged by explicit rules, written to ``DIR/reproduction.md`` (issue 6).
 
 For each finding the report gives the thesis's claim, jaxim's numbers (seeds, mean, 95% CI) with
-the thesis's published parameters (:func:`jaxim.study.thesis_setting`) and with the best settings
+the thesis's published parameters (:func:`jaxim.thesis.published_setting`) and with the best settings
 of a parameter study run here (or read from ``results/<scenario>/summary.json`` with
 ``--use-study-results``), a figure, and a verdict computed in code by the ``rule_*`` functions
 below (each states its thresholds). Then the sensitivity to the choices the thesis leaves open
@@ -24,14 +24,15 @@ import time
 
 import numpy as np
 
+from . import thesis
+
 REPRODUCED, PARTLY, NOT = "reproduced", "partly", "not reproduced"
 VERDICTS = (REPRODUCED, PARTLY, NOT)
 
-EPISODES = {"gridworld": 100, "two-goals": 200, "traps": 200, "relocating": 200, "market": 300}
-SCENARIOS = tuple(EPISODES)
-THESIS5 = ("sarsa", "tde", "im", "cm", "cpm")
-METHODS = {"gridworld": ("sarsa",), "two-goals": THESIS5, "traps": THESIS5,
-           "relocating": THESIS5, "market": THESIS5}
+EPISODES = thesis.EPISODES
+SCENARIOS = thesis.SCENARIOS
+THESIS5 = thesis.THESIS_METHODS
+METHODS = thesis.METHODS_BY_SCENARIO
 SOURCES = ("thesis", "study")
 SOURCE_LABEL = {"thesis": "thesis parameters", "study": "study-best parameters"}
 
@@ -57,7 +58,7 @@ FINDINGS = {
 
 FULL = dict(seeds=50, market_seeds=20, sens_seeds=20, horizon=5000, study_seeds=5,
             study_horizon=5000, episodes=dict(EPISODES), bands=(0.0, 2.0, 5.0), trim=False,
-            grid=None)  # None: the appendix grid (jaxim.sweep.STUDY_*)
+            grid=None)  # None: the appendix grid (jaxim.thesis.STUDY_*)
 QUICK = dict(seeds=3, market_seeds=3, sens_seeds=2, horizon=200, study_seeds=1,
              study_horizon=200, episodes={s: 12 for s in SCENARIOS}, bands=(0.0, 5.0), trim=True,
              grid=dict(epsilon=[0.01, 0.1], alpha=[0.5], gamma=[0.5, 1.0]))
@@ -65,7 +66,7 @@ QUICK = dict(seeds=3, market_seeds=3, sens_seeds=2, horizon=200, study_seeds=1,
 C_SWEEP = (-25.0, -50.0, -100.0, -200.0, -400.0)
 BANDS = (0.0, 2.0, 5.0)
 BETAS = (0.1, 1.0)
-FIG47 = (0.001, 0.75, 0.5)  # Fig 4.7's IM setting on the market
+FIG47 = thesis.FIG47_SETTING
 
 
 # ============================================================================ statistics
@@ -87,9 +88,7 @@ def wilson(k: int, n: int, z: float = 1.96):
     return p, max(0.0, centre - half), min(1.0, centre + half)
 
 
-def last_k(episodes: int) -> int:
-    """The number of episodes in the 'last 20%' window."""
-    return max(1, int(round(0.2 * episodes)))
+last_k = thesis.final_window
 
 
 def trailing_mean(x, w: int):
@@ -522,21 +521,20 @@ def _study_grid(sizes):
 
     if sizes["grid"] is not None:
         return {k: list(v) for k, v in sizes["grid"].items()}
-    return {"epsilon": list(sweep.STUDY_EPSILON), "alpha": list(sweep.STUDY_ALPHA),
-            "gamma": list(sweep.STUDY_GAMMA)}
+    return thesis.study_grid()
 
 
 def choose_settings(runner, args, sizes):
     """``settings[scenario][source][method] = (epsilon, alpha, gamma, note)`` and the traps SARSA
     study arrays (for F3c)."""
-    from .study import best_setting, thesis_setting
+    from .study import best_setting
 
     settings = {}
     traps_study = None
     for scen in SCENARIOS:
         settings[scen] = {"thesis": {}, "study": {}}
         for m in METHODS[scen]:
-            settings[scen]["thesis"][m] = thesis_setting(scen, m)
+            settings[scen]["thesis"][m] = thesis.published_setting(scen, m)
         loaded = None
         if args.use_study_results:
             path = os.path.join(args.results_dir, scen, "summary.json")

@@ -28,27 +28,9 @@ import time
 
 import numpy as np
 
-SCENARIOS = ("gridworld", "two-goals", "traps", "relocating", "market")
-DEFAULT_EPISODES = {"gridworld": 100, "two-goals": 200, "traps": 200, "relocating": 200,
-                    "market": 300}
-DEFAULT_EVAL_SEEDS = {"market": 20}
+from . import thesis
 
-#: The thesis's published settings (epsilon, alpha, gamma) per scenario and method, §3.2-3.5 and
-#: the appendix captions. Where the text and a caption disagree the text is used (IM scenario 1:
-#: caption A.12 gives alpha 1.0, gamma 0.75; SARSA scenario 2: Fig 3.7's caption gamma 0.9).
-#: ``None`` marks a setting the thesis does not publish; the fallback is then named in
-#: summary.json. TDE's epsilon is its schedule (0.5 decaying), so its epsilon entry is unused.
-THESIS_PARAMS = {
-    "gridworld": {"sarsa": (0.0001, 0.5, 0.5)},
-    "two-goals": {"sarsa": (0.01, 0.5, 0.5), "tde": None, "im": (0.01, 0.75, 1.0),
-                  "cm": (0.01, 0.5, 0.25), "cpm": (0.001, 0.75, 0.0)},
-    "traps": {"sarsa": (0.1, 0.5, 1.0), "tde": (0.5, 0.5, 1.0), "im": (0.1, 0.5, 1.0),
-              "cm": (0.1, 0.5, 1.0), "cpm": (0.1, 0.5, 1.0)},
-    "relocating": {"sarsa": (0.01, 1.0, 0.0), "tde": None, "im": (0.01, 1.0, 0.0),
-                   "cm": (0.01, 1.0, 0.0), "cpm": (0.01, 1.0, 0.0)},
-    "market": {"sarsa": (0.05, 0.75, 0.75), "tde": (0.5, 0.5, 0.75), "im": (0.001, 0.75, 0.25),
-               "cm": (0.01, 0.25, 0.5), "cpm": (0.01, 0.75, 0.75)},
-}
+SCENARIOS = thesis.SCENARIOS
 
 QUICK = dict(seeds=2, eval_seeds=3, episodes=8, horizon=150,
              grid=dict(epsilon=[0.01, 0.1], alpha=[0.5, 1.0], gamma=[0.5, 1.0]))
@@ -56,19 +38,6 @@ QUICK = dict(seeds=2, eval_seeds=3, episodes=8, horizon=150,
 
 class StudyError(Exception):
     """A bad argument found after parsing (reported argparse-style, exit code 2)."""
-
-
-def thesis_setting(scenario: str, method: str):
-    """``(epsilon, alpha, gamma, note)``: the published setting, or a named fallback."""
-    table = THESIS_PARAMS.get(scenario, {})
-    p = table.get(method)
-    if p is not None:
-        return (*p, "thesis")
-    if method == "tde":
-        sarsa = table.get("sarsa", (0.5, 0.5, 0.5))
-        return (0.5, sarsa[1], sarsa[2], "not published for TDE here: SARSA's alpha, gamma")
-    sarsa = table.get("sarsa", (0.01, 0.5, 0.5))
-    return (*sarsa, f"not published for {method} here: SARSA's setting")
 
 
 # ----------------------------------------------------------------------------- arguments
@@ -115,7 +84,9 @@ def _pos_int(text: str):
 
 
 def build_parser():
-    from .engine import METHODS, THESIS_METHODS
+    from .engine import METHODS
+
+    THESIS_METHODS = thesis.THESIS_METHODS
 
     p = argparse.ArgumentParser(
         prog="python -m jaxim.study",
@@ -293,7 +264,7 @@ def final_performance(res, env, episodes):
     """Final-performance row of one method: last 20% of episodes."""
     from .plots import mean_ci
 
-    k = max(1, int(round(episodes * 0.2)))
+    k = thesis.final_window(episodes)
     last = slice(episodes - k, episodes)
     per_run = res.returns[:, last].mean(axis=1)
     m, half = mean_ci(per_run)
@@ -371,11 +342,10 @@ def run(args, progress: Progress | None = None) -> dict:
     if args.relocate_every is not None:
         kw["relocate_every"] = args.relocate_every
     env = make(args.scenario, **kw)
-    episodes = args.episodes or DEFAULT_EPISODES[args.scenario]
-    eval_seeds = args.eval_seeds or DEFAULT_EVAL_SEEDS.get(args.scenario, 50)
+    episodes = args.episodes or thesis.EPISODES[args.scenario]
+    eval_seeds = args.eval_seeds or thesis.EVAL_SEEDS[args.scenario]
     seeds, horizon = args.seeds, args.horizon
-    grid = {"epsilon": list(sweep.STUDY_EPSILON), "alpha": list(sweep.STUDY_ALPHA),
-            "gamma": list(sweep.STUDY_GAMMA)}
+    grid = thesis.study_grid()
     if args.quick:
         seeds, eval_seeds = QUICK["seeds"], QUICK["eval_seeds"]
         episodes = args.episodes or QUICK["episodes"]
@@ -442,7 +412,7 @@ def run(args, progress: Progress | None = None) -> dict:
             chosen[m] = {"epsilon": b["epsilon"], "alpha": b["alpha"], "gamma": b["gamma"],
                          "source": "parameter study"}
         else:
-            e, a, gm, note = thesis_setting(args.scenario, m)
+            e, a, gm, note = thesis.published_setting(args.scenario, m)
             chosen[m] = {"epsilon": e, "alpha": a, "gamma": gm, "source": note}
 
     # (c) the comparison

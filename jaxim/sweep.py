@@ -25,11 +25,6 @@ import numpy as np
 from . import engine
 from .envs.grid import GridWorld
 
-#: The appendix parameter study (§3.2): every method's grid.
-STUDY_EPSILON = (0.0001, 0.001, 0.01, 0.05, 0.1, 0.5)
-STUDY_ALPHA = (0.0, 0.25, 0.5, 0.75, 1.0)
-STUDY_GAMMA = (0.0, 0.25, 0.5, 0.75, 1.0)
-
 PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocations")
 PER_AGENT = ("visits", "last_visit", "q")
 

@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 
-from jaxim import study
+from jaxim import study, thesis
 
 SCENARIOS = study.SCENARIOS
 
@@ -142,10 +142,10 @@ def test_unwritable_out_exits_2(tmp_path, capsys):
 
 def test_thesis_params_are_published_values():
     # spot checks against the text: §3.5.3 IM market, §3.3.2 SARSA traps, §3.4.2 CM two goals
-    assert study.thesis_setting("market", "im")[:3] == (0.001, 0.75, 0.25)
-    assert study.thesis_setting("traps", "sarsa")[:3] == (0.1, 0.5, 1.0)
-    assert study.thesis_setting("two-goals", "cm")[:3] == (0.01, 0.5, 0.25)
-    e, a, g, note = study.thesis_setting("two-goals", "tde")
+    assert thesis.published_setting("market", "im")[:3] == (0.001, 0.75, 0.25)
+    assert thesis.published_setting("traps", "sarsa")[:3] == (0.1, 0.5, 1.0)
+    assert thesis.published_setting("two-goals", "cm")[:3] == (0.01, 0.5, 0.25)
+    e, a, g, note = thesis.published_setting("two-goals", "tde")
     assert note.startswith("not published") and (a, g) == (0.5, 0.5)
 
 

@@ -1,0 +1,101 @@
+"""The thesis's facts, in one place: scenarios, sizes, the appendix grid, published settings.
+
+Everything here is a number or a name the thesis gives (section, figure or caption cited), or a
+choice where it is silent (``docs/design.md`` §3 says why). This module imports nothing from
+jaxim, so every layer may use it; nothing else in jaxim restates these values.
+"""
+
+from __future__ import annotations
+
+#: The worlds, in the thesis's order (Fig 3.1, scenarios 1-4); names as in ``jaxim.make``.
+SCENARIOS = ("gridworld", "two-goals", "traps", "relocating", "market")
+
+#: Episodes per run (§3.2-3.5, appendix captions): 100 in the first grid world, 200 in
+#: scenarios 1-3, 300 in the market.
+EPISODES = {"gridworld": 100, "two-goals": 200, "traps": 200, "relocating": 200, "market": 300}
+
+#: Steps before a time-out (§3.2: "after 5000 steps the episode is aborted").
+HORIZON = 5000
+
+#: Seeds per setting in the appendix parameter study (§3.2: 20 runs per setting).
+STUDY_SEEDS = 20
+
+#: Seeds in the method comparisons: 50 (§4.1), 20 in the market (Fig 4.5).
+EVAL_SEEDS = {"gridworld": 50, "two-goals": 50, "traps": 50, "relocating": 50, "market": 20}
+
+#: The appendix parameter study's grid (§3.2, Figs A.1-A.40).
+STUDY_EPSILON = (0.0001, 0.001, 0.01, 0.05, 0.1, 0.5)
+STUDY_ALPHA = (0.0, 0.25, 0.5, 0.75, 1.0)
+STUDY_GAMMA = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+
+def study_grid() -> dict:
+    """The appendix grid as ``{"epsilon": [...], "alpha": [...], "gamma": [...]}`` (fresh lists)."""
+    return {"epsilon": list(STUDY_EPSILON), "alpha": list(STUDY_ALPHA),
+            "gamma": list(STUDY_GAMMA)}
+
+
+#: The thesis's five methods (§3.2-3.4): SARSA, time-decreasing epsilon, incompetence,
+#: competence and competence-progress motivation.
+THESIS_METHODS = ("sarsa", "tde", "im", "cm", "cpm")
+
+#: Methods compared per world in the thesis (the first grid world shows SARSA only, §3.2).
+METHODS_BY_SCENARIO = {"gridworld": ("sarsa",), "two-goals": THESIS_METHODS,
+                       "traps": THESIS_METHODS, "relocating": THESIS_METHODS,
+                       "market": THESIS_METHODS}
+
+#: TDE's starting epsilon (§3.3.5: "epsilon starts at 0.5"); its schedule is design.md §3.7.
+TDE_EPSILON0 = 0.5
+#: TDE's decay constant where the thesis's printed formula is unusable (design.md §3.7).
+TDE_TAU = 0.1
+
+#: The intrinsic constant c (§3.4: c = -100; Fig 4.7 uses -200) and CPM's window theta (§3.4.3).
+C = -100.0
+THETA = 10
+
+#: Relocating target: moves after this many visits (§3.3.3, §4.2; some captions say 5).
+RELOCATE_EVERY = 10
+
+#: The "final performance" window: the last 20% of the episodes (§4.1's convergence plots).
+FINAL_FRACTION = 0.2
+
+
+def final_window(episodes: int) -> int:
+    """Episodes in the final window (the last 20%, at least one)."""
+    return max(1, int(round(FINAL_FRACTION * episodes)))
+
+
+#: The thesis's published settings (epsilon, alpha, gamma) per scenario and method, §3.2-3.5 and
+#: the appendix captions. Where the text and a caption disagree the text is used (IM scenario 1:
+#: caption A.12 gives alpha 1.0, gamma 0.75; SARSA scenario 2: Fig 3.7's caption gamma 0.9).
+#: ``None`` marks a setting the thesis does not publish; :func:`published_setting` names the
+#: fallback. TDE's epsilon is its schedule, so its epsilon entry is unused.
+PUBLISHED = {
+    "gridworld": {"sarsa": (0.0001, 0.5, 0.5)},
+    "two-goals": {"sarsa": (0.01, 0.5, 0.5), "tde": None, "im": (0.01, 0.75, 1.0),
+                  "cm": (0.01, 0.5, 0.25), "cpm": (0.001, 0.75, 0.0)},
+    "traps": {"sarsa": (0.1, 0.5, 1.0), "tde": (0.5, 0.5, 1.0), "im": (0.1, 0.5, 1.0),
+              "cm": (0.1, 0.5, 1.0), "cpm": (0.1, 0.5, 1.0)},
+    "relocating": {"sarsa": (0.01, 1.0, 0.0), "tde": None, "im": (0.01, 1.0, 0.0),
+                   "cm": (0.01, 1.0, 0.0), "cpm": (0.01, 1.0, 0.0)},
+    "market": {"sarsa": (0.05, 0.75, 0.75), "tde": (0.5, 0.5, 0.75), "im": (0.001, 0.75, 0.25),
+               "cm": (0.01, 0.25, 0.5), "cpm": (0.01, 0.75, 0.75)},
+}
+
+#: Fig 4.7's IM setting on the market (epsilon, alpha, gamma), run with c = -100 and -200.
+FIG47_SETTING = (0.001, 0.75, 0.5)
+
+
+def published_setting(scenario: str, method: str):
+    """``(epsilon, alpha, gamma, note)``: the thesis's setting, or a named fallback where it
+    publishes none (TDE: SARSA's alpha and gamma; other methods: SARSA's whole setting)."""
+    table = PUBLISHED.get(scenario, {})
+    p = table.get(method)
+    if p is not None:
+        return (*p, "thesis")
+    if method == "tde":
+        sarsa = table.get("sarsa", (TDE_EPSILON0, 0.5, 0.5))
+        return (TDE_EPSILON0, sarsa[1], sarsa[2],
+                "not published for TDE here: SARSA's alpha, gamma")
+    sarsa = table.get("sarsa", (0.01, 0.5, 0.5))
+    return (*sarsa, f"not published for {method} here: SARSA's setting")
