@@ -65,11 +65,6 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
                                process_id=process_id, initialization_timeout=int(timeout_s))
 
 
-def is_main_process() -> bool:
-    """True in process 0 (the one that writes files), and in a single-process run."""
-    import jax
-
-    return jax.process_index() == 0
 
 
 def process_count() -> int:

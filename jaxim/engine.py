@@ -1,6 +1,6 @@
 """The learning engine: every agent's whole learning life in one compiled loop.
 
-Design (DESIGN.md §4, issue 3). Episodes last 5 to 5000 steps, so a ``vmap`` over agents of an
+Design (docs/design.md §4, issue 3). Episodes last 5 to 5000 steps, so a ``vmap`` over agents of an
 episode loop pays, every episode, for the slowest agent. Instead a fixed pool of ``lanes`` runs
 one flat ``while_loop`` over steps: each lane holds one agent, steps it, resets it at episode end,
 and when its agent has done its E episodes loads the next agent from a queue. All agents' Q
@@ -69,7 +69,7 @@ class Config:
     """Static settings of one compiled learning loop (everything that is not per agent).
 
     episodes: E episodes per agent; horizon: H steps before a time-out (§3.2: 5000);
-    theta: CPM's window (§3.4.3: 10); tau: TDE's decay (DESIGN.md §3.7); epsilon0: TDE's start
+    theta: CPM's window (§3.4.3: 10); tau: TDE's decay (docs/design.md §3.7); epsilon0: TDE's start
     (§3.3.5: 0.5); band: ranged misachievement (0 = the thesis); random_ties: break argmax ties
     uniformly (else first index); lanes: size of the lane pool; return_q: bring Q tables back;
     cpm_first: CPM's first visit to a goal, "zero-reward" (r_i = 0) or "zero-mean" (the empty
@@ -567,7 +567,7 @@ def default_devices() -> tuple:
 
 
 def cost_order(params: Params) -> np.ndarray:
-    """Queue order, longest predicted agents first (DESIGN.md §4: starting the long agents first
+    """Queue order, longest predicted agents first (docs/design.md §4: starting the long agents first
     keeps the lanes busy to the end). A heuristic fitted to the first grid world's appendix
     study (mean steps over 100 episodes, horizon 5000, per alpha x gamma x epsilon cell): agents
     that learn slowly (small alpha) with 0 < gamma < 1 and some exploration are the longest

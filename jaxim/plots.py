@@ -1,4 +1,4 @@
-"""Matplotlib figures from result arrays (no JAX here; DESIGN.md §1).
+"""Matplotlib figures from result arrays (no JAX here; docs/design.md §1).
 
 Every function takes plain NumPy arrays (and a parsed :class:`~jaxim.envs.layouts.Layout` for
 the drawings), returns the ``Figure`` and, given ``path``, saves it as PNG.
@@ -33,7 +33,7 @@ def mean_ci(x: np.ndarray, axis: int = 0, z: float = 1.96):
 
 def _save(fig, path):
     if path is not None:
-        from .sweep import atomic_write
+        from .io import atomic_write
 
         atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight",
                                                     format="png"))

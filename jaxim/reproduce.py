@@ -6,7 +6,7 @@ the thesis's published parameters (:func:`jaxim.thesis.published_setting`) and w
 of a parameter study run here (or read from ``results/<scenario>/summary.json`` with
 ``--use-study-results``), a figure, and a verdict computed in code by the ``rule_*`` functions
 below (each states its thresholds). Then the sensitivity to the choices the thesis leaves open
-(DESIGN.md §3) and the thesis's future work (§4.2, §5.3), evaluated.
+(docs/design.md §3) and the thesis's future work (§4.2, §5.3), evaluated.
 
 The report is generated, never hand-edited; every file is written atomically.
 """
@@ -473,7 +473,7 @@ class Runner:
     def grid(self, scenario, method, epsilon, alpha, gamma, seeds, *, c=None, seed=1,
              horizon=None, env_kw=None, td=None, beta=0.1, label="", **cfg):
         from . import sweep
-        from .study import _default_max_batch
+        from .study import default_max_batch
 
         env_kw = env_kw or {}
         episodes = self.sizes["episodes"][scenario]
@@ -494,7 +494,7 @@ class Runner:
         g = sweep.run_grid(env, method, epsilon=list(epsilon), alpha=list(alpha),
                            gamma=list(gamma), c=None if c is None else list(c), seeds=seeds,
                            episodes=episodes, horizon=horizon, seed=seed, beta=beta, td=td,
-                           max_batch=_default_max_batch(env, episodes), cache_dir=cache,
+                           max_batch=default_max_batch(env, episodes), cache_dir=cache,
                            return_q=False, **cfg)
         self.agent_steps += g.agent_steps
         self.batches += 1
@@ -861,7 +861,7 @@ def run_sensitivity(runner, settings, sizes, fig):
               runner.one(scen, m, s, n, random_ties=False, label="ties first"), None)]
         lines += block("tie-breaking", f"**{scen}, {m.upper()} ({_setting_text(s)}), {n} seeds.**",
                        scen, v, f"sens_ties_{scen}.png")
-    sec.append(("Tie-breaking (DESIGN.md §3.1: random_ties True vs False)", lines))
+    sec.append(("Tie-breaking (docs/design.md §3.1: random_ties True vs False)", lines))
 
     # tau
     lines = []
@@ -872,7 +872,7 @@ def run_sensitivity(runner, settings, sizes, fig):
         lines += block("TDE tau", f"**{scen}, TDE (α={s[1]:g}, γ={s[2]:g}), {n} seeds.** tau = 0.1 "
                        "ends near 3e-4; tau = 0.5 keeps the printed denominator.", scen, v,
                        f"sens_tau_{scen}.png")
-    sec.append(("TDE's tau (DESIGN.md §3.7: 0.1 vs 0.5)", lines))
+    sec.append(("TDE's tau (docs/design.md §3.7: 0.1 vs 0.5)", lines))
 
     # CPM first visits
     fields = {f.name for f in dataclasses.fields(engine.Config)}
@@ -889,7 +889,7 @@ def run_sensitivity(runner, settings, sizes, fig):
         lines = ["| variant | result |", "|---|---|",
                  "| CPM first visits: zero-reward vs zero-mean | not available in this engine "
                  "version (engine.Config has no field `cpm_first`) |", ""]
-    sec.append(("CPM's first visits (DESIGN.md §3.6)", lines))
+    sec.append(("CPM's first visits (docs/design.md §3.6)", lines))
 
     # relocation every 5 vs 10
     lines = []
@@ -904,7 +904,7 @@ def run_sensitivity(runner, settings, sizes, fig):
                       runner.env("relocating", relocate_every=k)))
         lines += block("relocation interval", f"**relocating, {m.upper()} ({_setting_text(s)}), "
                        f"{n} seeds.**", "relocating", v, f"sens_relocate_{m}.png")
-    sec.append(("Relocation after 5 vs 10 visits (DESIGN.md §3.3)", lines))
+    sec.append(("Relocation after 5 vs 10 visits (docs/design.md §3.3)", lines))
 
     # SARSA vs Q-learning under IM
     lines = []
@@ -994,9 +994,9 @@ def run_future(runner, settings, sizes, fig):
 def _environment_text():
     import jax
 
-    from .study import _versions
+    from .study.outputs import versions
 
-    v = _versions()
+    v = versions()
     devs = jax.devices()
     return (f"jaxim {v['jaxim']}, JAX {v['jax']}, NumPy {v['numpy']}, Python {v['python']}; "
             f"{v['platform']}; {os.cpu_count()} CPU core(s); {len(devs)} JAX device(s) "
@@ -1051,7 +1051,7 @@ def write_report(path, args, argv, sizes, settings, findings, sens, future, runn
             L.append(f"| {scen} | {m.upper()} | {te}, {t[1]:g}, {t[2]:g} | {t[3]} | {se}, "
                      f"{s[1]:g}, {s[2]:g} | {s[3]} |")
     L += ["", "TDE's ε is its schedule: 0.5 for the first quarter of the episodes, then "
-          "0.5·exp(-(t - E/4)/(τE)) with τ = 0.1 (DESIGN.md §3.7).", ""]
+          "0.5·exp(-(t - E/4)/(τE)) with τ = 0.1 (docs/design.md §3.7).", ""]
     L += ["## Verdicts", "", "| finding | thesis | jaxim | verdict |", "|---|---|---|---|"]
     for f in findings:
         for label, j in f.judgements.items():
@@ -1072,7 +1072,7 @@ def write_report(path, args, argv, sizes, settings, findings, sens, future, runn
         for name in dict.fromkeys(f.figures):
             L += [f"![{f.key}](figures/{name})", ""]
     L += ["## Sensitivity to the open choices", "",
-          "DESIGN.md §3 lists the choices the thesis leaves open. Each table: final return and "
+          "docs/design.md §3 lists the choices the thesis leaves open. Each table: final return and "
           "steps (last 20% of episodes, mean ± 95% CI over runs), the fraction of those episodes "
           "ending at each terminal or timing out, with the thesis's parameters.", ""]
     for title, lines in sens:
@@ -1088,9 +1088,9 @@ def write_report(path, args, argv, sizes, settings, findings, sens, future, runn
           "- Where the thesis publishes no setting (TDE on scenarios 1 and 3) the 'thesis' row "
           "uses SARSA's α, γ (named in the settings table).", ""]
     text = "\n".join(L)
-    from .study import _atomic_text
+    from .io import atomic_text
 
-    _atomic_text(path, text)
+    atomic_text(path, text)
     return text
 
 
@@ -1133,9 +1133,9 @@ def main(argv=None) -> int:
             if v < 1:
                 parser.error(f"--{name.replace('_', '-')} must be a positive integer, got {v}")
             sizes[name] = v
-    from .study import _set_default_devices
+    from .devices import configure_cpu_devices
 
-    _set_default_devices()
+    configure_cpu_devices()
     t0 = time.perf_counter()
     out = args.out
     figdir = os.path.join(out, "figures")

@@ -17,12 +17,11 @@ import dataclasses
 import hashlib
 import json
 import os
-import tempfile
 from typing import Callable, Sequence
 
 import numpy as np
 
-from . import engine
+from . import engine, io
 from .envs.grid import GridWorld
 
 PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocations")
@@ -172,19 +171,13 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
         out = engine.run_chunk(env, cfg, unique, idx, devices, per_dev)
         if not want_q:
             out.q = None
-        if path is not None and _is_main_process():
+        if path is not None and io.is_main_process():
             save_results(path, out)
         return out
 
     res = engine.run_chunks(unique, len(devices), run_one, max_batch=max_batch, slots=_slots,
                             progress=progress)
     return res.take(back) if dedupe else res
-
-
-def _is_main_process() -> bool:
-    import jax
-
-    return jax.process_index() == 0
 
 
 def _cached(path: str) -> bool:
@@ -224,22 +217,6 @@ def _fingerprint(env, cfg, params, idx) -> str:
     return h.hexdigest()[:20]
 
 
-def atomic_write(path: str, write: Callable[[str], None]) -> None:
-    """Write through a temporary file in the same folder, then rename: a reader never sees a
-    half-written file, and an interrupted write leaves nothing behind under ``path``."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.splitext(path)[1])
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-
-
 def save_results(path: str, res: engine.Results) -> None:
     """Write :class:`engine.Results` to an ``.npz`` file, atomically."""
     arrays = {f.name: getattr(res, f.name) for f in dataclasses.fields(res)
@@ -250,7 +227,7 @@ def save_results(path: str, res: engine.Results) -> None:
         with open(tmp, "wb") as f:
             np.savez(f, __meta__=np.array(meta), **arrays)
 
-    atomic_write(path, write)
+    io.atomic_write(path, write)
 
 
 def load_results(path: str) -> engine.Results:

@@ -1,11 +1,11 @@
 """An independent plain-Python/NumPy reference of the world rules, for the tests.
 
-Written from the rules of DESIGN.md §2-§3 and the documented conventions (legend, action order,
+Written from the rules of docs/design.md §2-§3 and the documented conventions (legend, action order,
 state index), not from ``jaxim.envs.grid``: it reads the layout text itself and imports nothing
 from jaxim. One (state, action) at a time, in plain Python, so that it is obviously right rather
 than fast.
 
-Rules implemented (DESIGN.md §3 and the ``jaxim.envs`` docstrings):
+Rules implemented (docs/design.md §3 and the ``jaxim.envs`` docstrings):
 
 * Text rows are x (0 at the top), columns are y (0 at the left); east is +y, north is -x.
 * Actions 0..8: wait, north, south, west, east, north-west, north-east, south-west, south-east;
@@ -49,7 +49,7 @@ FRUIT_CHAR = {"A": 0, "O": 1, "B": 2}
 MERCHANT_CHAR = {"a": 0, "o": 1, "b": 2}
 TARGET_NAME = {"T": "T0", "t": "T1"}
 
-# The rewards of DESIGN.md §2 for the five named worlds, and their relocation period (§3.3).
+# The rewards of docs/design.md §2 for the five named worlds, and their relocation period (§3.3).
 REF_WORLD_SPECS = {
     "gridworld": dict(target_rewards={"T": 10.0}),
     "two-goals": dict(target_rewards={"T": 100.0, "t": 10.0}),

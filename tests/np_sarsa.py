@@ -1,6 +1,6 @@
 """An independent plain-Python/NumPy reference learner, for the engine's tests.
 
-Written from the thesis (§1.2, Alg. 1-6, §3.3.5) and DESIGN.md §3-§4, not from ``jaxim.engine``:
+Written from the thesis (§1.2, Alg. 1-6, §3.3.5) and docs/design.md §3-§4, not from ``jaxim.engine``:
 one agent at a time, one episode at a time, with ordinary Python control flow, so that it is
 obviously right rather than fast. It reads the world only through its transition tables
 (``env.tables()``: next state, reward, terminal per (state, action), which ``tests/test_envs.py``
@@ -9,7 +9,7 @@ terminal rewards); the BFS optimum ``p*_g`` is recomputed here. Nothing else of 
 the random numbers, epsilon-greedy, the TD rules, the epsilon schedule and the intrinsic rewards
 are all re-implemented below.
 
-Semantics (DESIGN.md §3, §4; the engine module docstring):
+Semantics (docs/design.md §3, §4; the engine module docstring):
 
 * Q starts at 0. Epsilon-greedy (Alg. 3): with uniforms (u0, u1, u2) drawn for one loop step,
   ``u0 < epsilon`` explores with action ``floor(u1 * A)``; else the ``floor(u1 * n_ties)``-th
@@ -21,7 +21,7 @@ Semantics (DESIGN.md §3, §4; the engine module docstring):
 * SARSA (Alg. 2) target ``r + r_i + gamma * Q(s', a')`` with ``a'`` chosen at ``s'`` before the
   update; Q-learning ``max_a Q(s', a)``; expected SARSA the epsilon-greedy expectation at s'. A
   step into a terminal does not bootstrap; a time-out at the horizon does (truncation).
-* TDE (§3.3.5, DESIGN.md §3.7): ``epsilon0`` for e < E/4, then
+* TDE (§3.3.5, docs/design.md §3.7): ``epsilon0`` for e < E/4, then
   ``epsilon0 * exp(-(e - E/4) / (tau * E))``.
 * Intrinsic rewards on reaching a terminal g (§3.4): ``l_g = |p*_g - p_g|`` (0 when within the
   ``band``), p_g the actions taken this episode; IM ``c / l_g`` (c if 0); CM ``-c / l_g`` (-c if
@@ -159,7 +159,7 @@ class RefWorld:
 
 # ----------------------------------------------------------------------------- the rules
 def tde(e, episodes, tau=0.1, epsilon0=0.5):
-    """TDE epsilon of episode ``e`` (DESIGN.md §3.7), float32."""
+    """TDE epsilon of episode ``e`` (docs/design.md §3.7), float32."""
     quarter = episodes / 4.0
     if e < quarter:
         return F(epsilon0)

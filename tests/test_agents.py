@@ -1,7 +1,7 @@
 """The pure rule functions of jaxim.agents against hand-computed values: TD targets and updates
 (Alg. 1-2, terminal vs time-out discount), epsilon-greedy (Alg. 3) and its probabilities, TDE
-(§3.3.5, DESIGN.md §3.7), the competence-based intrinsic rewards IM / CM / CPM (Alg. 4-6,
-DESIGN.md §3.5-3.6), ranged misachievement and the count bonus. Each is checked eagerly and
+(§3.3.5, docs/design.md §3.7), the competence-based intrinsic rewards IM / CM / CPM (Alg. 4-6,
+docs/design.md §3.5-3.6), ranged misachievement and the count bonus. Each is checked eagerly and
 under ``jit`` (and, where it matters, under ``vmap``)."""
 
 from __future__ import annotations
@@ -221,7 +221,7 @@ def test_tde_epsilon_values(mode, tau):
     end = 0.5 * math.exp(-(99 - 25) / (tau * E))
     assert np.isclose(eps(99), end, rtol=1e-5)
     if tau == 0.1:
-        assert 2.5e-4 < eps(99) < 3.5e-4  # "ends near 3e-4" (DESIGN.md §3.7)
+        assert 2.5e-4 < eps(99) < 3.5e-4  # "ends near 3e-4" (docs/design.md §3.7)
     else:
         assert np.isclose(eps(99), 0.5 * math.exp(-1.48), rtol=1e-5)  # the printed denominator
     every = np.asarray(tde_epsilon(jnp.arange(E), E, tau))

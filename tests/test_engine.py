@@ -393,7 +393,7 @@ def test_ranged_misachievement_band():
 
 
 def test_returns_are_external_only():
-    """Reported returns exclude r_i (DESIGN.md §3.5): IM and SARSA agents that happen to follow
+    """Reported returns exclude r_i (docs/design.md §3.5): IM and SARSA agents that happen to follow
     the same path get the same return."""
     res = run(TWO, cfg_for("im"))
     rewards = {0: 10.0, 1: 1.0, -1: 0.0}
@@ -481,7 +481,7 @@ def _devices_job(path):
 
 
 def test_engine_runs_with_jax_enable_x64():
-    """KNOWN BUG while this test fails (found by this suite; DESIGN.md §5 asks for a test job
+    """KNOWN BUG while this test fails (found by this suite; docs/design.md §5 asks for a test job
     with JAX_ENABLE_X64=1): jaxim/engine.py, ``_local_loop`` -> ``run`` -> ``body``: the loop
     carry's ``ptr`` (and, in the committed version, ``useful``) is int32, but the body returns
     ``cs.ptr + jnp.sum(finished.astype(jnp.int32))``, and with 64-bit mode on ``jnp.sum`` of

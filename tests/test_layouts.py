@@ -1,4 +1,4 @@
-"""The layouts and the parser: the textual facts of DESIGN.md §2 checked by BFS written here,
+"""The layouts and the parser: the textual facts of docs/design.md §2 checked by BFS written here,
 located parse errors, the registry's names and GridWorld's argument checks."""
 
 from __future__ import annotations

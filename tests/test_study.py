@@ -83,21 +83,30 @@ def test_quick_summary_makes_sense(quick_runs, scenario):
                       g["gamma"].index(best["gamma"]))]
 
 
-def test_resume_after_interruption_is_bit_identical(tmp_path, monkeypatch):
+class _Killed(Exception):
+    pass
+
+
+def _kill_after(n):
+    def after_chunk(done):
+        if done >= n:
+            raise _Killed(done)
+    return after_chunk
+
+
+def test_resume_after_interruption_is_bit_identical(tmp_path):
     args = ["--scenario", "gridworld", "--quick", "--methods", "sarsa,cpm", "--no-figures",
             "--max-batch", "5"]
     full = str(tmp_path / "full")
     assert study.main(args + ["--out", full]) == 0
     cut = str(tmp_path / "cut")
-    monkeypatch.setenv("JAXIM_STUDY_STOP_AFTER_CHUNKS", "2")
-    with pytest.raises(SystemExit) as e:
-        study.main(args + ["--out", cut])
-    assert e.value.code == 3
+    parsed = study.build_parser().parse_args(args + ["--out", cut])
+    with pytest.raises(_Killed):
+        study.run(parsed, after_chunk=_kill_after(2))
     assert not os.path.exists(os.path.join(cut, "summary.json"))
     kept = os.listdir(os.path.join(cut, "chunks"))
     assert len(kept) == 2
     # without --resume the folder is protected
-    monkeypatch.delenv("JAXIM_STUDY_STOP_AFTER_CHUNKS")
     with pytest.raises(SystemExit) as e:
         study.main(args + ["--out", cut])
     assert e.value.code == 2

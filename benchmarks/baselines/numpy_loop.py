@@ -1,6 +1,6 @@
 """SARSA, one agent after another, in plain Python + NumPy: the baseline the engine replaces.
 
-The rules are the engine's (:mod:`jaxim.engine`, DESIGN.md §3) on the world's transition tables
+The rules are the engine's (:mod:`jaxim.engine`, docs/design.md §3) on the world's transition tables
 (:meth:`GridWorld.tables`, derived from the world's own ``step``):
 
 * every episode starts on S; the first action is chosen there (Alg. 3, epsilon-greedy: with

@@ -7,7 +7,7 @@ from .columns import col_max, columns
 
 def greedy_mask(q, random_ties: bool = True):
     """Boolean [..., A]: the actions the greedy part of Alg. 3 may return. With ``random_ties``
-    every maximiser (ties broken uniformly at random, DESIGN.md §3.1); else the first one."""
+    every maximiser (ties broken uniformly at random, docs/design.md §3.1); else the first one."""
     m = col_max(q)
     cols = [c == m for c in columns(q)]
     if not random_ties:
@@ -53,7 +53,7 @@ def policy_probs(q, epsilon, random_ties: bool = True):
 
 
 def tde_epsilon(episode, episodes, tau=0.1, epsilon0=0.5):
-    """Time-decreasing epsilon (§3.3.5, Fig A.9), DESIGN.md §3.7's reading.
+    """Time-decreasing epsilon (§3.3.5, Fig A.9), docs/design.md §3.7's reading.
 
     ``epsilon0`` for the first quarter of the ``episodes``, then
     ``epsilon0 * exp(-(episode - E/4) / (tau * E))``. The printed caption formula

@@ -37,7 +37,7 @@ def cpm_reward(l, mean_previous, n_previous, c=-100.0, first_visit="zero-reward"
     is 0, with ``mean_l`` the mean misachievement of the previous (at most theta) visits to g.
 
     Alg. 6 leaves the first visit open (no previous visit, ``n_previous = 0``):
-    ``first_visit="zero-reward"`` gives r_i = 0 there (DESIGN.md §3.6, the default);
+    ``first_visit="zero-reward"`` gives r_i = 0 there (docs/design.md §3.6, the default);
     ``"zero-mean"`` takes the empty mean as 0, so r_i = c / (0 - l_g) = -c / l_g (c if l_g = 0)."""
     c = jnp.asarray(c, jnp.float32)
     if first_visit == "zero-mean":

@@ -1,7 +1,7 @@
 """Temporal-difference targets over one transition (t-1 -> t), rlax naming.
 
 ``discount_t`` is ``gamma`` for a step that did not end in a terminal (a time-out at the horizon
-is truncation and bootstraps, DESIGN.md §3.2) and ``0`` for a step into a terminal. ``q_t`` is
+is truncation and bootstraps, docs/design.md §3.2) and ``0`` for a step into a terminal. ``q_t`` is
 ``[..., A]``, the action values at ``s_t``.
 """
 

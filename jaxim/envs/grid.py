@@ -1,8 +1,8 @@
-"""The grid worlds as pure functions over ``jnp`` arrays (gymnax style, DESIGN.md §5).
+"""The grid worlds as pure functions over ``jnp`` arrays (gymnax style, docs/design.md §5).
 
 A :class:`GridWorld` holds only static NumPy data (the parsed layout, rewards, rule numbers);
 its :meth:`GridWorld.step` and :meth:`GridWorld.reset` are pure and jit/vmap-able. The rules
-(DESIGN.md §3):
+(docs/design.md §3):
 
 * actions 0-8 are the king moves of Fig 3.2 (``ACTION_NAMES``); the market adds 9 = pick;
 * moving off the grid or into a wall costs ``wall_reward`` (-1) and the agent stays; a diagonal

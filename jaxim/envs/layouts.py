@@ -1,6 +1,6 @@
 """ASCII layouts of the thesis's grid worlds and the parser that turns any layout into arrays.
 
-Text rows are x (0 at the top), columns are y (0 at the left); east is +y (DESIGN.md §2, the only
+Text rows are x (0 at the top), columns are y (0 at the left); east is +y (docs/design.md §2, the only
 reading under which the market's coordinates of §4.2 fit).
 
 Legend (one character a cell):
@@ -47,7 +47,7 @@ FRUIT_CHARS = ("A", "O", "B")
 MERCHANT_CHARS = ("a", "o", "b")
 TARGET_CHARS = ("T", "t")
 
-# The five worlds of the thesis, reconstructed from its text (DESIGN.md §2).
+# The five worlds of the thesis, reconstructed from its text (docs/design.md §2).
 FIRST_GRID_WORLD = """
 T.......#...........
 ........#.....#.....

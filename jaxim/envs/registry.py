@@ -1,4 +1,4 @@
-"""The thesis's five worlds by name, and user layouts (DESIGN.md §2)."""
+"""The thesis's five worlds by name, and user layouts (docs/design.md §2)."""
 
 from __future__ import annotations
 

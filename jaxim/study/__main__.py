@@ -1,0 +1,7 @@
+"""``python -m jaxim.study``."""
+
+import sys
+
+from . import main
+
+sys.exit(main())

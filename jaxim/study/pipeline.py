@@ -1,0 +1,191 @@
+"""The study's stages: (a) the parameter study, (b) the settings, (c) the comparison."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+import numpy as np
+
+from .. import io, thesis
+from .cli import QUICK, remove_own_outputs
+from .outputs import curves_csv, format_table, json_default, versions, write_figures
+from .select import best_setting, final_performance
+
+
+class Progress:
+    """One line per chunk on stderr: stage, chunk, seconds, agent-steps/s."""
+
+    def __init__(self, stream=None, quiet=False):
+        self.stream = stream or sys.stderr
+        self.quiet = quiet
+
+    def stage(self, text):
+        if not self.quiet:
+            print(f"== {text}", file=self.stream, flush=True)
+
+    def chunk(self, label, done, total, seconds, steps):
+        if self.quiet:
+            return
+        width = 24
+        filled = int(width * done / max(total, 1))
+        rate = steps / seconds / 1e6 if seconds > 0 else float("nan")
+        print(f"   [{'#' * filled}{'.' * (width - filled)}] {label}: {done}/{total} agents, "
+              f"{seconds:6.1f} s (compile included on a first call), {rate:6.2f} M agent-steps/s",
+              file=self.stream, flush=True)
+
+
+def default_max_batch(env, episodes: int) -> int:
+    """Agents per compiled call so that one call's arrays take about 1 GB."""
+    per_agent = env.num_states * env.num_actions * 4 + episodes * 24 + env.num_states * 8 + 4096
+    return max(64, int(1e9 // per_agent))
+
+
+# ----------------------------------------------------------------------------- the study
+def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
+    """Run the study for parsed ``args``; returns the summary dict. ``after_chunk(n)`` is
+    called after the n-th finished chunk (a test uses it to simulate a kill)."""
+    import json
+
+    from .. import distributed, engine, sweep
+    from ..envs import make
+
+    main = io.is_main_process()  # only process 0 writes files
+    progress = progress or Progress()
+    t_start = time.perf_counter()
+    kw = {}
+    if args.relocate_every is not None:
+        kw["relocate_every"] = args.relocate_every
+    env = make(args.scenario, **kw)
+    episodes = args.episodes or thesis.EPISODES[args.scenario]
+    eval_seeds = args.eval_seeds or thesis.EVAL_SEEDS[args.scenario]
+    seeds, horizon = args.seeds, args.horizon
+    grid = thesis.study_grid()
+    if args.quick:
+        seeds, eval_seeds = QUICK["seeds"], QUICK["eval_seeds"]
+        episodes = args.episodes or QUICK["episodes"]
+        horizon = min(horizon, QUICK["horizon"])
+        grid = dict(QUICK["grid"])
+    if args.grid:
+        grid.update(args.grid)
+    max_batch = args.max_batch or default_max_batch(env, episodes)
+    out = args.out
+    chunks = os.path.join(out, "chunks")
+    if args.force and os.path.isdir(out) and main:
+        remove_own_outputs(out)
+    os.makedirs(chunks, exist_ok=True)
+    devices = engine.default_devices()
+    progress.stage(f"{args.scenario}: {env!r}; {distributed.describe()}; methods "
+                   f"{','.join(args.methods)}; {episodes} episodes, horizon {horizon}")
+
+    common = dict(episodes=episodes, horizon=horizon, theta=args.theta, tau=args.tau,
+                  band=args.band, random_ties=args.ties == "random")
+    arrays = {}
+    study = {}
+    chunks_done = [0]
+
+    def on_chunk(label):
+        def cb(done, total, seconds, steps):
+            progress.chunk(label, done, total, seconds, steps)
+            chunks_done[0] += 1
+            if after_chunk is not None:
+                after_chunk(chunks_done[0])
+        return cb
+
+    # (a) the parameter study
+    if args.params == "study":
+        for m in args.methods:
+            mgrid = dict(grid)
+            if engine.METHODS[m].schedule == "tde":
+                mgrid["epsilon"] = [engine.Config().epsilon0]
+            progress.stage(f"(a) parameter study {m}: {len(mgrid['epsilon'])} epsilon x "
+                           f"{len(mgrid['alpha'])} alpha x {len(mgrid['gamma'])} gamma x "
+                           f"{seeds} seeds")
+            t0 = time.perf_counter()
+            g = sweep.run_grid(env, m, **mgrid, seeds=seeds, seed=args.seed, c=None,
+                               beta=args.beta, max_batch=max_batch, cache_dir=chunks,
+                               progress=on_chunk(f"study {m}"), return_q=False, **common)
+            secs = time.perf_counter() - t0
+            best, best_ret, best_steps = best_setting(g)
+            study[m] = {"best": best, "best_mean_return": best_ret, "best_mean_steps": best_steps,
+                        "seconds": secs, "agent_steps": g.agent_steps,
+                        "useful_fraction": g.useful_fraction,
+                        "grid": {k: v for k, v in g.axes.items() if k != "seed"}}
+            arrays[f"study_{m}_returns"] = g.returns.astype(np.float32)
+            arrays[f"study_{m}_steps"] = g.steps.astype(np.int32)
+            arrays[f"study_{m}_terminal"] = g.terminal.astype(np.int8)
+            progress.stage(f"    best {m}: " + ", ".join(f"{k}={v:g}" for k, v in best.items())
+                           + f" (mean return {best_ret:.2f}, mean steps {best_steps:.1f})")
+            study[m]["_grid_result"] = g
+
+    # (b) the settings to compare
+    chosen = {}
+    for m in args.methods:
+        if args.params == "study":
+            b = study[m]["best"]
+            chosen[m] = {"epsilon": b["epsilon"], "alpha": b["alpha"], "gamma": b["gamma"],
+                         "source": "parameter study"}
+        else:
+            e, a, gm, note = thesis.published_setting(args.scenario, m)
+            chosen[m] = {"epsilon": e, "alpha": a, "gamma": gm, "source": note}
+
+    # (c) the comparison
+    compare = {}
+    for m in args.methods:
+        s = chosen[m]
+        progress.stage(f"(c) comparison {m}: epsilon={s['epsilon']:g}, alpha={s['alpha']:g}, "
+                       f"gamma={s['gamma']:g} x {eval_seeds} seeds")
+        g = sweep.run_grid(env, m, epsilon=[s["epsilon"]], alpha=[s["alpha"]],
+                           gamma=[s["gamma"]], c=[args.c], seeds=eval_seeds,
+                           seed=args.seed + 1, beta=args.beta, max_batch=max_batch,
+                           cache_dir=chunks, progress=on_chunk(f"compare {m}"), return_q=True,
+                           **common)
+        compare[m] = g.results
+        r = g.results
+        for name in ("returns", "intrinsic", "steps", "terminal", "relocations"):
+            arrays[f"compare_{m}_{name}"] = getattr(r, name)
+        arrays[f"compare_{m}_visits"] = r.visits
+        arrays[f"compare_{m}_last_visit"] = r.last_visit
+        arrays[f"compare_{m}_q"] = r.q
+
+    table = {m: final_performance(compare[m], env, episodes) for m in args.methods}
+    summary = {
+        "scenario": args.scenario, "world": repr(env),
+        "optimal_steps": env.optimal_steps_by_name(),
+        "arguments": {k: v for k, v in vars(args).items()},
+        "sizes": {"seeds": seeds, "eval_seeds": eval_seeds, "episodes": episodes,
+                  "horizon": horizon, "grid": grid, "max_batch": max_batch},
+        "seeds": {"study_base_seed": args.seed, "comparison_base_seed": args.seed + 1,
+                  "agent_seed_rule": "base * 1000003 + index (mod 2**32), see jaxim.sweep"},
+        "best_setting_criterion": "highest mean external return over all episodes and seeds; "
+                                  "ties to fewer mean steps",
+        "parameter_study": {m: {k: v for k, v in d.items() if not k.startswith("_")}
+                            for m, d in study.items()},
+        "chosen_settings": chosen,
+        "final_performance": table,
+        "versions": versions(),
+        "devices": len(devices),
+        "processes": distributed.process_count(),
+        "seconds": None,
+    }
+
+    # files: arrays, curves, figures, summary last (its presence marks a finished study)
+    def write_npz(tmp):
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, **arrays)
+
+    if not main:
+        progress.stage("done; process 0 writes the results")
+        return summary
+    io.atomic_write(os.path.join(out, "arrays.npz"), write_npz)
+    io.atomic_text(os.path.join(out, "curves.csv"), curves_csv(compare))
+    if not args.no_figures:
+        figures = write_figures(env, args, compare, study, chosen, episodes, out)
+        summary["figures"] = figures
+    summary["seconds"] = time.perf_counter() - t_start
+    io.atomic_text(os.path.join(out, "summary.json"),
+                   json.dumps(summary, indent=2, default=json_default))
+    print(format_table(summary))
+    return summary
+
