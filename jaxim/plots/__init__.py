@@ -14,7 +14,7 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from .envs.layouts import FRUITS, MOVES, Layout  # noqa: E402
+from ..envs.layouts import FRUITS, MOVES, Layout  # noqa: E402
 
 _METHOD_COLOURS = {"sarsa": "tab:blue", "tde": "tab:orange", "im": "tab:green", "cm": "tab:red",
                    "cpm": "tab:purple", "qlearning": "tab:brown", "expected-sarsa": "tab:pink",
@@ -33,7 +33,7 @@ def mean_ci(x: np.ndarray, axis: int = 0, z: float = 1.96):
 
 def _save(fig, path):
     if path is not None:
-        from .io import atomic_write
+        from ..io import atomic_write
 
         atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight",
                                                     format="png"))
