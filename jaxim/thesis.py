@@ -22,6 +22,8 @@ STUDY_SEEDS = 20
 
 #: Seeds in the method comparisons: 50 (§4.1), 20 in the market (Fig 4.5).
 EVAL_SEEDS = {"gridworld": 50, "two-goals": 50, "traps": 50, "relocating": 50, "market": 20}
+#: Comparison seeds for a world the thesis does not have (its usual 50).
+DEFAULT_EVAL_SEEDS = 50
 
 #: The appendix parameter study's grid (§3.2, Figs A.1-A.40).
 STUDY_EPSILON = (0.0001, 0.001, 0.01, 0.05, 0.1, 0.5)

@@ -7,7 +7,7 @@ import math
 import os
 import shutil
 
-from .. import thesis
+from .. import __version__, thesis
 from ..devices import configure_cpu_devices
 
 SCENARIOS = thesis.SCENARIOS
@@ -72,34 +72,49 @@ def build_parser():
         prog="python -m jaxim.study",
         description="Parameter study, best settings and method comparison for one of the "
                     "thesis's worlds, with figures and open-format results.")
-    p.add_argument("--scenario", required=True, choices=SCENARIOS,
-                   help="the world: " + ", ".join(SCENARIOS))
+    world = p.add_mutually_exclusive_group(required=True)
+    world.add_argument("--scenario", choices=SCENARIOS,
+                       help="one of the thesis's worlds: " + ", ".join(SCENARIOS))
+    world.add_argument("--layout", metavar="FILE",
+                       help="any ASCII world from a layout file (format: jaxim.study.world)")
+    p.add_argument("--rewards", default=None, metavar="K=V,...",
+                   help="terminal rewards of a --layout world, e.g. 'T=100,t=10' (overrides the "
+                        "file's; keys T, t, apple, orange, banana)")
+    p.add_argument("--config", metavar="SUMMARY_JSON", default=None,
+                   help="replay the arguments recorded in a summary.json (flags given here win)")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--version", action="version", version=f"jaxim {__version__}")
     p.add_argument("--methods", type=lambda s: [m.strip() for m in s.split(",") if m.strip()],
                    default=list(THESIS_METHODS),
                    help="comma-separated methods (default: the thesis's five: "
                         + ",".join(THESIS_METHODS) + "); available: " + ",".join(METHODS))
-    p.add_argument("--seeds", type=_pos_int, default=20, help="seeds per setting in the "
-                   "parameter study (default 20, as the thesis)")
+    p.add_argument("--seeds", type=_pos_int, default=thesis.STUDY_SEEDS,
+                   help="seeds per setting in the parameter study (default "
+                        f"{thesis.STUDY_SEEDS}, as the thesis)")
     p.add_argument("--eval-seeds", type=_pos_int, default=None,
                    help="seeds in the comparison (default 50; 20 for the market, Fig 4.5)")
     p.add_argument("--episodes", type=_pos_int, default=None,
                    help="episodes per run (default the thesis's: 100 first world, 200 "
                         "scenarios 1-3, 300 market)")
-    p.add_argument("--horizon", type=_pos_int, default=5000, help="steps before a time-out "
-                   "(default 5000, §3.2)")
+    p.add_argument("--horizon", type=_pos_int, default=thesis.HORIZON,
+                   help=f"steps before a time-out (default {thesis.HORIZON}, §3.2)")
     p.add_argument("--params", choices=("study", "thesis"), default="study",
                    help="compare with the best settings the study found (default) or with the "
                         "thesis's published ones (then the parameter study is skipped)")
     p.add_argument("--grid", type=_grid, default=None,
                    help="override the study grid, e.g. 'epsilon=0.01,0.1;alpha=0.5,1;gamma=1'")
-    p.add_argument("--c", type=float, default=-100.0, help="intrinsic constant c (§3.4, -100)")
-    p.add_argument("--theta", type=_pos_int, default=10, help="CPM window theta (§3.4.3, 10)")
-    p.add_argument("--tau", type=float, default=0.1, help="TDE decay (docs/design.md §3.7, 0.1)")
+    p.add_argument("--c", type=float, default=thesis.C,
+                   help=f"intrinsic constant c (§3.4, {thesis.C:g})")
+    p.add_argument("--theta", type=_pos_int, default=thesis.THETA,
+                   help=f"CPM window theta (§3.4.3, {thesis.THETA})")
+    p.add_argument("--tau", type=float, default=thesis.TDE_TAU,
+                   help=f"TDE decay (docs/design.md §3.7, {thesis.TDE_TAU:g})")
     p.add_argument("--band", type=float, default=0.0,
                    help="ranged misachievement: l_g <= band counts as 0 (default 0, the thesis)")
     p.add_argument("--beta", type=float, default=0.1, help="count bonus scale (method count)")
     p.add_argument("--relocate-every", type=_pos_int, default=None,
-                   help="relocating world: visits before the target moves (default 10)")
+                   help="relocating world: visits before the target moves (default "
+                        f"{thesis.RELOCATE_EVERY})")
     p.add_argument("--ties", choices=("random", "first"), default="random",
                    help="argmax ties broken uniformly at random (default) or by first index")
     p.add_argument("--out", default=None, help="output folder (default results/<scenario>/)")
@@ -135,6 +150,21 @@ def check_args(args) -> None:
         raise StudyError(f"--band must be >= 0, got {args.band}")
     if not math.isfinite(args.c):
         raise StudyError(f"--c must be finite, got {args.c}")
+    if args.layout:
+        if args.params == "thesis":
+            raise StudyError("--params thesis needs one of the thesis's --scenario worlds; the "
+                             "thesis publishes no settings for a --layout world")
+        if args.relocate_every is not None:
+            raise StudyError("--relocate-every applies only to --scenario relocating; a "
+                             "--layout world sets it in its file ('relocate-every: 10')")
+        from .world import WorldFileError, load_layout_world
+
+        try:
+            load_layout_world(args.layout, args.rewards)
+        except WorldFileError as e:
+            raise StudyError(str(e))
+    elif args.rewards is not None:
+        raise StudyError("--rewards applies only to a --layout world")
     if args.relocate_every is not None and args.scenario != "relocating":
         raise StudyError("--relocate-every applies only to --scenario relocating")
     if args.coordinator is not None and (args.num_processes is None or args.process_id is None):
@@ -205,11 +235,50 @@ def remove_own_outputs(out: str) -> None:
             os.remove(path)
 
 
+def _layout_name(path: str) -> str:
+    return os.path.splitext(os.path.basename(path))[0] or "custom"
+
+
+def replay_defaults(parser, argv) -> None:
+    """With ``--config SUMMARY_JSON`` in ``argv``, make that study's recorded arguments the
+    parser's defaults, so flags given on the command line still win."""
+    import json
+
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--config")
+    known, _ = pre.parse_known_args(argv)
+    if not known.config:
+        return
+    try:
+        with open(known.config) as f:
+            recorded = json.load(f)["arguments"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        parser.error(f"--config {known.config!r} is not a summary.json with recorded "
+                     f"arguments ({type(e).__name__}: {e})")
+    allowed = {a.dest for a in parser._actions}
+    unknown = sorted(set(recorded) - allowed)
+    if unknown:
+        parser.error(f"--config {known.config!r} records unknown arguments {unknown}")
+    recorded = {k: v for k, v in recorded.items() if k not in ("config", "out", "resume", "force")}
+    parser.set_defaults(**recorded)
+    for action in parser._actions:  # the world group is satisfied by the recorded world
+        if action.dest in ("scenario", "layout") and recorded.get(action.dest):
+            action.required = False
+    for group in parser._mutually_exclusive_groups:
+        if any(recorded.get(a.dest) for a in group._group_actions):
+            group.required = False
+
+
 def main(argv=None) -> int:
+    import sys
+
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    replay_defaults(parser, argv)
     args = parser.parse_args(argv)
+    args.argv = argv
     if args.out is None:
-        args.out = os.path.join("results", args.scenario)
+        args.out = os.path.join("results", args.scenario or _layout_name(args.layout))
     try:
         check_args(args)
     except StudyError as e:

@@ -16,8 +16,38 @@ def versions() -> dict:
 
     from .. import __version__
 
-    return {"jaxim": __version__, "jax": jax.__version__, "numpy": np.__version__,
-            "python": platform.python_version(), "platform": platform.platform()}
+    import jaxlib
+
+    return {"jaxim": __version__, "jax": jax.__version__, "jaxlib": jaxlib.__version__,
+            "numpy": np.__version__, "python": platform.python_version(),
+            "platform": platform.platform()}
+
+
+def git_commit() -> str | None:
+    """The commit of the jaxim source checkout (with ``+dirty`` if it has changes), or None
+    when jaxim is not run from a git checkout."""
+    import subprocess
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    try:
+        head = subprocess.run(["git", "-C", here, "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=10)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "-C", here, "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def provenance(argv) -> dict:
+    """What produced a result: the command line, the UTC time, versions, the git commit."""
+    import datetime
+
+    return {"argv": list(argv) if argv is not None else None,
+            "utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "versions": versions(), "git_commit": git_commit()}
 
 
 def json_default(o):

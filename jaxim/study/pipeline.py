@@ -10,7 +10,8 @@ import numpy as np
 
 from .. import io, thesis
 from .cli import QUICK, remove_own_outputs
-from .outputs import curves_csv, format_table, json_default, versions, write_figures
+from .outputs import (curves_csv, format_table, json_default, provenance, versions,
+                      write_figures)
 from .select import best_setting, final_performance
 
 
@@ -49,17 +50,14 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
     import json
 
     from .. import distributed, engine, sweep
-    from ..envs import make
+    from .world import resolve_world
 
     main = io.is_main_process()  # only process 0 writes files
-    progress = progress or Progress()
+    progress = progress or Progress(quiet=getattr(args, "quiet", False))
     t_start = time.perf_counter()
-    kw = {}
-    if args.relocate_every is not None:
-        kw["relocate_every"] = args.relocate_every
-    env = make(args.scenario, **kw)
-    episodes = args.episodes or thesis.EPISODES[args.scenario]
-    eval_seeds = args.eval_seeds or thesis.EVAL_SEEDS[args.scenario]
+    env, args.scenario, default_episodes = resolve_world(args)
+    episodes = args.episodes or default_episodes
+    eval_seeds = args.eval_seeds or thesis.EVAL_SEEDS.get(args.scenario, thesis.DEFAULT_EVAL_SEEDS)
     seeds, horizon = args.seeds, args.horizon
     grid = thesis.study_grid()
     if args.quick:
@@ -153,7 +151,7 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
     summary = {
         "scenario": args.scenario, "world": repr(env),
         "optimal_steps": env.optimal_steps_by_name(),
-        "arguments": {k: v for k, v in vars(args).items()},
+        "arguments": {k: v for k, v in vars(args).items() if k != "argv"},
         "sizes": {"seeds": seeds, "eval_seeds": eval_seeds, "episodes": episodes,
                   "horizon": horizon, "grid": grid, "max_batch": max_batch},
         "seeds": {"study_base_seed": args.seed, "comparison_base_seed": args.seed + 1,
@@ -165,6 +163,7 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
         "chosen_settings": chosen,
         "final_performance": table,
         "versions": versions(),
+        "provenance": provenance(getattr(args, "argv", None)),
         "devices": len(devices),
         "processes": distributed.process_count(),
         "seconds": None,
@@ -186,6 +185,7 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
     summary["seconds"] = time.perf_counter() - t_start
     io.atomic_text(os.path.join(out, "summary.json"),
                    json.dumps(summary, indent=2, default=json_default))
-    print(format_table(summary))
+    if not getattr(args, "quiet", False):
+        print(format_table(summary))
     return summary
 
