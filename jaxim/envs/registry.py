@@ -22,6 +22,25 @@ WORLDS = {
 NAMES = tuple(WORLDS)
 
 
+def register_world(name: str, layout: str, description: str = "", **kwargs) -> None:
+    """Add a world under ``name`` so ``jaxim.make(name)`` builds it: the one place a new world
+    is added. ``layout`` is its text (legend in :mod:`jaxim.envs.layouts`), ``kwargs`` go to
+    :class:`GridWorld` (``target_rewards``, ``fruit_rewards``, ``relocate_every``, ...). The
+    layout is checked now, so a bad one fails here, naming the problem.
+
+    >>> register_world("corridor", "S...T", target_rewards={"T": 1.0})
+    >>> make("corridor").optimal_steps.tolist()
+    [4]
+    """
+    if not isinstance(name, str) or not name.strip():
+        raise ValueError(f"a world needs a non-empty name, got {name!r}")
+    if name in WORLDS:
+        raise ValueError(f"a world named {name!r} exists already; names taken: "
+                         f"{', '.join(WORLDS)}")
+    GridWorld(layout, name=name, **kwargs)  # validate before registering
+    WORLDS[name] = (layout, dict(kwargs), description)
+
+
 def make(name: str, **overrides) -> GridWorld:
     """One of the thesis's worlds by name: ``gridworld``, ``two-goals``, ``traps``,
     ``relocating``, ``market``. Keyword overrides go to :class:`GridWorld`, e.g.
@@ -31,7 +50,7 @@ def make(name: str, **overrides) -> GridWorld:
     800
     """
     if name not in WORLDS:
-        raise ValueError(f"unknown world {name!r}; valid names: {', '.join(NAMES)}")
+        raise ValueError(f"unknown world {name!r}; valid names: {', '.join(WORLDS)}")
     text, kwargs, _ = WORLDS[name]
     return GridWorld(text, name=name, **{**kwargs, **overrides})
 
