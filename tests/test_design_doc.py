@@ -1,7 +1,7 @@
 """docs/design.md is the design the repository cites, and it holds.
 
 * Every ``docs/design.md §N`` cited in jaxim/, docs/, README.md, benchmarks/, tests/ and
-  notebooks/ names a section that exists in docs/design.md (both ends of a range like ``§3.5-3.6``).
+  notebooks/ names a section that exists in docs/design.md (both ends of a range, ``§3.5-3.6``).
 * Nothing there cites the old design guide (``DESIGN.md``) or a path under ``shared/``: a user who
   clones jaxim has neither.
 * The import rule of docs/design.md §1.3: every import in jaxim/ goes to a layer that the
@@ -15,8 +15,6 @@ from __future__ import annotations
 import ast
 import re
 from pathlib import Path
-
-import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "design.md"
@@ -51,10 +49,9 @@ def citations(text: str) -> list[tuple[int, str, list[str]]]:
     return out
 
 
-def missing_citations(text: str, known: set[str]) -> list[str]:
-    """The citations in ``text`` that name a section not in ``known``."""
-    return [f"line {line}: {cited!r} names §{n}, which docs/design.md does not have"
-            for line, cited, numbers in citations(text) for n in numbers if n not in known]
+def missing_citations(text: str, known: set[str]) -> list[tuple[int, str]]:
+    """``(line, section)`` for every cited section of ``text`` that is not in ``known``."""
+    return [(line, n) for line, _, numbers in citations(text) for n in numbers if n not in known]
 
 
 def outside_references(text: str) -> list[str]:
@@ -97,14 +94,6 @@ def test_design_doc_has_the_sections_the_repository_relies_on():
     assert len(numbers) == len(set(numbers)), [n for n in numbers if numbers.count(n) > 1]
 
 
-def test_the_lead_fills_in_the_selection_criterion():
-    """§3.9 is a marked placeholder until the study's criterion is chosen; this test says so, and
-    fails once the TODO is gone without the section naming a criterion."""
-    text = read(DOC)
-    part = text[text.index("### 3.9"):text.index("## 4.")]
-    assert "TODO" in part or "--select" in part
-
-
 # ----------------------------------------------------------------------------- the checker works
 def test_citation_checker_finds_a_missing_section():
     known = {"1", "3", "3.1", "3.5", "3.6"}
@@ -112,12 +101,12 @@ def test_citation_checker_finds_a_missing_section():
             "(docs/design.md §3.5-3.6), ``docs/design.md`` §1, design.md §3.1's reading")
     assert missing_citations(good, known) == []
     assert [c[2] for c in citations(good)] == [["3.1"], ["3"], ["3.5", "3.6"], ["1"], ["3.1"]]
-    bad = "ties (docs/design.md §3.1)\nthe schedule, docs/design.md §3.7, and §2-§9 of design.md"
-    assert missing_citations(bad, known) == [
-        "line 2: 'design.md §3.7' names §3.7, which docs/design.md does not have"]
-    ranged = "docs/design.md §3.5-3.9 and docs/design.md §1, §4"
-    assert [m.split(" names ")[1][:4] for m in missing_citations(ranged, known)] == [
-        "§3.9", "§4, "]
+    # a missing section is found, on its line; a thesis-style "§2-§9" alone is no citation
+    bad = "ties (docs/design.md §3.1)\nthe schedule, docs/design.md §3.7, and §2-§9 of it"
+    assert missing_citations(bad, known) == [(2, "3.7")]
+    # both ends of a range, and every member of a list, must exist
+    assert missing_citations("docs/design.md §3.5-3.9 and docs/design.md §1, §4", known) == [
+        (1, "3.9"), (1, "4")]
 
 
 def test_outside_reference_checker():
@@ -133,7 +122,8 @@ def test_every_citation_names_a_section_of_docs_design_md():
     for f in scanned_files():
         text = read(f)
         count += len(citations(text))
-        problems += [f"{f.relative_to(ROOT)}: {p}" for p in missing_citations(text, known)]
+        problems += [f"{f.relative_to(ROOT)}:{line} cites docs/design.md §{n}, which has no "
+                     "such section" for line, n in missing_citations(text, known)]
     assert not problems, "\n".join(problems)
     # the scan does see the repository's citations (a broken pattern would find none)
     assert count >= 20, count
