@@ -14,13 +14,14 @@ SCENARIOS = ("gridworld", "two-goals", "traps", "relocating", "market")
 #: scenarios 1-3, 300 in the market.
 EPISODES = {"gridworld": 100, "two-goals": 200, "traps": 200, "relocating": 200, "market": 300}
 
-#: Steps before a time-out (§3.2: "after 5000 steps the episode is aborted").
+#: Steps before a time-out (§3.2: "we limit the horizon to 5000 possible steps per episode").
 HORIZON = 5000
 
 #: Seeds per setting in the appendix parameter study (§3.2: 20 runs per setting).
 STUDY_SEEDS = 20
 
-#: Seeds in the method comparisons: 50 (§4.1), 20 in the market (Fig 4.5).
+#: Seeds in the method comparisons: 50 (captions of Figs 4.2-4.4: "averaged over 50
+#: evaluations"), 20 in the market (Fig 4.5).
 EVAL_SEEDS = {"gridworld": 50, "two-goals": 50, "traps": 50, "relocating": 50, "market": 20}
 #: Comparison seeds for a world the thesis does not have (its usual 50).
 DEFAULT_EVAL_SEEDS = 50
@@ -46,9 +47,10 @@ METHODS_BY_SCENARIO = {"gridworld": ("sarsa",), "two-goals": THESIS_METHODS,
                        "traps": THESIS_METHODS, "relocating": THESIS_METHODS,
                        "market": THESIS_METHODS}
 
-#: TDE's starting epsilon (§3.3.5: "epsilon starts at 0.5"); its schedule is design.md §3.7.
+#: TDE's starting epsilon (§3.3.5: "we start off with a high amount of exploration epsilon = 0.5
+#: for the first fourth of the learning episodes"); its schedule is docs/design.md §3.7.
 TDE_EPSILON0 = 0.5
-#: TDE's decay constant where the thesis's printed formula is unusable (design.md §3.7).
+#: TDE's decay constant where the thesis's printed formula is unusable (docs/design.md §3.7).
 TDE_TAU = 0.1
 
 #: The intrinsic constant c (§3.4: c = -100; Fig 4.7 uses -200) and CPM's window theta (§3.4.3).
@@ -58,7 +60,8 @@ THETA = 10
 #: Relocating target: moves after this many visits (§3.3.3, §4.2; some captions say 5).
 RELOCATE_EVERY = 10
 
-#: The "final performance" window: the last 20% of the episodes (§4.1's convergence plots).
+#: The "final performance" window: the last 20% of the episodes. Our choice, not the thesis's
+#: (docs/design.md §3.10 says why).
 FINAL_FRACTION = 0.2
 
 
