@@ -9,6 +9,8 @@ with the grid flattened into the engine's agent axis).
 (2, 1, 2, 3, 5)
 >>> res.sel(epsilon=0.1, gamma=1.0).returns.shape
 (1, 3, 5)
+>>> res.sel(epsilon=[0.1, 0.01]).isel(seed=0).returns.shape   # a list keeps the axis
+(2, 1, 2, 5)
 """
 
 from __future__ import annotations
@@ -17,15 +19,13 @@ import dataclasses
 import hashlib
 import json
 import os
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 
 from . import engine, io
 from .envs.grid import GridWorld
-
-PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocations")
-PER_AGENT = ("visits", "last_visit", "q")
+from .results import GridResult  # noqa: F401  (its home is jaxim.results; kept importable here)
 
 
 def agent_seeds(base_seed: int, n: int) -> np.ndarray:
@@ -36,71 +36,33 @@ def agent_seeds(base_seed: int, n: int) -> np.ndarray:
             % np.uint64(2**32)).astype(np.uint32)
 
 
-@dataclasses.dataclass
-class GridResult:
-    """Engine results with named grid axes: ``axes`` maps each axis name (``epsilon``,
-    ``alpha``, ``gamma``, ``c``, ``seed``; only the ones given) to its values; the per-episode
-    arrays come back shaped ``[*axes, episode]``, the per-agent ones ``[*axes, ...]``."""
-
-    axes: dict
-    results: engine.Results
-    method: str = ""
-
-    @property
-    def shape(self) -> tuple:
-        """Lengths of the grid axes, in ``axes`` order."""
-        return tuple(len(v) for v in self.axes.values())
-
-    def __getattr__(self, name):
-        if name in PER_EPISODE or name in PER_AGENT:
-            arr = getattr(self.results, name)
-            return None if arr is None else arr.reshape(self.shape + arr.shape[1:])
-        if name in ("useful_fraction", "agent_steps", "useful_steps", "lane_steps"):
-            return getattr(self.results, name)
-        raise AttributeError(name)
-
-    def sel(self, **values) -> "GridResult":
-        """The sub-grid at the given axis values (by value, not index); selected axes drop."""
-        index = np.arange(int(np.prod(self.shape))).reshape(self.shape)
-        axes = dict(self.axes)
-        sl = []
-        for name, vals in self.axes.items():
-            if name in values:
-                hits = np.flatnonzero(np.isclose(np.asarray(vals, float), float(values[name])))
-                if hits.size == 0:
-                    raise ValueError(f"{name}={values[name]!r} is not on the grid; values: "
-                                     f"{list(vals)}")
-                sl.append(int(hits[0]))
-                del axes[name]
-            else:
-                sl.append(slice(None))
-        unknown = set(values) - set(self.axes)
-        if unknown:
-            raise ValueError(f"unknown axis {sorted(unknown)}; axes: {list(self.axes)}")
-        idx = index[tuple(sl)]
-        return GridResult(axes=axes, results=self.results.take(idx.ravel()), method=self.method)
-
-    def settings(self) -> list[dict]:
-        """Every grid cell's parameter values (seed excluded), in flat order."""
-        names = [n for n in self.axes if n != "seed"]
-        grids = np.meshgrid(*[np.asarray(self.axes[n]) for n in names], indexing="ij")
-        return [dict(zip(names, (float(g.ravel()[i]) for g in grids)))
-                for i in range(grids[0].size if grids else 1)]
+def axis_values(name: str, values) -> list[float]:
+    """A grid axis's values as a list of floats: a scalar is one value (``epsilon=0.01`` is
+    ``epsilon=[0.01]``), any other iterable its values. Raises ``ValueError`` naming the axis
+    for an empty axis or a value that is not a finite number."""
+    if isinstance(values, (str, bytes)) or np.ndim(values) > 1:
+        raise ValueError(f"{name} takes a number or a list of numbers, got {values!r}")
+    vals = [values] if np.ndim(values) == 0 else list(values)
+    if not vals:
+        raise ValueError(f"{name} needs at least one value")
+    out = []
+    for v in vals:
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number)) \
+                or not np.isfinite(v):
+            raise ValueError(f"{name} takes finite numbers, got {v!r} in {values!r}")
+        out.append(float(v))
+    return out
 
 
-def grid_params(epsilon: Sequence[float], alpha: Sequence[float], gamma: Sequence[float],
-                seeds: int, base_seed: int = 0, c: Sequence[float] | None = None,
+def grid_params(epsilon, alpha, gamma, seeds: int, base_seed: int = 0, c=None,
                 beta: float = 0.1):
     """The Cartesian product ``epsilon x alpha x gamma (x c) x seeds`` as flat per-agent
-    :class:`engine.Params`, and the axes dict."""
+    :class:`engine.Params`, and the axes dict. Each axis takes a number or a list of numbers."""
     seeds = engine._positive_int("seeds", seeds)
-    axes = {"epsilon": list(map(float, epsilon)), "alpha": list(map(float, alpha)),
-            "gamma": list(map(float, gamma))}
+    axes = {"epsilon": axis_values("epsilon", epsilon), "alpha": axis_values("alpha", alpha),
+            "gamma": axis_values("gamma", gamma)}
     if c is not None:
-        axes["c"] = list(map(float, c))
-    for name, vals in axes.items():
-        if len(vals) == 0:
-            raise ValueError(f"{name} needs at least one value")
+        axes["c"] = axis_values("c", c)
     axes["seed"] = list(range(seeds))
     mesh = np.meshgrid(*[np.asarray(v) for v in axes.values()], indexing="ij")
     flat = {k: m.ravel() for k, m in zip(axes, mesh)}
@@ -116,7 +78,8 @@ def run_grid(env: GridWorld, method: str = "sarsa", *, epsilon=(0.1,), alpha=(0.
              seed: int = 0, beta: float = 0.1, max_batch: int | None = None, devices=None,
              cache_dir: str | None = None, progress: Callable | None = None, td: str | None = None,
              **config) -> GridResult:
-    """Run the grid ``epsilon x alpha x gamma (x c) x seeds`` of ``method`` as one batch.
+    """Run the grid ``epsilon x alpha x gamma (x c) x seeds`` of ``method`` as one batch; each
+    axis takes a number or a list of numbers.
 
     Every combination is an agent; the batch runs as one compiled call (split into calls of at
     most ``max_batch`` agents), sharded over ``devices`` (default: all of ``jax.devices()``).
@@ -131,7 +94,8 @@ def run_grid(env: GridWorld, method: str = "sarsa", *, epsilon=(0.1,), alpha=(0.
     params, axes = grid_params(epsilon, alpha, gamma, seeds, seed, c, beta)
     res = run_agents(env, cfg, params, max_batch=max_batch, devices=devices,
                      cache_dir=cache_dir, progress=progress)
-    return GridResult(axes=axes, results=res, method=method if isinstance(method, str) else "")
+    return GridResult(axes=axes, results=res, method=method if isinstance(method, str) else "",
+                      terminal_names=tuple(env.terminal_names))
 
 
 def _dedupe(params: engine.Params):

@@ -107,3 +107,74 @@ def format_table(summary) -> str:
         lines.append(line)
     return "\n".join(lines)
 
+
+
+def episodes_csv(compare, chosen, terminal_names) -> str:
+    """The comparison in long format: one row per method, seed and episode, with the setting
+    the method ran with, the external return, the intrinsic return, the steps and the name of
+    the terminal reached (``time-out`` at the horizon). ``seed`` is the run's index (its RNG
+    seed follows ``summary.json``'s ``agent_seed_rule``)."""
+    from ..results import TIMEOUT
+
+    names = np.array(list(terminal_names) + [TIMEOUT], dtype=object)
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["method", "setting", "seed", "episode", "return", "intrinsic", "steps",
+                "terminal"])
+    for m, r in compare.items():
+        s = chosen[m]
+        setting = f"epsilon={s['epsilon']:g};alpha={s['alpha']:g};gamma={s['gamma']:g}"
+        for seed in range(r.returns.shape[0]):
+            for e in range(r.returns.shape[1]):
+                w.writerow([m, setting, seed, e, f"{r.returns[seed, e]:.9g}",
+                            f"{r.intrinsic[seed, e]:.9g}", int(r.steps[seed, e]),
+                            names[int(r.terminal[seed, e])]])
+    return buf.getvalue()
+
+
+#: What each array of arrays.npz holds: (dims after the leading ones, units).
+_ARRAY_KINDS = {
+    "returns": (["episode"], "external reward summed over the episode"),
+    "intrinsic": (["episode"], "intrinsic reward summed over the episode"),
+    "steps": (["episode"], "steps in the episode"),
+    "terminal": (["episode"], "index into terminal_names; -1 = time-out (the horizon)"),
+    "relocations": (["episode"], "target relocations in the episode (count)"),
+    "visits": (["state"], "visits of the state over all episodes (count, starts included)"),
+    "last_visit": (["state"], "last episode the state was occupied; -1 = never"),
+    "q": (["state", "action"], "final action value (reward units)"),
+}
+
+
+def arrays_schema(arrays, env, study_axes) -> str:
+    """The ``__schema__`` entry of ``arrays.npz`` (JSON): for every array its ``dims``, the
+    ``coords`` of its named axes (the parameter grid, the action names), ``units`` and a
+    description; plus the world's ``terminal_names`` and the state-index rule. Index axes
+    (``seed``, ``run``, ``episode``, ``state``) run 0..n-1. ``study_axes`` maps each studied
+    method to its grid's axes (``GridResult.axes``)."""
+    import json
+
+    described = {}
+    for key, arr in arrays.items():
+        stage, rest = key.split("_", 1)
+        kind = next(k for k in sorted(_ARRAY_KINDS, key=len, reverse=True)
+                    if rest.endswith("_" + k))
+        method = rest[: -len(kind) - 1]
+        tail, units = _ARRAY_KINDS[kind]
+        if stage == "study":
+            lead = {k: list(v) for k, v in study_axes[method].items()}
+        else:
+            lead = {"run": None}
+        dims = list(lead) + tail
+        if len(dims) != arr.ndim:
+            raise ValueError(f"arrays.npz entry {key!r} has shape {arr.shape}, dims {dims}")
+        coords = {k: v for k, v in lead.items() if v is not None and k != "seed"}
+        if "action" in dims:
+            coords["action"] = list(env.action_names)
+        described[key] = {"stage": "parameter study" if stage == "study" else "comparison",
+                          "method": method, "dims": dims, "shape": list(arr.shape),
+                          "coords": coords, "units": units, "dtype": arr.dtype.str}
+    schema = {"format": "jaxim.study.arrays", "version": 1, "world": repr(env),
+              "terminal_names": list(env.terminal_names), "timeout_index": -1,
+              "state_index": "x * width + y; in the market (x * width + y) * 8 + fruit bits",
+              "shape_hw": [env.height, env.width], "arrays": described}
+    return json.dumps(schema, default=json_default)

@@ -10,7 +10,8 @@ import numpy as np
 
 from .. import io, thesis
 from .cli import QUICK, remove_own_outputs
-from .outputs import curves_csv, format_table, json_default, versions, write_figures
+from .outputs import (arrays_schema, curves_csv, episodes_csv, format_table, json_default,
+                      versions, write_figures)
 from .select import best_setting, final_performance
 
 
@@ -173,13 +174,16 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
     # files: arrays, curves, figures, summary last (its presence marks a finished study)
     def write_npz(tmp):
         with open(tmp, "wb") as f:
-            np.savez_compressed(f, **arrays)
+            np.savez_compressed(f, **arrays, __schema__=np.array(arrays_schema(
+                arrays, env, {m: d["_grid_result"].axes for m, d in study.items()})))
 
     if not main:
         progress.stage("done; process 0 writes the results")
         return summary
     io.atomic_write(os.path.join(out, "arrays.npz"), write_npz)
     io.atomic_text(os.path.join(out, "curves.csv"), curves_csv(compare))
+    io.atomic_text(os.path.join(out, "episodes.csv"),
+                   episodes_csv(compare, chosen, env.terminal_names))
     if not args.no_figures:
         figures = write_figures(env, args, compare, study, chosen, episodes, out)
         summary["figures"] = figures
