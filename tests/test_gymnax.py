@@ -22,6 +22,10 @@ import jaxim  # noqa: E402
 import jaxim.gymnax as jg  # noqa: E402
 
 NAMES = jaxim.envs.NAMES
+# The fast edit loop checks the two worlds with extra rules (relocation; fruit and pick); the
+# full run checks all five.
+FAST = ("relocating", "market")
+WORLDS = [n if n in FAST else pytest.param(n, marks=pytest.mark.slow) for n in NAMES]
 # A small relocating world where random actions reach (and move) the target often.
 SMALL = "S...\n....\n...T"
 
@@ -42,7 +46,7 @@ def all_pairs(world, rng):
     return ws._replace(t=t), state, jnp.asarray(a, jnp.int32)
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", WORLDS)
 def test_step_env_matches_gridworld_step_on_every_state_action(name):
     env, params = jg.make(name)
     world = env.world
@@ -126,7 +130,7 @@ def test_final_observation_is_where_the_episode_ended():
     assert env.world.terminal_names[int(info["terminal"])] == "T1" and int(state.time) == 0
 
 
-@pytest.mark.parametrize("name", ["traps", "market"])
+@pytest.mark.parametrize("name", ["traps", pytest.param("market", marks=pytest.mark.slow)])
 def test_params_vmap_over_rewards_matches_worlds_built_with_them(name):
     env, params = jg.make(name)
     world = env.world
