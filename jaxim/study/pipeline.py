@@ -10,8 +10,7 @@ import numpy as np
 
 from .. import io, thesis
 from .cli import QUICK, remove_own_outputs
-from .outputs import (arrays_schema, curves_csv, episodes_csv, format_table, json_default,
-                      versions, write_figures)
+from .outputs import curves_csv, format_table, json_default, versions, write_figures
 from .select import best_setting, final_performance
 
 
@@ -172,6 +171,8 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
     }
 
     # files: arrays, curves, figures, summary last (its presence marks a finished study)
+    from .outputs import arrays_schema, episodes_csv
+
     def write_npz(tmp):
         with open(tmp, "wb") as f:
             np.savez_compressed(f, **arrays, __schema__=np.array(arrays_schema(
