@@ -170,15 +170,20 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
     }
 
     # files: arrays, curves, figures, summary last (its presence marks a finished study)
+    from .outputs import arrays_schema, episodes_csv
+
     def write_npz(tmp):
         with open(tmp, "wb") as f:
-            np.savez_compressed(f, **arrays)
+            np.savez_compressed(f, **arrays, __schema__=np.array(arrays_schema(
+                arrays, env, {m: d["_grid_result"].axes for m, d in study.items()})))
 
     if not main:
         progress.stage("done; process 0 writes the results")
         return summary
     io.atomic_write(os.path.join(out, "arrays.npz"), write_npz)
     io.atomic_text(os.path.join(out, "curves.csv"), curves_csv(compare))
+    io.atomic_text(os.path.join(out, "episodes.csv"),
+                   episodes_csv(compare, chosen, env.terminal_names))
     if not args.no_figures:
         figures = write_figures(env, args, compare, study, chosen, episodes, out)
         summary["figures"] = figures
