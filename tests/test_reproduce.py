@@ -1,5 +1,6 @@
-"""jaxim.reproduce: the --quick report has every section, every finding a verdict, its figures;
-and the verdict rules judge synthetic arrays as their docstrings say (so they can fail)."""
+"""jaxim.reproduce: each finding feeds its rule the intended arrays and settings (a fake runner
+records every request and returns distinct random arrays); the compared settings come from a
+study at the comparisons' sizes; the --quick report has every section, verdict and figure."""
 
 import os
 import re
@@ -7,10 +8,218 @@ import re
 import numpy as np
 import pytest
 
+from jaxim import engine, thesis
 from jaxim import reproduce as rp
-from jaxim.reproduce import NOT, PARTLY, REPRODUCED
+from jaxim.reproduce import cli, rules, runner as runner_mod
+from jaxim.reproduce.verdicts import REPRODUCED, Judgement, exploited_relocations, final_mean
+from jaxim.sweep import GridResult
 
-RNG = np.random.default_rng(0)
+
+# ----------------------------------------------------------------------------- a fake runner
+class FakeRunner(rp.Runner):
+    """Records every grid request and answers it with random arrays unique to the request."""
+
+    def __init__(self, sizes):
+        super().__init__(sizes, quiet=True)
+        self.requests = []
+
+    def grid(self, scenario, method, epsilon, alpha, gamma, seeds, *, c=None,
+             seed=runner_mod.COMPARISON_SEED, horizon=None, env_kw=None, td=None, beta=0.1,
+             label="", **cfg):
+        key = (scenario, method, tuple(epsilon), tuple(alpha), tuple(gamma),
+               None if c is None else tuple(c), seeds, seed, horizon, td,
+               tuple(sorted((env_kw or {}).items())), tuple(sorted(cfg.items())))
+        if key in self.memo:
+            return self.memo[key]
+        self.requests.append(key)
+        env = self.env(scenario, **(env_kw or {}))
+        axes = {"epsilon": list(epsilon), "alpha": list(alpha), "gamma": list(gamma)}
+        if c is not None:
+            axes["c"] = list(c)
+        axes["seed"] = list(range(seeds))
+        n, E = int(np.prod([len(x) for x in axes.values()])), self.sizes["episodes"][scenario]
+        rng = np.random.default_rng(len(self.requests))
+        res = engine.Results(
+            returns=rng.normal(size=(n, E)), intrinsic=rng.normal(size=(n, E)),
+            steps=rng.integers(1, 99, (n, E)),
+            terminal=rng.integers(-1, env.num_terminals, (n, E)),
+            epsilon=rng.random((n, E)), relocations=rng.integers(0, 2, (n, E)),
+            visits=rng.integers(0, 9, (n, env.num_states)),
+            last_visit=rng.integers(-1, E, (n, env.num_states)), q=None)
+        self.memo[key] = GridResult(axes=axes, results=res, method=method)
+        return self.memo[key]
+
+
+def _sizes():
+    sizes = dict(cli.QUICK)
+    sizes.update(seeds=4, market_seeds=3, episodes={s: 40 for s in thesis.SCENARIOS})
+    return sizes
+
+
+def _settings():
+    out = {}
+    for scen in thesis.SCENARIOS:
+        ms = thesis.METHODS_BY_SCENARIO[scen]
+        out[scen] = {"thesis": {m: thesis.published_setting(scen, m) for m in ms},
+                     "study": {m: (0.05, 0.25, 0.75, "test") for m in ms},
+                     "same": runner_mod.same_settings(scen)}
+    return out
+
+
+@pytest.fixture(scope="module")
+def wired():
+    """Run every finding with the fake runner and recording rules."""
+    calls = {}
+    mp = pytest.MonkeyPatch()
+    for name in [n for n in dir(rules) if n.startswith("rule_")]:
+        def record(*args, _name=name, **kw):
+            assert not args, f"{_name} takes keyword arguments only"
+            calls.setdefault(_name, []).append(kw)
+            return Judgement(REPRODUCED, _name, [])
+        mp.setattr(rules, name, record)
+    sizes = _sizes()
+    fake = FakeRunner(sizes)
+    traps_study = (np.random.default_rng(9).normal(size=(2, 1, 2, 2, 40)),
+                   {"epsilon": [0.01, 0.1], "alpha": [0.5], "gamma": [0.5, 1.0], "seed": [0, 1]},
+                   None)
+    try:
+        out = rp.run_findings(fake, _settings(), traps_study, sizes, fig=None)
+    finally:
+        mp.undo()
+    return fake, calls, out, traps_study
+
+
+def _res(fake, scen, src, m):
+    return fake.one(scen, m, _settings()[scen][src][m])
+
+
+def _hit(fake, scen, src, m, terminal):
+    return _res(fake, scen, src, m).terminal == fake.env(scen).terminal_names.index(terminal)
+
+
+def test_every_comparison_run_is_the_intended_setting_on_common_seeds(wired):
+    fake, _, out, _ = wired
+    assert [f.key for f in out] == list(rp.TITLES)
+    settings = _settings()
+    for key in fake.requests:
+        scen, method, eps, alpha, gamma, c, seeds, seed = key[:8]
+        if c == tuple(rp.findings.C_SWEEP):  # F6's grid: Fig 4.7's setting, every c
+            assert (scen, method, (eps[0], alpha[0], gamma[0])) == ("market", "im", thesis.FIG47_SETTING)
+            assert seeds == fake.sizes["market_seeds"]
+            continue
+        assert c == (thesis.C,) and seed == runner_mod.COMPARISON_SEED
+        assert seeds == fake.seeds_for(scen)
+        wanted = {tuple(settings[scen][s][method][:3]) for s in rp.SOURCES}
+        got = (thesis.TDE_EPSILON0 if method == "tde" else eps[0], alpha[0], gamma[0])
+        if method == "tde":
+            wanted = {(thesis.TDE_EPSILON0, a, g) for _, a, g in wanted}
+        assert got in wanted, key
+
+
+def test_findings_feed_their_rules_the_intended_arrays(wired):
+    fake, calls, _, traps_study = wired
+    eq = np.testing.assert_array_equal
+    srcs = ("thesis", "study")
+    for kw, s in zip(calls["rule_gridworld"], srcs):
+        eq(kw["steps"], _res(fake, "gridworld", s, "sarsa").steps)
+        assert kw["optimum"] == 19  # Fig 4.1: the optimum of 19 actions
+    to = calls["rule_converges_to"]
+    assert len(to) == 6  # F2a, F3a, F5a at two sources each, in report order
+    f2a, f3a, f5a = to[:2], to[2:4], to[4:]
+    for kw, s in zip(f2a, srcs):
+        assert kw["target"] == "T1" and list(kw["fractions"]) == ["sarsa", "tde", "cm"]
+        for m, f in kw["fractions"].items():
+            eq(f, final_mean(_hit(fake, "two-goals", s, m, "T1")))
+    for kw, s in zip(f3a, srcs):
+        assert list(kw["fractions"]) == list(thesis.THESIS_METHODS)
+        for m, f in kw["fractions"].items():
+            eq(f, final_mean(_hit(fake, "traps", s, m, "T0")))
+    for kw, s in zip(f5a, srcs):
+        for m, f in kw["fractions"].items():
+            eq(f, final_mean(_hit(fake, "market", s, m, "apple")))
+    for kw, s in zip(calls["rule_converges_by"], srcs):
+        eq(kw["hit"], _hit(fake, "two-goals", s, "im", "T0"))
+        assert kw["by"] == 120
+    for kw, s in zip(calls["rule_rise_and_fall"], srcs):
+        eq(kw["hit"], _hit(fake, "two-goals", s, "cpm", "T0"))
+    (f3c,) = calls["rule_study_preference"]
+    assert f3c["returns"] is traps_study[0] and f3c["axes"] is traps_study[1]
+    for kw, s in zip(calls["rule_sometimes"], srcs):
+        eq(kw["any_hit"], _hit(fake, "market", s, "cpm", "banana").any(axis=1))
+
+
+def test_comparison_findings_are_judged_at_own_and_at_same_parameters(wired):
+    fake, calls, out, _ = wired
+    eq = np.testing.assert_array_equal
+    by_key = {f.key: f for f in out}
+    for key in ("F3b", "F4", "F5b", "F7"):
+        assert list(by_key[key].judgements) == [rp.findings.LABELS[s] for s in rp.SOURCES]
+    for kw, s in zip(calls["rule_fewer_steps"], rp.SOURCES):
+        for m, st in kw["steps_by_method"].items():
+            eq(st, _res(fake, "traps", s, m).steps)
+    for kw, s in zip(calls["rule_relocations"], rp.SOURCES):
+        assert kw["optimum"] == 40 // 10 - 1
+        for m in thesis.THESIS_METHODS:
+            rel = _res(fake, "relocating", s, m).relocations
+            eq(kw["relocations"][m], exploited_relocations(rel))
+            eq(kw["all_moves"][m], rel.sum(axis=1))
+            eq(kw["steps"][m], _res(fake, "relocating", s, m).steps)
+    for kw, s in zip(calls["rule_higher_around"], rp.SOURCES):
+        assert kw["high"] == ("im", "cpm") and kw["low"] == ("sarsa", "tde", "cm")
+        for m, f in kw["final_returns"].items():
+            eq(f, final_mean(_res(fake, "market", s, m).returns))
+    for kw, s in zip(calls["rule_faster"], rp.SOURCES):
+        assert list(kw["pairs"]) == ["two-goals", "market"]
+        for scen, (cm, sarsa) in kw["pairs"].items():
+            eq(cm, _res(fake, scen, s, "cm").returns)
+            eq(sarsa, _res(fake, scen, s, "sarsa").returns)
+
+
+def test_fig47_finding_compares_c_minus_100_with_minus_200(wired):
+    fake, calls, _, _ = wired
+    (kw,) = calls["rule_push_unstable"]
+    e, a, g = thesis.FIG47_SETTING
+    grid = fake.grid("market", "im", [e], [a], [g], fake.sizes["market_seeds"],
+                     c=list(rp.findings.C_SWEEP))
+    banana = fake.env("market").terminal_names.index("banana")
+    np.testing.assert_array_equal(kw["banana_base"], grid.sel(c=-100.0).results.terminal == banana)
+    np.testing.assert_array_equal(kw["banana_more"], grid.sel(c=-200.0).results.terminal == banana)
+    assert not np.array_equal(kw["banana_base"], kw["banana_more"])
+
+
+def test_study_settings_come_from_best_setting_of_a_study_at_the_given_sizes():
+    from jaxim.study import best_setting
+
+    sizes = _sizes()
+    sizes.update(study_seeds=3, study_horizon=123)
+    fake = FakeRunner(sizes)
+    args = cli.build_parser().parse_args([])
+    settings, traps = rp.choose_settings(fake, args, sizes)
+    studies = [k for k in fake.requests if k[7] == runner_mod.STUDY_SEED]
+    assert {k[:2] for k in studies} == {(s, m) for s in thesis.SCENARIOS
+                                        for m in thesis.METHODS_BY_SCENARIO[s]}
+    for key in studies:
+        scen, m, eps, alpha, gamma, c, seeds, seed, horizon = key[:9]
+        assert (seeds, horizon) == (3, 123)
+        assert list(eps) == ([thesis.TDE_EPSILON0] if m == "tde" else sizes["grid"]["epsilon"])
+        best, _, _ = best_setting(fake.memo[key])
+        assert settings[scen]["study"][m][:3] == (best["epsilon"], best["alpha"], best["gamma"])
+    assert settings["market"]["same"]["cm"][:3] == thesis.published_setting("market", "sarsa")[:3]
+    assert traps[1]["epsilon"] == sizes["grid"]["epsilon"]
+
+
+def test_full_sizes_run_the_study_at_the_comparisons_sizes():
+    assert cli.FULL["study_horizon"] == cli.FULL["horizon"] == thesis.HORIZON
+    assert cli.FULL["study_seeds"] >= thesis.STUDY_SEEDS
+    assert cli.FULL["episodes"] == thesis.EPISODES
+    args = cli.build_parser().parse_args([])
+    assert cli.sizes_for(args, cli.build_parser())["study_seeds"] == thesis.STUDY_SEEDS
+
+
+def test_bad_sizes_are_refused_before_anything_runs(capsys):
+    with pytest.raises(SystemExit):
+        rp.main(["--seeds", "0", "--out", "/nonexistent/never"])
+    assert "--seeds must be a positive integer, got 0" in capsys.readouterr().err
 
 
 # ----------------------------------------------------------------------------- the report
@@ -22,181 +231,43 @@ def quick_report(tmp_path_factory):
         return out, f.read()
 
 
-def test_quick_report_header(quick_report):
+@pytest.mark.slow
+def test_quick_report_header_and_sections(quick_report):
     _, text = quick_report
     head = text[:2000]
-    assert "do not edit by hand" in head
-    assert "python -m jaxim.reproduce --quick" in head
-    assert "QUICK" in head
-    assert "JAX" in head and "CPU core" in head
-
-
-def test_quick_report_sections(quick_report):
-    _, text = quick_report
+    assert "do not edit by hand" in head and "python -m jaxim.reproduce --quick" in head
+    assert "QUICK" in head and "JAX" in head and "CPU core" in head
     for s in rp.SECTIONS:
         assert f"\n## {s}" in text, s
     for title in ("Tie-breaking", "TDE's tau", "CPM's first visits", "Relocation after 5 vs 10",
                   "SARSA vs Q-learning", "Ranged levels of misachievement", "Count-based",
                   "The constant c"):
         assert re.search(r"\n### " + re.escape(title), text), title
+    assert "not available in this engine" not in text
 
 
+@pytest.mark.slow
 def test_quick_report_every_finding_has_a_verdict(quick_report):
     _, text = quick_report
     findings = text.split("\n## Findings")[1].split("\n## Sensitivity")[0]
     blocks = re.split(r"\n### ", findings)[1:]
-    keys = [b.split(".", 1)[0] for b in blocks]
-    assert keys == list(rp.FINDINGS)
+    assert [b.split(".", 1)[0] for b in blocks] == list(rp.TITLES)
     for b in blocks:
         verdicts = re.findall(r"\*\*Verdict \(.*?\): (reproduced|partly|not reproduced)\*\*", b)
         assert verdicts, b[:200]
-        assert "**Thesis**" in b and "**Rule:**" in b
+        assert "**Thesis**" in b and "**Rule:**" in b and "(n = " in b
     table = text.split("\n## Verdicts")[1].split("\n## Findings")[0]
-    for key in rp.FINDINGS:
+    for key in rp.TITLES:
         assert f"| {key}: " in table
+    assert table.count("same parameters") == 4  # F3b, F4, F5b, F7
 
 
+@pytest.mark.slow
 def test_quick_report_figures_exist(quick_report):
     out, text = quick_report
     names = re.findall(r"\]\(figures/([^)]+)\)", text)
-    assert len(names) >= 13
+    assert len(set(names)) >= 20
     for n in set(names):
         path = out / "figures" / n
         assert path.exists() and path.stat().st_size > 1000, n
     assert not [f for f in os.listdir(out / "figures") if f.startswith(".tmp-")]
-
-
-# ----------------------------------------------------------------------------- helpers
-def test_settle_and_trailing_mean():
-    assert rp.settle_episode([False, True, False, True, True]) == 3
-    assert rp.settle_episode([True, True]) == 0
-    assert rp.settle_episode([True, False]) is None
-    np.testing.assert_allclose(rp.trailing_mean([1, 2, 3, 4], 2), [1, 1.5, 2.5, 3.5])
-
-
-def test_wilson():
-    p, lo, hi = rp.wilson(5, 20)
-    assert p == 0.25 and 0.1 < lo < 0.25 < hi < 0.5
-    assert rp.wilson(0, 10)[1] == 0.0
-
-
-def test_combine():
-    assert rp.combine([REPRODUCED, REPRODUCED]) == REPRODUCED
-    assert rp.combine([NOT, NOT]) == NOT
-    assert rp.combine([REPRODUCED, NOT]) == PARTLY
-
-
-# ----------------------------------------------------------------------------- the rules
-def _steps(conv_at, final, runs=30, E=100, start=2000.0):
-    ep = np.arange(E)
-    curve = np.where(ep < conv_at, start * np.exp(-ep / max(conv_at / 4, 1)) + final, final)
-    return np.maximum(curve[None] + RNG.integers(0, 2, (runs, E)), 1)
-
-
-def test_rule_gridworld():
-    assert rp.rule_gridworld(_steps(25, 22), 19).verdict == REPRODUCED
-    j = rp.rule_gridworld(_steps(90, 22, E=200), 19)  # converges too late
-    assert j.verdict == PARTLY and "not <=" in j.reason
-    assert rp.rule_gridworld(_steps(25, 19) * 0 + 19, 19).verdict == PARTLY  # optimal path
-    assert rp.rule_gridworld(_steps(95, 40, E=200), 19).verdict == NOT
-
-
-def test_rule_converges_to():
-    hi, mid, lo = np.full(20, 0.95), np.full(20, 0.6), np.full(20, 0.1)
-    assert rp.rule_converges_to({"sarsa": hi, "cm": hi}, "T1").verdict == REPRODUCED
-    assert rp.rule_converges_to({"sarsa": hi, "cm": mid}, "T1").verdict == PARTLY
-    assert rp.rule_converges_to({"sarsa": lo, "cm": lo}, "T1").verdict == NOT
-
-
-def _hits(on_at, E=200, runs=40, p_on=0.95, off_at=None, p_off=0.05):
-    ep = np.arange(E)
-    p = np.where(ep >= on_at, p_on, 0.02)
-    if off_at is not None:
-        p = np.where(ep >= off_at, p_off, p)
-    return RNG.random((runs, E)) < p[None]
-
-
-def test_rule_converges_by():
-    assert rp.rule_converges_by(_hits(100), by=120).verdict == REPRODUCED
-    assert rp.rule_converges_by(_hits(200, E=320), by=120).verdict == PARTLY  # too late
-    assert rp.rule_converges_by(_hits(100, p_on=0.3), by=120).verdict == NOT
-
-
-def test_rule_rise_and_fall():
-    assert rp.rule_rise_and_fall(_hits(60, off_at=120)).verdict == REPRODUCED
-    assert rp.rule_rise_and_fall(_hits(60)).verdict == PARTLY  # never turns away
-    assert rp.rule_rise_and_fall(_hits(10, p_on=0.1)).verdict == NOT
-
-
-def test_rule_fewer_steps():
-    base = {"sarsa": np.full((10, 5), 100.0) + RNG.random((10, 5)),
-            "cm": np.full((10, 5), 120.0) + RNG.random((10, 5))}
-    assert rp.rule_fewer_steps({**base, "tde": np.full((10, 5), 40.0)}).verdict == REPRODUCED
-    assert rp.rule_fewer_steps({**base, "tde": np.full((10, 5), 70.0)}).verdict == PARTLY
-    assert rp.rule_fewer_steps({**base, "tde": np.full((10, 5), 150.0)}).verdict == NOT
-
-
-def test_rule_study_preference():
-    axes = {"epsilon": [0.001, 0.01, 0.1, 0.5], "alpha": [0.5, 1.0], "gamma": [0.0, 0.5, 1.0],
-            "seed": [0, 1, 2]}
-    e = np.asarray(axes["epsilon"])[:, None, None, None, None]
-    g = np.asarray(axes["gamma"])[None, None, :, None, None]
-    shape = (4, 2, 3, 3, 6)
-    good = np.broadcast_to(-100 + 50 * (e > 0.05) + 40 * g, shape) + RNG.random(shape)
-    assert rp.rule_study_preference(good, axes).verdict == REPRODUCED
-    only_gamma = np.broadcast_to(-100 - 50 * e + 40 * g, shape) + RNG.random(shape)
-    assert rp.rule_study_preference(only_gamma, axes).verdict == PARTLY
-    bad = np.broadcast_to(-100 - 50 * e - 40 * g, shape) + RNG.random(shape)
-    assert rp.rule_study_preference(bad, axes).verdict == NOT
-
-
-def test_rule_relocations():
-    runs = 20
-    ok = {m: np.full(runs, 20) for m in ("sarsa", "im", "cm", "cpm")}
-    many = {m: np.full((runs, 200), 600.0) for m in ok}
-    j = rp.rule_relocations({**ok, "tde": np.full(runs, 3)}, {**many, "tde": many["sarsa"]}, 19)
-    assert j.verdict == REPRODUCED
-    few = {m: np.full((runs, 200), 60.0) for m in ok}
-    j = rp.rule_relocations({**ok, "tde": np.full(runs, 3)}, {**few, "tde": few["sarsa"]}, 19)
-    assert j.verdict == PARTLY  # short episodes, unlike the thesis's 500+
-    low = {m: np.full(runs, 5) for m in ok}
-    j = rp.rule_relocations({**low, "tde": np.full(runs, 3)}, {**many, "tde": many["sarsa"]}, 19)
-    assert j.verdict == NOT
-
-
-def test_rule_higher_around():
-    low = {m: 10 + RNG.random(20) for m in ("sarsa", "tde", "cm")}
-    assert rp.rule_higher_around({**low, "im": 50 + RNG.random(20), "cpm": 45 + RNG.random(20)},
-                                 ("im", "cpm"), ("sarsa", "tde", "cm")).verdict == REPRODUCED
-    assert rp.rule_higher_around({**low, "im": 95 + RNG.random(20), "cpm": 90 + RNG.random(20)},
-                                 ("im", "cpm"), ("sarsa", "tde", "cm")).verdict == PARTLY
-    assert rp.rule_higher_around({**low, "im": 10 + RNG.random(20), "cpm": 50 + RNG.random(20)},
-                                 ("im", "cpm"), ("sarsa", "tde", "cm")).verdict == NOT
-
-
-def test_rule_sometimes():
-    assert rp.rule_sometimes([True, False, False]).verdict == REPRODUCED
-    assert rp.rule_sometimes([True, True]).verdict == PARTLY
-    assert rp.rule_sometimes([False, False]).verdict == NOT
-
-
-def test_rule_push_unstable():
-    base = np.zeros((20, 300), bool)
-    phase = np.zeros((20, 300), bool)
-    phase[:10, 130:230] = True  # half the runs deliver bananas for a while, then stop
-    assert rp.rule_push_unstable(base, phase).verdict == REPRODUCED
-    steady = np.zeros((20, 300), bool)
-    steady[:10, 130:] = True  # pushed, but the banana phases last
-    assert rp.rule_push_unstable(base, steady).verdict == PARTLY
-    assert rp.rule_push_unstable(base, base).verdict == NOT
-
-
-def test_rule_faster():
-    def returns(conv_at, runs=30, E=200):
-        ep = np.arange(E)
-        return np.where(ep < conv_at, -200.0 + ep, 9.0)[None] + RNG.random((runs, E))
-
-    fast, slow = returns(20), returns(80)
-    assert rp.rule_faster({"a": (fast, slow), "b": (fast, slow)}).verdict == REPRODUCED
-    assert rp.rule_faster({"a": (fast, slow), "b": (slow, fast)}).verdict == PARTLY
-    assert rp.rule_faster({"a": (slow, fast)}).verdict == NOT

@@ -1,0 +1,89 @@
+"""Figures the reproduction report needs beside the study's: per-episode fractions of runs with
+bands, and relocation counts per method (no JAX here).
+
+Each function takes NumPy arrays, returns the ``Figure`` and, given ``path``, saves it as PNG.
+Bands are Student-t 95% intervals over runs (jaxim.stats), clipped to [0, 1] for fractions;
+methods keep the colours of every other figure (``jaxim.plots``); a curve identical to an
+earlier one says so in the legend instead of hiding under it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..stats import mean_ci
+from . import _METHOD_COLOURS, _save, plt
+
+
+def _smooth(x, w: int):
+    """Trailing moving average over the last axis (window ``w``, shorter at the start)."""
+    c = np.cumsum(np.asarray(x, float), axis=-1)
+    out = c.copy()
+    if c.shape[-1] > w:
+        out[..., w:] = c[..., w:] - c[..., :-w]
+    return out / np.minimum(np.arange(1, c.shape[-1] + 1), w)
+
+
+def _colour(label: str):
+    """A method's colour where the label starts with a method name (``"IM c=-200"``)."""
+    return _METHOD_COLOURS.get(label.split()[0].lower()) if label else None
+
+
+def _labels(series: dict) -> list:
+    """Legend labels; a series equal to an earlier one is marked ``(identical to X)``."""
+    labels, seen = [], []
+    for name, y in series.items():
+        same = next((n for n, prev in seen if prev.shape == y.shape and np.array_equal(prev, y)),
+                    None)
+        labels.append(name if same is None else f"{name} (identical to {same})")
+        seen.append((name, y))
+    return labels
+
+
+def fraction_curves(panels, title: str, path: str | None = None, smooth: int = 10):
+    """One panel per ``(subtitle, ylabel, {label: [runs, E] of 0/1 or fractions})``: the mean over
+    runs of the ``smooth``-episode moving average with its 95% band, as a fraction in [0, 1].
+    Labels starting with a method name take that method's colour."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 3.9), squeeze=False)
+    for ax, (sub, ylabel, series) in zip(axes[0], panels):
+        series = {k: np.asarray(v, float) for k, v in series.items()}
+        for (label, y), text in zip(series.items(), _labels(series)):
+            m, h = mean_ci(_smooth(y, smooth), axis=0)
+            h = np.nan_to_num(h)  # one run: no band
+            ep = np.arange(1, m.shape[0] + 1)
+            colour = _colour(label)
+            line, = ax.plot(ep, m, label=f"{text} (n = {y.shape[0]})", lw=1.3, color=colour)
+            ax.fill_between(ep, np.clip(m - h, 0, 1), np.clip(m + h, 0, 1),
+                            color=line.get_color(), alpha=0.18, lw=0)
+        ax.set(xlabel="episode", ylabel=f"{ylabel} ({smooth}-episode mean)", title=sub,
+               ylim=(-0.02, 1.02))
+        ax.legend(fontsize=7, title="mean, 95% CI band", title_fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def relocation_boxes(panels, title: str, path: str | None = None, optimum: int | None = None):
+    """One panel per ``(subtitle, {method: (exploited [runs], all moves [runs])})``: a box per
+    method of the relocations the thesis counts (every move but the final episode's), with the
+    mean of all moves marked beside it."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 3.8), squeeze=False)
+    for ax, (sub, per_method) in zip(axes[0], panels):
+        names = list(per_method)
+        pos = np.arange(1, len(names) + 1)
+        box = ax.boxplot([per_method[m][0] for m in names], positions=pos, widths=0.5,
+                         patch_artist=True)
+        for patch, m in zip(box["boxes"], names):
+            patch.set(facecolor=_METHOD_COLOURS.get(m, "lightgrey"), alpha=0.5)
+        ax.plot(pos + 0.33, [np.mean(per_method[m][1]) for m in names], "kx", ms=6,
+                label="all moves (mean)")
+        if optimum is not None:
+            ax.axhline(optimum, color="green", ls="--", lw=1, label=f"thesis optimum {optimum}")
+        n = len(next(iter(per_method.values()))[0])
+        ax.set_xticks(pos, [m.upper() for m in names])
+        ax.set(xlabel="method", ylabel="relocations per run (thesis count)",
+               title=f"{sub} ({n} runs)")
+        ax.legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)

@@ -1,0 +1,28 @@
+"""``python -m jaxim.reproduce [--quick] [--out DIR] [--study-seeds N] ...``: every experiment
+behind the thesis's findings, judged by explicit rules, written to ``DIR/reproduction.md``.
+
+For each finding the report gives the thesis's claim, jaxim's numbers (mean over runs with its
+95% interval and n) with the thesis's published parameters (:func:`jaxim.thesis.published_setting`),
+with the best settings of a parameter study run here at the comparisons' horizon and the thesis's
+20 seeds (or read from ``results/<scenario>/summary.json`` with ``--use-study-results``) and, for
+the comparisons, with every method at one setting; a figure; and a verdict computed in code.
+Then the sensitivity to the choices the thesis leaves open (docs/design.md §3) and the thesis's
+future work (§4.2, §5.3), evaluated. The report is generated, never hand-edited; every file is
+written atomically.
+
+Modules by role: :mod:`.rules` (the verdict rules, pure), :mod:`.verdicts` (what a rule returns,
+shared curve measures), :mod:`.findings` (the findings as data, and judging them), :mod:`.runner`
+(running and memoising the experiments, the compared settings), :mod:`.figures` and
+:mod:`.sections` (figures, sensitivity and future work), :mod:`.writer` (the markdown),
+:mod:`.cli` (options and sizes).
+"""
+
+from .cli import FULL, QUICK, build_parser, main
+from .findings import FINDINGS, TITLES, Evidence, Finding, FindingResult, run_findings
+from .runner import SOURCES, Runner, choose_settings
+from .verdicts import NOT, PARTLY, REPRODUCED, VERDICTS, Judgement, combine
+from .writer import SECTIONS
+
+__all__ = ["FINDINGS", "FULL", "NOT", "PARTLY", "QUICK", "REPRODUCED", "SECTIONS", "SOURCES",
+           "TITLES", "VERDICTS", "Evidence", "Finding", "FindingResult", "Judgement", "Runner",
+           "build_parser", "choose_settings", "combine", "main", "run_findings"]

@@ -1,0 +1,87 @@
+"""The report's figures, drawn by :mod:`jaxim.plots` (and :mod:`jaxim.plots.report`) from the
+findings' evidence: titles name the world, the methods and where the settings come from."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import plots, thesis
+from ..plots import report as report_plots
+from .findings import FIG47, FIG47_C, LABELS
+from .verdicts import exploited_relocations
+
+WORLD = {"gridworld": "first grid world", "two-goals": "scenario 1 (two goals)",
+         "traps": "scenario 2 (traps)", "relocating": "scenario 3 (relocating target)",
+         "market": "scenario 4 (market)"}
+
+
+def setting_text(s) -> str:
+    return f"ε={s[0]:g}, α={s[1]:g}, γ={s[2]:g}"
+
+
+def comparison(curves: dict, title: str, path):
+    """:func:`jaxim.plots.comparison` of ``{label: Results}``."""
+    plots.comparison({k: (r.returns, r.steps) for k, r in curves.items()}, title, path)
+
+
+def _methods_title(ev, scen, src):
+    n = ev.runner.seeds_for(scen)
+    return f"{WORLD[scen]}: {', '.join(m.upper() for m in thesis.METHODS_BY_SCENARIO[scen])} at " \
+           f"{LABELS[src]}, {n} seeds (settings: report table)"
+
+
+def _terminal_panels(ev, scen, src, terminals, methods):
+    return [(f"ending at {t} ({LABELS[src]})", f"fraction of runs ending at {t}",
+             {m.upper(): ev.hit(scen, src, m, t) for m in methods}) for t in terminals]
+
+
+def draw_findings(ev, names, fig):
+    """Draw every figure in ``names`` (as the findings list them) at ``fig(name)``."""
+    for name in sorted(names):
+        stem = name[:-4]
+        scen, _, src = stem.rpartition("_")
+        if scen in WORLD and src in LABELS:
+            comparison({m: ev.res(scen, src, m) for m in thesis.METHODS_BY_SCENARIO[scen]},
+                       _methods_title(ev, scen, src), fig(name))
+        elif name == "two-goals_T0.png":
+            report_plots.fraction_curves(
+                [p for s in ("thesis", "study") for p in _terminal_panels(
+                    ev, "two-goals", s, ["T0"], thesis.THESIS_METHODS)],
+                f"{WORLD['two-goals']}: episodes ending at T0 (+100), "
+                f"{ev.runner.seeds_for('two-goals')} seeds", fig(name))
+        elif name == "market_terminals.png":
+            report_plots.fraction_curves(
+                _terminal_panels(ev, "market", "thesis", ev.env("market").terminal_names,
+                                 thesis.THESIS_METHODS),
+                f"{WORLD['market']}: episodes ending at each merchant, thesis parameters, "
+                f"{ev.runner.seeds_for('market')} seeds", fig(name))
+        elif name == "traps_study_sarsa.png":
+            r, axes, steps = ev.traps_study
+            plots.parameter_study(
+                r, np.ones_like(r) if steps is None else steps, axes,
+                f"{WORLD['traps']}: SARSA parameter study (as Fig A.5; each value averaged over "
+                f"the other parameters), {len(axes['seed'])} seed(s) per setting", fig(name))
+        elif name == "relocating_relocations.png":
+            panels = []
+            for s in ("thesis", "study"):
+                res = {m: ev.res("relocating", s, m) for m in thesis.THESIS_METHODS}
+                panels.append((LABELS[s], {m: (exploited_relocations(r.relocations),
+                                               r.relocations.sum(axis=1))
+                                           for m, r in res.items()}))
+            E = ev.sizes["episodes"]["relocating"]
+            report_plots.relocation_boxes(
+                panels, f"{WORLD['relocating']}: target relocations per run",
+                fig(name), optimum=E // ev.env("relocating").relocate_every - 1)
+        elif name == "fig47_c.png":
+            sweep = ev.c_sweep()
+            comparison({f"IM c={c:g}": sweep.sel(c=c).results for c in (thesis.C, FIG47_C)},
+                       f"{WORLD['market']}: IM ({setting_text(FIG47)}), c = {thesis.C:g} vs "
+                       f"{FIG47_C:g} (Fig 4.7), {ev.sizes['market_seeds']} seeds", fig(name))
+        elif name == "fig47_banana.png":
+            report_plots.fraction_curves(
+                [("banana deliveries", "fraction of runs ending at the banana merchant",
+                  {f"IM c={c:g}": ev.banana(c) for c in (thesis.C, FIG47_C)})],
+                f"{WORLD['market']}: IM ({setting_text(FIG47)}), banana deliveries by c",
+                fig(name))
+        else:
+            raise ValueError(f"no drawing for figure {name!r}")

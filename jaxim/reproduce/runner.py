@@ -1,0 +1,182 @@
+"""Running the report's experiments: the memoising :class:`Runner` and the settings it compares.
+
+Every comparison run uses the same base seed (:data:`COMPARISON_SEED`), so seed index i gets the
+same random stream for every method, setting and c (the sweep's common random numbers): the
+rules can pair runs by seed. The parameter study uses base seed 0, disjoint from the runs it
+selects settings for.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+from .. import thesis
+
+#: Base seed of every comparison run (paired across methods and settings).
+COMPARISON_SEED = 1
+#: Base seed of the parameter study that chooses the "study" settings.
+STUDY_SEED = 0
+
+#: Where the compared settings come from; "same" runs every method at one setting (SARSA's
+#: published one) for the claims about a method rather than its tuning.
+SOURCES = ("thesis", "study", "same")
+SOURCE_LABEL = {"thesis": "thesis parameters", "study": "study-best parameters",
+                "same": "same parameters (SARSA's thesis setting)"}
+
+
+class Runner:
+    """Runs (and memoises) every batch, with progress lines and time accounting."""
+
+    def __init__(self, sizes, cache_dir=None, quiet=False):
+        self.sizes = sizes
+        self.cache_dir = cache_dir
+        self.quiet = quiet
+        self.memo = {}
+        self.t0 = time.perf_counter()
+        self.agent_steps = 0
+        self.envs = {}
+        self.batches = 0
+        self.reused = 0  # batches whose every chunk came from --cache-dir
+
+    def log(self, text):
+        if not self.quiet:
+            print(f"[{time.perf_counter() - self.t0:7.1f} s] {text}", file=sys.stderr, flush=True)
+
+    def env(self, scenario, **kw):
+        from ..envs import make
+
+        key = (scenario, tuple(sorted(kw.items())))
+        if key not in self.envs:
+            self.envs[key] = make(scenario, **kw)
+        return self.envs[key]
+
+    def grid(self, scenario, method, epsilon, alpha, gamma, seeds, *, c=None,
+             seed=COMPARISON_SEED, horizon=None, env_kw=None, td=None, beta=0.1, label="",
+             **cfg):
+        """:func:`jaxim.sweep.run_grid` of one world and method, memoised on every argument."""
+        from .. import sweep
+        from ..study import default_max_batch
+
+        env_kw = env_kw or {}
+        episodes = self.sizes["episodes"][scenario]
+        horizon = horizon or self.sizes["horizon"]
+        key = (scenario, tuple(sorted(env_kw.items())), method, td, tuple(epsilon), tuple(alpha),
+               tuple(gamma), None if c is None else tuple(c), beta, seeds, seed, horizon,
+               tuple(sorted(cfg.items())))
+        if key in self.memo:
+            return self.memo[key]
+        env = self.env(scenario, **env_kw)
+        t = time.perf_counter()
+        cache, before = None, 0
+        if self.cache_dir:
+            cache = os.path.join(self.cache_dir, scenario)
+            os.makedirs(cache, exist_ok=True)
+            before = len(os.listdir(cache))
+        g = sweep.run_grid(env, method, epsilon=list(epsilon), alpha=list(alpha),
+                           gamma=list(gamma), c=None if c is None else list(c), seeds=seeds,
+                           episodes=episodes, horizon=horizon, seed=seed, beta=beta, td=td,
+                           max_batch=default_max_batch(env, episodes), cache_dir=cache,
+                           return_q=False, **cfg)
+        self.agent_steps += g.agent_steps
+        self.batches += 1
+        if cache is not None and len(os.listdir(cache)) == before:
+            self.reused += 1
+        self.log(f"{scenario} {method}{'/' + td if td else ''} {label}: "
+                 f"{int(np.prod(g.shape))} agents, {g.agent_steps / 1e6:.1f} M steps, "
+                 f"{time.perf_counter() - t:.1f} s")
+        self.memo[key] = g
+        return g
+
+    def seeds_for(self, scenario) -> int:
+        """Comparison seeds of a world (the market has its own count, as Fig 4.5)."""
+        return self.sizes["market_seeds" if scenario == "market" else "seeds"]
+
+    def one(self, scenario, method, setting, seeds=None, *, c=thesis.C, **kw):
+        """Results of one setting ``(epsilon, alpha, gamma, ...)`` over ``seeds`` comparison
+        seeds (TDE's epsilon is its schedule's start, jaxim.thesis.TDE_EPSILON0)."""
+        seeds = self.seeds_for(scenario) if seeds is None else seeds
+        e, a, g = setting[:3]
+        if method == "tde":
+            e = thesis.TDE_EPSILON0
+        return self.grid(scenario, method, [e], [a], [g], seeds, c=[c], **kw).results
+
+
+def study_grid(sizes) -> dict:
+    """The parameter study's grid: ``sizes["grid"]`` or the appendix grid (jaxim.thesis)."""
+    if sizes["grid"] is not None:
+        return {k: list(v) for k, v in sizes["grid"].items()}
+    return thesis.study_grid()
+
+
+def same_settings(scenario) -> dict:
+    """Every method at SARSA's published setting of ``scenario`` (TDE: its schedule)."""
+    s = thesis.published_setting(scenario, "sarsa")
+    return {m: (*s[:3], "SARSA's thesis setting") for m in thesis.METHODS_BY_SCENARIO[scenario]}
+
+
+def _load_summary(args, scen):
+    path = os.path.join(args.results_dir, scen, "summary.json")
+    if not (args.use_study_results and os.path.exists(path)):
+        return None, path
+    with open(path) as f:
+        return json.load(f), path
+
+
+def _study_run(runner, sizes, scen, method):
+    grid = study_grid(sizes)
+    if method == "tde":
+        grid["epsilon"] = [thesis.TDE_EPSILON0]
+    return runner.grid(scen, method, grid["epsilon"], grid["alpha"], grid["gamma"],
+                       sizes["study_seeds"], seed=STUDY_SEED, horizon=sizes["study_horizon"],
+                       label="parameter study")
+
+
+def _traps_study_from_results(args, loaded):
+    arrays = os.path.join(args.results_dir, "traps", "arrays.npz")
+    if not (loaded and os.path.exists(arrays)):
+        return None
+    with np.load(arrays) as z:
+        if "study_sarsa_returns" not in z.files:
+            return None
+        ax = dict(loaded["parameter_study"]["sarsa"]["grid"])
+        r = z["study_sarsa_returns"]
+        ax["seed"] = list(range(r.shape[-2]))
+        return r, ax, z["study_sarsa_steps"] if "study_sarsa_steps" in z.files else None
+
+
+def choose_settings(runner, args, sizes):
+    """``settings[scenario][source][method] = (epsilon, alpha, gamma, note)`` for every source of
+    :data:`SOURCES`, and the traps SARSA study arrays ``(returns, axes, steps)`` (for F3c). The
+    "study" settings are :func:`jaxim.study.best_setting` of a study at ``sizes["study_*"]``."""
+    from ..study import best_setting
+
+    settings, traps_study = {}, None
+    for scen in thesis.SCENARIOS:
+        methods = thesis.METHODS_BY_SCENARIO[scen]
+        settings[scen] = {"thesis": {m: thesis.published_setting(scen, m) for m in methods},
+                          "study": {}, "same": same_settings(scen)}
+        loaded, path = _load_summary(args, scen)
+        for m in methods:
+            if loaded and m in loaded.get("chosen_settings", {}):
+                s = loaded["chosen_settings"][m]
+                settings[scen]["study"][m] = (s["epsilon"], s["alpha"], s["gamma"],
+                                              f"{path}: {s.get('source', '')}")
+                continue
+            g = _study_run(runner, sizes, scen, m)
+            best, ret, steps = best_setting(g)
+            settings[scen]["study"][m] = (best["epsilon"], best["alpha"], best["gamma"],
+                                          f"parameter study here (mean return {ret:.2f}, "
+                                          f"steps {steps:.0f})")
+            if scen == "traps" and m == "sarsa":
+                traps_study = (g.returns, dict(g.axes), g.steps)
+        if scen == "traps" and traps_study is None:
+            traps_study = _traps_study_from_results(args, loaded)
+            if traps_study is None:
+                g = _study_run(runner, sizes, scen, "sarsa")
+                traps_study = (g.returns, dict(g.axes), g.steps)
+    return settings, traps_study

@@ -1,0 +1,136 @@
+"""Writing ``reproduction.md``: sizes, settings, the verdict table, each finding with its claim,
+rule, numbers and figures, then the sensitivity and future-work sections (atomically)."""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+
+from .. import thesis
+from ..io import atomic_text
+from .findings import TITLES
+from .runner import SOURCE_LABEL, SOURCES
+
+#: Section headings of the report, in order (the tests check each is present).
+SECTIONS = ("Sizes and seeds", "Settings compared", "Verdicts", "Findings",
+            "Sensitivity to the open choices", "The thesis's future work", "What is missing")
+
+
+def _environment_text():
+    import jax
+
+    from ..study.outputs import versions
+
+    v = versions()
+    devs = jax.devices()
+    return (f"jaxim {v['jaxim']}, JAX {v['jax']}, NumPy {v['numpy']}, Python {v['python']}; "
+            f"{v['platform']}; {os.cpu_count()} CPU core(s); {len(devs)} JAX device(s) "
+            f"({devs[0].platform})")
+
+
+def _grid_text(sizes):
+    if sizes["grid"] is not None:
+        return json.dumps(sizes["grid"])
+    g = thesis.study_grid()
+    return " × ".join(f"{k} {{{', '.join(f'{v:g}' for v in vals)}}}" for k, vals in g.items()) + \
+        " (TDE: α × γ)"
+
+
+def _sizes(sizes, args):
+    L = ["## Sizes and seeds", "", "| item | value |", "|---|---|",
+         f"| comparison seeds | {sizes['seeds']} per method ({sizes['market_seeds']} on the market, "
+         "as Fig 4.5); base seed 1 for every method and setting, so seed i is the same random "
+         "stream everywhere and comparisons pair runs by seed |",
+         f"| sensitivity / count / two-goals c-sweep seeds | {sizes['sens_seeds']} |",
+         "| episodes | " + ", ".join(f"{k} {v}" for k, v in sizes["episodes"].items()) + " |",
+         f"| horizon | {sizes['horizon']} steps (comparisons, sensitivity, future work) |",
+         f"| parameter study | {sizes['study_seeds']} seed(s) per setting (base seed 0), horizon "
+         f"{sizes['study_horizon']}, grid {_grid_text(sizes)}"
+         + (" — chosen settings read from results/ where present (--use-study-results)"
+            if args.use_study_results else "") + " |",
+         "| best setting | jaxim.study.best_setting's default criterion |",
+         "| intervals | 95%: Student-t over runs for means, Wilson for fractions of runs, "
+         "paired Student-t over common seeds for every comparison; n given with each |", ""]
+    if sizes["study_horizon"] < sizes["horizon"] or sizes["study_seeds"] < thesis.STUDY_SEEDS:
+        L += [f"The parameter study is smaller than the comparisons' sizes (the thesis: "
+              f"{thesis.STUDY_SEEDS} seeds, horizon {thesis.HORIZON}): {sizes['study_seeds']} "
+              f"seed(s), horizon {sizes['study_horizon']}.", ""]
+    return L
+
+
+def _settings(settings):
+    L = ["## Settings compared", "", "| scenario | method | " + " | ".join(
+        f"{SOURCE_LABEL[s]} (ε, α, γ) | note" for s in SOURCES) + " |",
+        "|---|---|" + "---|---|" * len(SOURCES)]
+    for scen in thesis.SCENARIOS:
+        for m in thesis.METHODS_BY_SCENARIO[scen]:
+            cells = []
+            for src in SOURCES:
+                s = settings[scen][src][m]
+                e = "schedule" if m == "tde" else f"{s[0]:g}"
+                cells += [f"{e}, {s[1]:g}, {s[2]:g}", str(s[3])]
+            L.append(f"| {scen} | {m.upper()} | " + " | ".join(cells) + " |")
+    return L + ["", f"TDE's ε is its schedule: {thesis.TDE_EPSILON0:g} for the first quarter of "
+                "the episodes, then decaying with τ = "
+                f"{thesis.TDE_TAU:g} (docs/design.md §3.7). The same-parameter runs judge the "
+                "comparison findings (F3b, F4, F5b, F7) as claims about the methods, not their "
+                "tuning.", ""]
+
+
+def _findings(findings):
+    L = ["## Verdicts", "", "| finding | thesis | jaxim | verdict |", "|---|---|---|---|"]
+    for f in findings:
+        for label, j in f.judgements.items():
+            L.append(f"| {f.key}: {TITLES[f.key]} | {f.source_text} | {label}: {j.reason} | "
+                     f"**{j.verdict}** |")
+    L += ["", "## Findings", ""]
+    for f in findings:
+        L += [f"### {f.key}. {f.title}", "", f"**Thesis** ({f.source_text}): {f.claim}.", "",
+              f"**Rule:** {f.rule}", ""]
+        for label, j in f.judgements.items():
+            L += [f"**jaxim, {label}:**", ""] + [f"- {line}" for line in j.lines]
+            L += ["", f"**Verdict ({label}): {j.verdict}** — {j.reason}.", ""]
+        if f.note:
+            L += [f"*Note:* {f.note}", ""]
+        L += [f"![{f.key}](figures/{name})\n" for name in dict.fromkeys(f.figures)]
+    return L
+
+
+def write_report(path, args, argv, sizes, settings, findings, sens, future, runner, seconds):
+    """Write the report to ``path`` (atomically) and return its text."""
+    now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    cmd = "python -m jaxim.reproduce" + ("" if not argv else " " + " ".join(argv))
+    L = ["# Reproduction report: the thesis's findings in jaxim", "",
+         f"> **Generated file — do not edit by hand.** Written by `{cmd}` on {now}, in "
+         f"{seconds / 60:.1f} min ({runner.agent_steps / 1e6:.0f} M agent-steps; "
+         f"{runner.reused} of {runner.batches} batches reused from --cache-dir).",
+         f"> Versions and machine: {_environment_text()}.", ""]
+    if args.quick:
+        L += ["> **QUICK MODE**: tiny sizes (few seeds, few episodes, short horizon, a tiny "
+              "parameter grid). The numbers and verdicts are meaningless; this run only checks "
+              "that every section is produced.", ""]
+    L += ["Each finding: the thesis's claim (quoted, with its section or figure), the rule that "
+          "judges it (written in code: `jaxim/reproduce/rules.py`), jaxim's numbers (mean over "
+          "runs with its 95% interval and n; comparisons as paired differences over common "
+          "seeds) and a verdict, with the thesis's published parameters, with the best settings "
+          "of the parameter study and, for comparisons, with every method at one setting.", ""]
+    L += _sizes(sizes, args) + _settings(settings) + _findings(findings)
+    L += ["## Sensitivity to the open choices", "",
+          "docs/design.md §3 lists the choices the thesis leaves open. Each table: final return and "
+          "steps (last 20% of episodes, mean [95% CI] (n runs)), the fraction of those episodes "
+          "ending at each terminal or timing out, with the thesis's parameters.", ""]
+    for title, lines in sens:
+        L += [f"### {title}", ""] + lines
+    L += ["## The thesis's future work", ""]
+    for title, lines in future:
+        L += [f"### {title}", ""] + lines
+    L += ["## What is missing", "",
+          "- The thesis's per-run detail figures (A.2-A.40: reward per time-step, heat maps, "
+          "Q-function arrows) are not redrawn here; `python -m jaxim.study` draws them.",
+          "- Fig 4.1's drawn paths (optimal vs learnt) are summarised by the final steps only.",
+          "- Where the thesis publishes no setting (TDE on scenarios 1 and 3) the 'thesis' row "
+          "uses SARSA's α, γ (named in the settings table).", ""]
+    text = "\n".join(L)
+    atomic_text(path, text)
+    return text
