@@ -80,8 +80,7 @@ def wired():
     sizes = _sizes()
     fake = FakeRunner(sizes)
     traps_study = (np.random.default_rng(9).normal(size=(2, 1, 2, 2, 40)),
-                   {"epsilon": [0.01, 0.1], "alpha": [0.5], "gamma": [0.5, 1.0], "seed": [0, 1]},
-                   None)
+                   {"epsilon": [0.01, 0.1], "alpha": [0.5], "gamma": [0.5, 1.0], "seed": [0, 1]})
     try:
         out = rp.run_findings(fake, _settings(), traps_study, sizes, fig=None)
     finally:
@@ -271,3 +270,43 @@ def test_quick_report_figures_exist(quick_report):
         path = out / "figures" / n
         assert path.exists() and path.stat().st_size > 1000, n
     assert not [f for f in os.listdir(out / "figures") if f.startswith(".tmp-")]
+
+
+# ----------------------------------------------------------------------------- report figures
+def test_fraction_curves_draw_the_smoothed_mean_and_mark_identical_curves():
+    import matplotlib.pyplot as plt
+
+    from jaxim.plots import report as rplots
+
+    rng = np.random.default_rng(5)
+    a = rng.random((6, 30)) < 0.4
+    fig = rplots.fraction_curves([("T0", "fraction of runs", {"SARSA": a, "CM": a.copy(),
+                                                               "IM": ~a})], "t", smooth=5)
+    ax = fig.axes[0]
+    lines = ax.get_lines()
+    labels = [ln.get_label() for ln in lines]
+    assert labels == ["SARSA (n = 6)", "CM (identical to SARSA) (n = 6)", "IM (n = 6)"]
+    want = np.array([a[:, max(0, t - 4):t + 1].mean() for t in range(30)])  # trailing 5-ep mean
+    np.testing.assert_allclose(lines[0].get_ydata(), want)
+    np.testing.assert_array_equal(lines[0].get_xdata(), np.arange(30))
+    assert lines[0].get_color() != lines[2].get_color()
+    for band in ax.collections:  # bands stay inside [0, 1]
+        y = band.get_paths()[0].vertices[:, 1]
+        assert y.min() >= 0 and y.max() <= 1
+    plt.close(fig)
+
+
+def test_relocation_boxes_show_the_thesis_count_and_all_moves():
+    import matplotlib.pyplot as plt
+
+    from jaxim.plots import report as rplots
+
+    per = {"sarsa": (np.array([19, 18, 19]), np.array([20, 19, 20])),
+           "tde": (np.array([3, 4, 5]), np.array([3, 5, 5]))}
+    fig = rplots.relocation_boxes([("thesis parameters", per)], "t", optimum=19)
+    ax = fig.axes[0]
+    marks = [ln for ln in ax.get_lines() if ln.get_label() == "all moves (mean)"]
+    np.testing.assert_allclose(marks[0].get_ydata(), [59 / 3, 13 / 3])
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["SARSA", "TDE"]
+    assert "thesis count" in ax.get_ylabel()
+    plt.close(fig)

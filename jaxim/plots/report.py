@@ -24,6 +24,9 @@ def _smooth(x, w: int):
     return out / np.minimum(np.arange(1, c.shape[-1] + 1), w)
 
 
+_STYLES = ("-", "--", ":", "-.")
+
+
 def _colour(label: str):
     """A method's colour where the label starts with a method name (``"IM c=-200"``)."""
     return _METHOD_COLOURS.get(label.split()[0].lower()) if label else None
@@ -40,27 +43,43 @@ def _labels(series: dict) -> list:
     return labels
 
 
-def fraction_curves(panels, title: str, path: str | None = None, smooth: int = 10):
-    """One panel per ``(subtitle, ylabel, {label: [runs, E] of 0/1 or fractions})``: the mean over
-    runs of the ``smooth``-episode moving average with its 95% band, as a fraction in [0, 1].
-    Labels starting with a method name take that method's colour."""
-    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 3.9), squeeze=False)
+def mean_curves(panels, title: str, path: str | None = None, smooth: int = 10,
+                limits: tuple | None = None, colours: str = "method"):
+    """One panel per ``(subtitle, ylabel, {label: [runs, E]})``: the mean over runs of the
+    ``smooth``-episode moving average with its 95% band (clipped to ``limits``, if given).
+    ``colours``: ``"method"`` (labels starting with a method name take its colour; a second
+    curve of one method a new line style) or a colormap name (one colour per curve, in order,
+    as for a parameter's values)."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 3.9), squeeze=False)
     for ax, (sub, ylabel, series) in zip(axes[0], panels):
         series = {k: np.asarray(v, float) for k, v in series.items()}
-        for (label, y), text in zip(series.items(), _labels(series)):
+        cmap = None if colours == "method" else plt.get_cmap(colours, max(len(series), 2))
+        seen = {}
+        for j, ((label, y), text) in enumerate(zip(series.items(), _labels(series))):
+            colour = _colour(label) if cmap is None else cmap(j)
+            style = _STYLES[seen.get(colour, 0) % len(_STYLES)]  # same method: new line style
+            seen[colour] = seen.get(colour, 0) + 1
             m, h = mean_ci(_smooth(y, smooth), axis=0)
             h = np.nan_to_num(h)  # one run: no band
-            ep = np.arange(1, m.shape[0] + 1)
-            colour = _colour(label)
-            line, = ax.plot(ep, m, label=f"{text} (n = {y.shape[0]})", lw=1.3, color=colour)
-            ax.fill_between(ep, np.clip(m - h, 0, 1), np.clip(m + h, 0, 1),
-                            color=line.get_color(), alpha=0.18, lw=0)
-        ax.set(xlabel="episode", ylabel=f"{ylabel} ({smooth}-episode mean)", title=sub,
-               ylim=(-0.02, 1.02))
+            lo, hi = (m - h, m + h) if limits is None else (np.clip(m - h, *limits),
+                                                            np.clip(m + h, *limits))
+            ep = np.arange(m.shape[0])
+            line, = ax.plot(ep, m, label=f"{text} (n = {y.shape[0]})", lw=1.3, color=colour,
+                            ls=style)
+            ax.fill_between(ep, lo, hi, color=line.get_color(), alpha=0.18, lw=0)
+        ax.set(xlabel="episode", ylabel=f"{ylabel}\n({smooth}-episode mean)", title=sub)
+        if limits is not None:
+            pad = 0.02 * (limits[1] - limits[0])
+            ax.set_ylim(limits[0] - pad, limits[1] + pad)
         ax.legend(fontsize=7, title="mean, 95% CI band", title_fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def fraction_curves(panels, title: str, path: str | None = None, smooth: int = 10):
+    """:func:`mean_curves` of 0/1 or fraction arrays, on [0, 1]."""
+    return mean_curves(panels, title, path, smooth, limits=(0.0, 1.0))
 
 
 def relocation_boxes(panels, title: str, path: str | None = None, optimum: int | None = None):
@@ -72,7 +91,7 @@ def relocation_boxes(panels, title: str, path: str | None = None, optimum: int |
         names = list(per_method)
         pos = np.arange(1, len(names) + 1)
         box = ax.boxplot([per_method[m][0] for m in names], positions=pos, widths=0.5,
-                         patch_artist=True)
+                         patch_artist=True, medianprops=dict(color="black"))
         for patch, m in zip(box["boxes"], names):
             patch.set(facecolor=_METHOD_COLOURS.get(m, "lightgrey"), alpha=0.5)
         ax.plot(pos + 0.33, [np.mean(per_method[m][1]) for m in names], "kx", ms=6,

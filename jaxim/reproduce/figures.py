@@ -8,7 +8,7 @@ import numpy as np
 from .. import plots, thesis
 from ..plots import report as report_plots
 from .findings import FIG47, FIG47_C, LABELS
-from .verdicts import exploited_relocations
+from .verdicts import best_cells, cell_means, exploited_relocations
 
 WORLD = {"gridworld": "first grid world", "two-goals": "scenario 1 (two goals)",
          "traps": "scenario 2 (traps)", "relocating": "scenario 3 (relocating target)",
@@ -25,13 +25,27 @@ def comparison(curves: dict, title: str, path):
 
 
 def _methods_title(ev, scen, src):
-    n = ev.runner.seeds_for(scen)
-    return f"{WORLD[scen]}: {', '.join(m.upper() for m in thesis.METHODS_BY_SCENARIO[scen])} at " \
-           f"{LABELS[src]}, {n} seeds (settings: report table)"
+    methods = thesis.METHODS_BY_SCENARIO[scen]
+    who = methods[0].upper() if len(methods) == 1 else "every method"
+    return f"{WORLD[scen]}: {who} at {LABELS[src]}, {ev.runner.seeds_for(scen)} seeds"
+
+
+def _best_cell_panels(returns, axes):
+    """F3c's view: for epsilon and gamma, the return curve of each value's best cell."""
+    cells, names, _ = cell_means(returns, axes)
+    per_seed = np.moveaxis(np.asarray(returns, float), list(axes).index("seed"), -2)
+    panels = []
+    for name in ("epsilon", "gamma"):
+        series = {}
+        for v, (idx, at) in best_cells(cells, names, axes, name).items():
+            others = ", ".join(f"{n[0]}={at[n]:g}" for n in names if n != name)
+            series[f"{name}={v:g} ({others})"] = per_seed[idx]
+        panels.append((f"best cell per {name}", "external reward per episode", series))
+    return panels
 
 
 def _terminal_panels(ev, scen, src, terminals, methods):
-    return [(f"ending at {t} ({LABELS[src]})", f"fraction of runs ending at {t}",
+    return [(f"ending at {t} ({LABELS[src]})", "fraction of runs",
              {m.upper(): ev.hit(scen, src, m, t) for m in methods}) for t in terminals]
 
 
@@ -56,11 +70,11 @@ def draw_findings(ev, names, fig):
                 f"{WORLD['market']}: episodes ending at each merchant, thesis parameters, "
                 f"{ev.runner.seeds_for('market')} seeds", fig(name))
         elif name == "traps_study_sarsa.png":
-            r, axes, steps = ev.traps_study
-            plots.parameter_study(
-                r, np.ones_like(r) if steps is None else steps, axes,
-                f"{WORLD['traps']}: SARSA parameter study (as Fig A.5; each value averaged over "
-                f"the other parameters), {len(axes['seed'])} seed(s) per setting", fig(name))
+            r, axes = ev.traps_study
+            report_plots.mean_curves(
+                _best_cell_panels(r, axes),
+                f"{WORLD['traps']}: SARSA parameter study, the best cell per value (as F3c "
+                f"judges it), {len(axes['seed'])} seed(s) per cell", fig(name), colours="viridis")
         elif name == "relocating_relocations.png":
             panels = []
             for s in ("thesis", "study"):
@@ -76,12 +90,13 @@ def draw_findings(ev, names, fig):
             sweep = ev.c_sweep()
             comparison({f"IM c={c:g}": sweep.sel(c=c).results for c in (thesis.C, FIG47_C)},
                        f"{WORLD['market']}: IM ({setting_text(FIG47)}), c = {thesis.C:g} vs "
-                       f"{FIG47_C:g} (Fig 4.7), {ev.sizes['market_seeds']} seeds", fig(name))
+                       f"{FIG47_C:g} as Fig 4.7, {ev.sizes['market_seeds']} seeds", fig(name))
         elif name == "fig47_banana.png":
             report_plots.fraction_curves(
-                [("banana deliveries", "fraction of runs ending at the banana merchant",
+                [("episodes ending at the banana merchant", "fraction of runs",
                   {f"IM c={c:g}": ev.banana(c) for c in (thesis.C, FIG47_C)})],
-                f"{WORLD['market']}: IM ({setting_text(FIG47)}), banana deliveries by c",
+                f"{WORLD['market']}: IM ({setting_text(FIG47)}), banana deliveries by c, "
+                f"{ev.sizes['market_seeds']} seeds",
                 fig(name))
         else:
             raise ValueError(f"no drawing for figure {name!r}")

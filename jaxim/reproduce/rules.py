@@ -13,9 +13,9 @@ import numpy as np
 
 from .. import thesis
 from ..stats import fraction_interval, paired_difference
-from .verdicts import (NOT, PARTLY, REPRODUCED, Judgement, bootstrap_ci, combine, final_mean,
-                       fmt_ci_ep, fmt_ep, grade, interval, itext, run_settle, settle_episode,
-                       trailing_mean, yes)
+from .verdicts import (NOT, PARTLY, REPRODUCED, Judgement, best_cell, best_cells, bootstrap_ci,
+                       cell_means, combine, final_mean, fmt_ci_ep, fmt_ep, grade, interval, itext,
+                       run_settle, settle_episode, trailing_mean, yes)
 
 
 def rule_gridworld(steps, optimum: int, conv_by: int = 60, factor: float = 1.5,
@@ -141,24 +141,6 @@ def rule_fewer_steps(steps_by_method: dict, method: str = "tde", ratio: float = 
     return Judgement(v, reason, lines)
 
 
-def _cell_means(returns, axes: dict):
-    """Per-seed mean return of every cell, as ``[cells..., seed]`` with the seed axis last."""
-    r = np.asarray(returns, float).mean(axis=-1)
-    names = list(axes)
-    s = names.index("seed")
-    return np.moveaxis(r, s, -1), [n for n in names if n != "seed"]
-
-
-def _best_cell(cells, names, axes, mask):
-    """The cell with the highest mean over seeds among those where ``mask`` (over the cell axes)
-    holds: ``(per-seed values, {name: value})``; None if the mask is empty."""
-    means = np.where(mask, cells.mean(axis=-1), -np.inf)
-    if not np.isfinite(means).any():
-        return None
-    idx = np.unravel_index(int(np.argmax(means)), means.shape)
-    return cells[idx], {n: axes[n][i] for n, i in zip(names, idx)}
-
-
 def rule_study_preference(returns, axes: dict, eps_min: float = 0.05,
                           gamma_best: float = 1.0) -> Judgement:
     """F3c. ``returns`` [epsilon, alpha, gamma, seed, E] of the parameter study (common seeds).
@@ -167,23 +149,20 @@ def rule_study_preference(returns, axes: dict, eps_min: float = 0.05,
     best cell with epsilon >= ``eps_min`` beats the best cell with a smaller epsilon (paired over
     seeds, 95% interval above 0); 'gamma = 1': the best cell with gamma = ``gamma_best`` beats
     the best with another gamma likewise. Both: reproduced; one: partly; else not."""
-    cells, names = _cell_means(returns, axes)
-    grids = np.meshgrid(*[np.asarray(axes[n], float) for n in names], indexing="ij")
-    value = dict(zip(names, grids))
+    cells, names, value = cell_means(returns, axes)
     lines, ok = [], {}
     for name, good in (("epsilon", value["epsilon"] >= eps_min),
                        ("gamma", np.isclose(value["gamma"], gamma_best))):
         best = []
-        for v in axes[name]:
-            vals, at = _best_cell(cells, names, axes, np.isclose(value[name], v))
+        for v, (idx, at) in best_cells(cells, names, axes, name).items():
             others = ", ".join(f"{n}={at[n]:g}" for n in names if n != name)
-            best.append(f"{v:g}: {itext(interval(vals), 1)} at {others}")
+            best.append(f"{v:g}: {itext(interval(cells[idx]), 1)} at {others}")
         lines.append(f"best cell per {name}: " + "; ".join(best))
-        hi, lo = _best_cell(cells, names, axes, good), _best_cell(cells, names, axes, ~good)
+        hi, lo = best_cell(cells, names, axes, good), best_cell(cells, names, axes, ~good)
         if hi is None or lo is None:
             ok[name] = False
             continue
-        d = paired_difference(hi[0], lo[0])
+        d = paired_difference(cells[hi[0]], cells[lo[0]])
         ok[name] = d.low > 0
         lines.append(f"{name}: best preferred cell minus best other cell, paired over seeds: "
                      f"{itext(d, 1)}")

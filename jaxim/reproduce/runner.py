@@ -146,12 +146,12 @@ def _traps_study_from_results(args, loaded):
         ax = dict(loaded["parameter_study"]["sarsa"]["grid"])
         r = z["study_sarsa_returns"]
         ax["seed"] = list(range(r.shape[-2]))
-        return r, ax, z["study_sarsa_steps"] if "study_sarsa_steps" in z.files else None
+        return r, ax
 
 
 def choose_settings(runner, args, sizes):
     """``settings[scenario][source][method] = (epsilon, alpha, gamma, note)`` for every source of
-    :data:`SOURCES`, and the traps SARSA study arrays ``(returns, axes, steps)`` (for F3c). The
+    :data:`SOURCES`, and the traps SARSA study's ``(returns, axes)`` (for F3c). The
     "study" settings are :func:`jaxim.study.best_setting` of a study at ``sizes["study_*"]``."""
     from ..study import best_setting
 
@@ -173,10 +173,10 @@ def choose_settings(runner, args, sizes):
                                           f"parameter study here (mean return {ret:.2f}, "
                                           f"steps {steps:.0f})")
             if scen == "traps" and m == "sarsa":
-                traps_study = (g.returns, dict(g.axes), g.steps)
+                traps_study = (g.returns, dict(g.axes))
         if scen == "traps" and traps_study is None:
             traps_study = _traps_study_from_results(args, loaded)
             if traps_study is None:
                 g = _study_run(runner, sizes, scen, "sarsa")
-                traps_study = (g.returns, dict(g.axes), g.steps)
+                traps_study = (g.returns, dict(g.axes))
     return settings, traps_study

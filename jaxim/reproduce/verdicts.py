@@ -114,6 +114,34 @@ def bootstrap_ci(stat, *arrays, reps: int = 200, seed: int = 0):
     return float(lo), float(hi)
 
 
+# ----------------------------------------------------------------------------- parameter studies
+def cell_means(returns, axes: dict):
+    """A study's per-seed mean return of every cell ``[cells..., seed]`` (seed axis moved
+    last), the cell axis names, and each cell's parameter values ``{name: array[cells...]}``."""
+    names = list(axes)
+    cells = np.moveaxis(np.asarray(returns, float).mean(axis=-1), names.index("seed"), -1)
+    rest = [n for n in names if n != "seed"]
+    grids = np.meshgrid(*[np.asarray(axes[n], float) for n in rest], indexing="ij")
+    return cells, rest, dict(zip(rest, grids))
+
+
+def best_cell(cells, names, axes, mask):
+    """Among the cells where ``mask`` holds, the one with the highest mean over seeds:
+    ``(index, {name: value})``; None if the mask is empty."""
+    means = np.where(mask, cells.mean(axis=-1), -np.inf)
+    if not np.isfinite(means).any():
+        return None
+    idx = np.unravel_index(int(np.argmax(means)), means.shape)
+    return idx, {n: axes[n][i] for n, i in zip(names, idx)}
+
+
+def best_cells(cells, names, axes, name) -> dict:
+    """For each value of parameter ``name``, :func:`best_cell` over the other parameters."""
+    value = np.meshgrid(*[np.asarray(axes[n], float) for n in names], indexing="ij")[
+        names.index(name)]
+    return {v: best_cell(cells, names, axes, np.isclose(value, v)) for v in axes[name]}
+
+
 # ----------------------------------------------------------------------------- text
 def interval(x) -> Interval:
     """Student-t interval of per-run values (jaxim.stats.mean_interval)."""
