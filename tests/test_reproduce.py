@@ -281,13 +281,13 @@ def test_fraction_curves_draw_the_smoothed_mean_and_mark_identical_curves():
     rng = np.random.default_rng(5)
     a = rng.random((6, 30)) < 0.4
     fig = rplots.fraction_curves([("T0", "fraction of runs", {"SARSA": a, "CM": a.copy(),
-                                                               "IM": ~a})], "t", smooth=5)
+                                                               "IM": ~a})], "t", smoothing="raw")
     ax = fig.axes[0]
     lines = ax.get_lines()
     labels = [ln.get_label() for ln in lines]
     assert labels == ["SARSA (n = 6)", "CM (identical to SARSA) (n = 6)", "IM (n = 6)"]
-    want = np.array([a[:, max(0, t - 4):t + 1].mean() for t in range(30)])  # trailing 5-ep mean
-    np.testing.assert_allclose(lines[0].get_ydata(), want)
+    np.testing.assert_allclose(lines[0].get_ydata(), a.mean(axis=0))
+    assert ax.get_ylabel() == "fraction of runs\n(raw)"
     np.testing.assert_array_equal(lines[0].get_xdata(), np.arange(30))
     assert lines[0].get_color() != lines[2].get_color()
     for band in ax.collections:  # bands stay inside [0, 1]

@@ -15,15 +15,6 @@ from ..stats import mean_ci
 from . import _METHOD_COLOURS, _save, plt
 
 
-def _smooth(x, w: int):
-    """Trailing moving average over the last axis (window ``w``, shorter at the start)."""
-    c = np.cumsum(np.asarray(x, float), axis=-1)
-    out = c.copy()
-    if c.shape[-1] > w:
-        out[..., w:] = c[..., w:] - c[..., :-w]
-    return out / np.minimum(np.arange(1, c.shape[-1] + 1), w)
-
-
 _STYLES = ("-", "--", ":", "-.")
 
 
@@ -43,10 +34,11 @@ def _labels(series: dict) -> list:
     return labels
 
 
-def mean_curves(panels, title: str, path: str | None = None, smooth: int = 10,
+def mean_curves(panels, title: str, path: str | None = None, smoothing: str = "",
                 limits: tuple | None = None, colours: str = "method"):
-    """One panel per ``(subtitle, ylabel, {label: [runs, E]})``: the mean over runs of the
-    ``smooth``-episode moving average with its 95% band (clipped to ``limits``, if given).
+    """One panel per ``(subtitle, ylabel, {label: [runs, E]})``: the mean over runs with its 95%
+    band (clipped to ``limits``, if given). The caller smooths the runs; ``smoothing`` names
+    how, under the y label (``"10-episode mean"``).
     ``colours``: ``"method"`` (labels starting with a method name take its colour; a second
     curve of one method a new line style) or a colormap name (one colour per curve, in order,
     as for a parameter's values)."""
@@ -59,7 +51,7 @@ def mean_curves(panels, title: str, path: str | None = None, smooth: int = 10,
             colour = _colour(label) if cmap is None else cmap(j)
             style = _STYLES[seen.get(colour, 0) % len(_STYLES)]  # same method: new line style
             seen[colour] = seen.get(colour, 0) + 1
-            m, h = mean_ci(_smooth(y, smooth), axis=0)
+            m, h = mean_ci(y, axis=0)
             h = np.nan_to_num(h)  # one run: no band
             lo, hi = (m - h, m + h) if limits is None else (np.clip(m - h, *limits),
                                                             np.clip(m + h, *limits))
@@ -67,7 +59,8 @@ def mean_curves(panels, title: str, path: str | None = None, smooth: int = 10,
             line, = ax.plot(ep, m, label=f"{text} (n = {y.shape[0]})", lw=1.3, color=colour,
                             ls=style)
             ax.fill_between(ep, lo, hi, color=line.get_color(), alpha=0.18, lw=0)
-        ax.set(xlabel="episode", ylabel=f"{ylabel}\n({smooth}-episode mean)", title=sub)
+        ax.set(xlabel="episode", ylabel=f"{ylabel}\n({smoothing})" if smoothing else ylabel,
+               title=sub)
         if limits is not None:
             pad = 0.02 * (limits[1] - limits[0])
             ax.set_ylim(limits[0] - pad, limits[1] + pad)
@@ -77,9 +70,9 @@ def mean_curves(panels, title: str, path: str | None = None, smooth: int = 10,
     return _save(fig, path)
 
 
-def fraction_curves(panels, title: str, path: str | None = None, smooth: int = 10):
+def fraction_curves(panels, title: str, path: str | None = None, smoothing: str = ""):
     """:func:`mean_curves` of 0/1 or fraction arrays, on [0, 1]."""
-    return mean_curves(panels, title, path, smooth, limits=(0.0, 1.0))
+    return mean_curves(panels, title, path, smoothing, limits=(0.0, 1.0))
 
 
 def relocation_boxes(panels, title: str, path: str | None = None, optimum: int | None = None):

@@ -8,7 +8,16 @@ import numpy as np
 from .. import plots, thesis
 from ..plots import report as report_plots
 from .findings import FIG47, FIG47_C, LABELS
-from .verdicts import best_cells, cell_means, exploited_relocations
+from .verdicts import best_cells, cell_means, exploited_relocations, trailing_mean
+
+#: Episodes in the moving average of the curve figures (as the rules' 10-episode means).
+SMOOTH = 10
+SMOOTHING = f"{SMOOTH}-episode mean"
+
+
+def _smoothed(panels):
+    return [(sub, ylabel, {k: trailing_mean(v, SMOOTH) for k, v in series.items()})
+            for sub, ylabel, series in panels]
 
 WORLD = {"gridworld": "first grid world", "two-goals": "scenario 1 (two goals)",
          "traps": "scenario 2 (traps)", "relocating": "scenario 3 (relocating target)",
@@ -59,22 +68,23 @@ def draw_findings(ev, names, fig):
                        _methods_title(ev, scen, src), fig(name))
         elif name == "two-goals_T0.png":
             report_plots.fraction_curves(
-                [p for s in ("thesis", "study") for p in _terminal_panels(
-                    ev, "two-goals", s, ["T0"], thesis.THESIS_METHODS)],
+                _smoothed([p for s in ("thesis", "study") for p in _terminal_panels(
+                    ev, "two-goals", s, ["T0"], thesis.THESIS_METHODS)]),
                 f"{WORLD['two-goals']}: episodes ending at T0 (+100), "
-                f"{ev.runner.seeds_for('two-goals')} seeds", fig(name))
+                f"{ev.runner.seeds_for('two-goals')} seeds", fig(name), SMOOTHING)
         elif name == "market_terminals.png":
             report_plots.fraction_curves(
-                _terminal_panels(ev, "market", "thesis", ev.env("market").terminal_names,
-                                 thesis.THESIS_METHODS),
+                _smoothed(_terminal_panels(ev, "market", "thesis", ev.env("market").terminal_names,
+                                           thesis.THESIS_METHODS)),
                 f"{WORLD['market']}: episodes ending at each merchant, thesis parameters, "
-                f"{ev.runner.seeds_for('market')} seeds", fig(name))
+                f"{ev.runner.seeds_for('market')} seeds", fig(name), SMOOTHING)
         elif name == "traps_study_sarsa.png":
             r, axes = ev.traps_study
             report_plots.mean_curves(
-                _best_cell_panels(r, axes),
+                _smoothed(_best_cell_panels(r, axes)),
                 f"{WORLD['traps']}: SARSA parameter study, the best cell per value (as F3c "
-                f"judges it), {len(axes['seed'])} seed(s) per cell", fig(name), colours="viridis")
+                f"judges it), {len(axes['seed'])} seed(s) per cell", fig(name), SMOOTHING,
+                colours="viridis")
         elif name == "relocating_relocations.png":
             panels = []
             for s in ("thesis", "study"):
@@ -93,10 +103,10 @@ def draw_findings(ev, names, fig):
                        f"{FIG47_C:g} as Fig 4.7, {ev.sizes['market_seeds']} seeds", fig(name))
         elif name == "fig47_banana.png":
             report_plots.fraction_curves(
-                [("episodes ending at the banana merchant", "fraction of runs",
-                  {f"IM c={c:g}": ev.banana(c) for c in (thesis.C, FIG47_C)})],
+                _smoothed([("episodes ending at the banana merchant", "fraction of runs",
+                            {f"IM c={c:g}": ev.banana(c) for c in (thesis.C, FIG47_C)})]),
                 f"{WORLD['market']}: IM ({setting_text(FIG47)}), banana deliveries by c, "
                 f"{ev.sizes['market_seeds']} seeds",
-                fig(name))
+                fig(name), SMOOTHING)
         else:
             raise ValueError(f"no drawing for figure {name!r}")
