@@ -103,7 +103,8 @@ def test_every_comparison_run_is_the_intended_setting_on_common_seeds(wired):
     for key in fake.requests:
         scen, method, eps, alpha, gamma, c, seeds, seed = key[:8]
         if c == tuple(rp.findings.C_SWEEP):  # F6's grid: Fig 4.7's setting, every c
-            assert (scen, method, (eps[0], alpha[0], gamma[0])) == ("market", "im", thesis.FIG47_SETTING)
+            got = (scen, method, (eps[0], alpha[0], gamma[0]))
+            assert got == ("market", "im", thesis.FIG47_SETTING)
             assert seeds == fake.sizes["market_seeds"]
             continue
         assert c == (thesis.C,) and seed == runner_mod.COMPARISON_SEED

@@ -131,7 +131,8 @@ def rule_fewer_steps(steps_by_method: dict, method: str = "tde", ratio: float = 
         d_one = paired_difference(base, other)
         half.append(d_half.high)
         fewer.append(d_one.high)
-        lines.append(f"{method.upper()} / {m.upper()}: ratio of means {base.mean() / other.mean():.2f}"
+        lines.append(f"{method.upper()} / {m.upper()}: ratio of means "
+                     f"{base.mean() / other.mean():.2f}"
                      f"; paired {method.upper()} - {ratio:g} x {m.upper()} {itext(d_half, 1)}; "
                      f"{method.upper()} - {m.upper()} {itext(d_one, 1)}")
     worst_half, worst_fewer = max(half), max(fewer)

@@ -7,6 +7,7 @@ from __future__ import annotations
 from .. import thesis
 from .figures import WORLD, comparison, setting_text
 from .findings import C_SWEEP, FIG47
+from ..stats import paired_difference
 from .verdicts import exploited_relocations, final_mean, interval, itext
 
 #: Count-based bonus weights tried on the traps (§4.2's suggestion).
@@ -36,12 +37,24 @@ def table(env, rows):
     return lines + ["| " + " | ".join(r) + " |" for r in rows]
 
 
+def paired_lines(curves: dict, ref: str) -> list:
+    """Each variant's final return minus ``ref``'s, paired by seed (every variant runs on the
+    comparison seeds), as markdown list lines."""
+    base = final_mean(curves[ref].returns)
+    return [f"- final return, {label} − {ref}, paired by seed: "
+            f"{itext(paired_difference(final_mean(res.returns), base))}"
+            for label, res in curves.items() if label != ref]
+
+
 def _block(runner, fig, title, intro, scen, variants, figname):
-    """A table and a comparison figure of ``variants`` = [(label, Results, env or None)]."""
+    """A table, the paired differences to the first variant and a comparison figure of
+    ``variants`` = [(label, Results, env or None)]."""
     env = runner.env(scen)
     rows = [perf_row(label, res, e or env)[0] for label, res, e in variants]
-    comparison({label: res for label, res, _ in variants}, f"{WORLD[scen]}: {title}", fig(figname))
-    return [intro, ""] + table(env, rows) + ["", f"![{title}](figures/{figname})", ""]
+    curves = {label: res for label, res, _ in variants}
+    comparison(curves, f"{WORLD[scen]}: {title}", fig(figname))
+    return [intro, ""] + table(env, rows) + [""] + paired_lines(curves, variants[0][0]) + [
+        "", f"![{title}](figures/{figname})", ""]
 
 
 def run_sensitivity(runner, settings, sizes, fig):
@@ -133,7 +146,8 @@ def _bands(runner, settings, sizes, fig):
                        "misachievement", fig(name))
             lines += [f"**{scen}, {m.upper()} ({setting_text(s)}), {runner.seeds_for(scen)} "
                       f"seeds.** Highest final return with band = {best[0]:g}.", ""] + table(
-                env, rows) + ["", f"![band](figures/{name})", ""]
+                env, rows) + [""] + paired_lines(curves, next(iter(curves))) + [
+                "", f"![band](figures/{name})", ""]
     return lines
 
 
@@ -142,21 +156,23 @@ def _count(runner, settings, sizes, fig):
     n = sizes["sens_seeds"]
     s_tde = settings["traps"]["thesis"]["tde"]
     tde = runner.one("traps", "tde", s_tde, n, label="tde (count block)")
-    rows, curves = [perf_row("TDE (thesis)", tde, env)[0]], {"TDE": tde}
+    rows, curves, paired = [perf_row("TDE (thesis)", tde, env)[0]], {"TDE": tde}, []
     for eps in (0.01, 0.1):
         s = (eps, s_tde[1], s_tde[2])
         res = runner.one("traps", "sarsa", s, n, label=f"sarsa eps {eps} (count block)")
         rows.append(perf_row(f"SARSA ε={eps:g}", res, env)[0])
-        curves[f"SARSA ε={eps:g}"] = res
+        same_eps = {f"SARSA ε={eps:g}": res}
         for beta in BETAS:
             res = runner.one("traps", "count", s, n, beta=beta, label=f"count eps {eps} b {beta}")
             rows.append(perf_row(f"count ε={eps:g} β={beta:g}", res, env)[0])
-            curves[f"count ε={eps:g} β={beta:g}"] = res
+            same_eps[f"count ε={eps:g} β={beta:g}"] = res
+        paired += paired_lines(same_eps, f"SARSA ε={eps:g}")
+        curves.update(same_eps)
     comparison(curves, f"{WORLD['traps']}: count-based bonus vs SARSA and TDE, {n} seeds",
                fig("future_count.png"))
     return [f"r_i = -β log(1 + n(s')) on every step (jaxim.agents.intrinsic.count_reward); "
             f"α = {s_tde[1]:g}, γ = {s_tde[2]:g} (the thesis's TDE setting); {n} seeds.",
-            ""] + table(env, rows) + ["", "![count](figures/future_count.png)", ""]
+            ""] + table(env, rows) + [""] + paired + ["", "![count](figures/future_count.png)", ""]
 
 
 def _c_sweep(runner, settings, sizes, fig):
@@ -175,13 +191,15 @@ def _c_sweep(runner, settings, sizes, fig):
         comparison(curves, f"{WORLD[scen]}: IM ({setting_text(s)}) by the constant c, "
                    f"{nseeds} seeds", fig(name))
         lines += [f"**{scen}, IM ({setting_text(s)}), {nseeds} seeds.**", ""] + table(
-            env, rows) + ["", f"![c](figures/{name})", ""]
+            env, rows) + [""] + paired_lines(curves, f"IM c={thesis.C:g}") + [
+            "", f"![c](figures/{name})", ""]
     return lines
 
 
 def run_future(runner, settings, sizes, fig):
     """Ranged misachievement, a count-based bonus, the constant c."""
-    return [("Ranged levels of misachievement (§4.2, §5.3)", _bands(runner, settings, sizes, fig)),
+    return [("Ranged levels of misachievement (§4.2, §5.3)",
+             _bands(runner, settings, sizes, fig)),
             ("Count-based intrinsic reward on the traps (§4.2's suggestion)",
              _count(runner, settings, sizes, fig)),
             ("The constant c (§5.3)", _c_sweep(runner, settings, sizes, fig))]

@@ -10,7 +10,7 @@ import os
 from .. import thesis
 from ..io import atomic_text
 from .findings import TITLES
-from .runner import SOURCE_LABEL, SOURCES
+from .runner import COMPARISON_SEED, SOURCE_LABEL, SOURCES, STUDY_SEED
 
 #: Section headings of the report, in order (the tests check each is present).
 SECTIONS = ("Sizes and seeds", "Settings compared", "Verdicts", "Findings",
@@ -39,13 +39,14 @@ def _grid_text(sizes):
 
 def _sizes(sizes, args):
     L = ["## Sizes and seeds", "", "| item | value |", "|---|---|",
-         f"| comparison seeds | {sizes['seeds']} per method ({sizes['market_seeds']} on the market, "
-         "as Fig 4.5); base seed 1 for every method and setting, so seed i is the same random "
-         "stream everywhere and comparisons pair runs by seed |",
+         f"| comparison seeds | {sizes['seeds']} per method ({sizes['market_seeds']} on the "
+         f"market, as Fig 4.5); base seed {COMPARISON_SEED} for every method and setting, so "
+         "seed i is the same random stream everywhere and comparisons pair runs by seed |",
          f"| sensitivity / count / two-goals c-sweep seeds | {sizes['sens_seeds']} |",
          "| episodes | " + ", ".join(f"{k} {v}" for k, v in sizes["episodes"].items()) + " |",
          f"| horizon | {sizes['horizon']} steps (comparisons, sensitivity, future work) |",
-         f"| parameter study | {sizes['study_seeds']} seed(s) per setting (base seed 0), horizon "
+         f"| parameter study | {sizes['study_seeds']} seed(s) per setting (base seed "
+         f"{STUDY_SEED}), horizon "
          f"{sizes['study_horizon']}, grid {_grid_text(sizes)}"
          + (" — chosen settings read from results/ where present (--use-study-results)"
             if args.use_study_results else "") + " |",
@@ -117,9 +118,9 @@ def write_report(path, args, argv, sizes, settings, findings, sens, future, runn
           "of the parameter study and, for comparisons, with every method at one setting.", ""]
     L += _sizes(sizes, args) + _settings(settings) + _findings(findings)
     L += ["## Sensitivity to the open choices", "",
-          "docs/design.md §3 lists the choices the thesis leaves open. Each table: final return and "
-          "steps (last 20% of episodes, mean [95% CI] (n runs)), the fraction of those episodes "
-          "ending at each terminal or timing out, with the thesis's parameters.", ""]
+          "docs/design.md §3 lists the choices the thesis leaves open. Each table: final return "
+          "and steps (last 20% of episodes, mean [95% CI] (n runs)), the fraction of those "
+          "episodes ending at each terminal or timing out, with the thesis's parameters.", ""]
     for title, lines in sens:
         L += [f"### {title}", ""] + lines
     L += ["## The thesis's future work", ""]
