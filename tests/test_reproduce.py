@@ -311,3 +311,15 @@ def test_relocation_boxes_show_the_thesis_count_and_all_moves():
     assert [t.get_text() for t in ax.get_xticklabels()] == ["SARSA", "TDE"]
     assert "thesis count" in ax.get_ylabel()
     plt.close(fig)
+
+
+def test_sensitivity_tables_pair_each_variant_with_the_reference_by_seed():
+    from types import SimpleNamespace
+
+    from jaxim.reproduce.sections import paired_lines
+
+    seed = np.linspace(-50, 50, 10)[:, None]  # a large seed effect shared by both variants
+    a = SimpleNamespace(returns=np.tile(seed, (1, 10)))
+    b = SimpleNamespace(returns=np.tile(seed + 2.0, (1, 10)))
+    (line,) = paired_lines({"A": a, "B": b}, "A")
+    assert "B − A" in line and "2.00 [2.00, 2.00] (n = 10)" in line

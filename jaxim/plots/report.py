@@ -42,7 +42,7 @@ def mean_curves(panels, title: str, path: str | None = None, smoothing: str = ""
     ``colours``: ``"method"`` (labels starting with a method name take its colour; a second
     curve of one method a new line style) or a colormap name (one colour per curve, in order,
     as for a parameter's values)."""
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 3.9), squeeze=False)
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 4.6), squeeze=False)
     for ax, (sub, ylabel, series) in zip(axes[0], panels):
         series = {k: np.asarray(v, float) for k, v in series.items()}
         cmap = None if colours == "method" else plt.get_cmap(colours, max(len(series), 2))
@@ -64,7 +64,8 @@ def mean_curves(panels, title: str, path: str | None = None, smoothing: str = ""
         if limits is not None:
             pad = 0.02 * (limits[1] - limits[0])
             ax.set_ylim(limits[0] - pad, limits[1] + pad)
-        ax.legend(fontsize=7, title="mean, 95% CI band", title_fontsize=7)
+        ax.legend(fontsize=7, title="mean over runs, 95% CI band", title_fontsize=7,
+                  loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)  # never over the data
     fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
