@@ -323,3 +323,28 @@ def test_sensitivity_tables_pair_each_variant_with_the_reference_by_seed():
     b = SimpleNamespace(returns=np.tile(seed + 2.0, (1, 10)))
     (line,) = paired_lines({"A": a, "B": b}, "A")
     assert "B − A" in line and "2.00 [2.00, 2.00] (n = 10)" in line
+
+
+def test_use_study_results_reads_the_chosen_settings_and_the_traps_study(tmp_path):
+    import json
+
+    ms = thesis.METHODS_BY_SCENARIO["traps"]
+    (tmp_path / "traps").mkdir()
+    summary = {"chosen_settings": {m: {"epsilon": 0.5, "alpha": 0.25, "gamma": 1.0,
+                                       "source": "parameter study"} for m in ms},
+               "sizes": {"seeds": 20, "horizon": 5000},
+               "parameter_study": {"sarsa": {"grid": {"epsilon": [0.01, 0.1], "alpha": [0.5],
+                                                      "gamma": [1.0]}}}}
+    (tmp_path / "traps" / "summary.json").write_text(json.dumps(summary))
+    returns = np.random.default_rng(2).normal(size=(2, 1, 1, 3, 40)).astype(np.float32)
+    np.savez(tmp_path / "traps" / "arrays.npz", study_sarsa_returns=returns)
+    args = cli.build_parser().parse_args(["--use-study-results", "--results-dir",
+                                          str(tmp_path)])
+    fake = FakeRunner(_sizes())
+    settings, (r, axes) = rp.choose_settings(fake, args, fake.sizes)
+    for m in ms:
+        assert settings["traps"]["study"][m][:3] == (0.5, 0.25, 1.0)
+        assert "20 seeds, horizon 5000" in settings["traps"]["study"][m][3]
+    np.testing.assert_array_equal(r, returns)
+    assert axes["seed"] == [0, 1, 2] and axes["epsilon"] == [0.01, 0.1]
+    assert not [k for k in fake.requests if k[0] == "traps"]  # nothing run for the traps

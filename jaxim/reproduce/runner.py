@@ -163,9 +163,11 @@ def choose_settings(runner, args, sizes):
         loaded, path = _load_summary(args, scen)
         for m in methods:
             if loaded and m in loaded.get("chosen_settings", {}):
-                s = loaded["chosen_settings"][m]
-                settings[scen]["study"][m] = (s["epsilon"], s["alpha"], s["gamma"],
-                                              f"{path}: {s.get('source', '')}")
+                s, size = loaded["chosen_settings"][m], loaded.get("sizes", {})
+                settings[scen]["study"][m] = (
+                    s["epsilon"], s["alpha"], s["gamma"],
+                    f"{path}: {s.get('source', '')} ({size.get('seeds', '?')} seeds, horizon "
+                    f"{size.get('horizon', '?')})")
                 continue
             g = _study_run(runner, sizes, scen, m)
             best, ret, steps = best_setting(g)
