@@ -48,7 +48,8 @@ def yes(flag: bool) -> str:
 
 # ----------------------------------------------------------------------------- per-run values
 def final_mean(x) -> np.ndarray:
-    """Per run, the mean over the final window (the last 20% of episodes, jaxim.thesis)."""
+    """Per run, the mean over the final window (the last 20% of episodes, jaxim.thesis;
+    docs/design.md §3.10)."""
     x = np.asarray(x, float)
     return x[:, -thesis.final_window(x.shape[1]):].mean(axis=1)
 
@@ -57,7 +58,7 @@ def exploited_relocations(relocations) -> np.ndarray:
     """Per run, the target moves the agent could exploit: every move but those of the final
     episode (a move happens on the step that reaches the target, after that step's update, so a
     move in the last episode is never acted on). The thesis's count (§4.2: 19 is "the optimum"
-    of 200 episodes with a move every 10 visits)."""
+    of 200 episodes with a move every 10 visits; docs/design.md §3.3)."""
     r = np.asarray(relocations)
     return r[:, :-1].sum(axis=1)
 

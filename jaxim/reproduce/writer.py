@@ -50,7 +50,7 @@ def _sizes(sizes, args):
          f"{sizes['study_horizon']}, grid {_grid_text(sizes)}"
          + (" — chosen settings read from results/ where present (--use-study-results)"
             if args.use_study_results else "") + " |",
-         "| best setting | jaxim.study.best_setting's default criterion |",
+         "| best setting | jaxim.study.best_setting's default criterion (docs/design.md §3.9) |",
          "| intervals | 95%: Student-t over runs for means, Wilson for fractions of runs, "
          "paired Student-t over common seeds for every comparison; n given with each |", ""]
     if sizes["study_horizon"] < sizes["horizon"] or sizes["study_seeds"] < thesis.STUDY_SEEDS:
