@@ -1,0 +1,102 @@
+"""Figures the reproduction report needs beside the study's: per-episode fractions of runs with
+bands, and relocation counts per method (no JAX here).
+
+Each function takes NumPy arrays, returns the ``Figure`` and, given ``path``, saves it as PNG.
+Bands are Student-t 95% intervals over runs (jaxim.stats), clipped to [0, 1] for fractions;
+methods keep the colours of every other figure (``jaxim.plots``); a curve identical to an
+earlier one says so in the legend instead of hiding under it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..stats import mean_ci
+from . import _METHOD_COLOURS, _save, plt
+
+
+_STYLES = ("-", "--", ":", "-.")
+
+
+def _colour(label: str):
+    """A method's colour where the label starts with a method name (``"IM c=-200"``)."""
+    return _METHOD_COLOURS.get(label.split()[0].lower()) if label else None
+
+
+def _labels(series: dict) -> list:
+    """Legend labels; a series equal to an earlier one is marked ``(identical to X)``."""
+    labels, seen = [], []
+    for name, y in series.items():
+        same = next((n for n, prev in seen if prev.shape == y.shape and np.array_equal(prev, y)),
+                    None)
+        labels.append(name if same is None else f"{name} (identical to {same})")
+        seen.append((name, y))
+    return labels
+
+
+def mean_curves(panels, title: str, path: str | None = None, smoothing: str = "",
+                limits: tuple | None = None, colours: str = "method"):
+    """One panel per ``(subtitle, ylabel, {label: [runs, E]})``: the mean over runs with its 95%
+    band (clipped to ``limits``, if given). The caller smooths the runs; ``smoothing`` names
+    how, under the y label (``"10-episode mean"``).
+    ``colours``: ``"method"`` (labels starting with a method name take its colour; a second
+    curve of one method a new line style) or a colormap name (one colour per curve, in order,
+    as for a parameter's values)."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 4.6), squeeze=False)
+    for ax, (sub, ylabel, series) in zip(axes[0], panels):
+        series = {k: np.asarray(v, float) for k, v in series.items()}
+        cmap = None if colours == "method" else plt.get_cmap(colours, max(len(series), 2))
+        seen = {}
+        for j, ((label, y), text) in enumerate(zip(series.items(), _labels(series))):
+            colour = _colour(label) if cmap is None else cmap(j)
+            style = _STYLES[seen.get(colour, 0) % len(_STYLES)]  # same method: new line style
+            seen[colour] = seen.get(colour, 0) + 1
+            m, h = mean_ci(y, axis=0)
+            h = np.nan_to_num(h)  # one run: no band
+            lo, hi = (m - h, m + h) if limits is None else (np.clip(m - h, *limits),
+                                                            np.clip(m + h, *limits))
+            ep = np.arange(m.shape[0])
+            line, = ax.plot(ep, m, label=f"{text} (n = {y.shape[0]})", lw=1.3, color=colour,
+                            ls=style)
+            ax.fill_between(ep, lo, hi, color=line.get_color(), alpha=0.18, lw=0)
+        ax.set(xlabel="episode", ylabel=f"{ylabel}\n({smoothing})" if smoothing else ylabel,
+               title=sub)
+        if limits is not None:
+            pad = 0.02 * (limits[1] - limits[0])
+            ax.set_ylim(limits[0] - pad, limits[1] + pad)
+        ax.legend(fontsize=7, title="mean over runs, 95% CI band", title_fontsize=7,
+                  loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)  # never over the data
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def fraction_curves(panels, title: str, path: str | None = None, smoothing: str = ""):
+    """:func:`mean_curves` of 0/1 or fraction arrays, on [0, 1]."""
+    return mean_curves(panels, title, path, smoothing, limits=(0.0, 1.0))
+
+
+def relocation_boxes(panels, title: str, path: str | None = None, optimum: int | None = None):
+    """One panel per ``(subtitle, {method: (exploited [runs], all moves [runs])})``: a box per
+    method of the relocations the thesis counts (every move but the final episode's), with the
+    mean of all moves marked beside it."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 3.8), squeeze=False)
+    for ax, (sub, per_method) in zip(axes[0], panels):
+        names = list(per_method)
+        pos = np.arange(1, len(names) + 1)
+        box = ax.boxplot([per_method[m][0] for m in names], positions=pos, widths=0.5,
+                         patch_artist=True, medianprops=dict(color="black"))
+        for patch, m in zip(box["boxes"], names):
+            patch.set(facecolor=_METHOD_COLOURS.get(m, "lightgrey"), alpha=0.5)
+        ax.plot(pos + 0.33, [np.mean(per_method[m][1]) for m in names], "kx", ms=6,
+                label="all moves (mean)")
+        if optimum is not None:
+            ax.axhline(optimum, color="green", ls="--", lw=1, label=f"thesis optimum {optimum}")
+        n = len(next(iter(per_method.values()))[0])
+        ax.set_xticks(pos, [m.upper() for m in names])
+        ax.set(xlabel="method", ylabel="relocations per run (thesis count)",
+               title=f"{sub} ({n} runs)")
+        ax.legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
