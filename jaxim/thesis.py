@@ -89,6 +89,8 @@ PUBLISHED = {
 
 #: Fig 4.7's IM setting on the market (epsilon, alpha, gamma), run with c = -100 and -200.
 FIG47_SETTING = (0.001, 0.75, 0.5)
+#: Fig 4.7's stronger intrinsic constant (§4.2: c = -200 instead of -100).
+FIG47_C = -200.0
 
 
 def published_setting(scenario: str, method: str):

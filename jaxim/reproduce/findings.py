@@ -19,8 +19,7 @@ from .runner import SOURCE_LABEL
 from .verdicts import exploited_relocations, final_mean
 
 FIG47 = thesis.FIG47_SETTING
-#: Fig 4.7's second constant (§4.2: "c = -200"); the first is jaxim.thesis.C.
-FIG47_C = -200.0
+FIG47_C = thesis.FIG47_C
 #: The constants of the report's c sweep (§5.3): Fig 4.7's two and their neighbours.
 C_SWEEP = (-25.0, -50.0, thesis.C, FIG47_C, -400.0)
 #: F5c's window: "sometimes" means a banana delivery in the last this many episodes.
