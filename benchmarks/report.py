@@ -69,7 +69,8 @@ def comparisons(report: dict) -> list[dict]:
                              if cores == "all" else 1, jaxim=key, jaxim_label=label,
                              jaxim_rate=rate(j), numba=nkey,
                              numba_label=_numba_label(nkey, n) if n else "not measured",
-                             numba_rate=rate(n), ratio=ratio(rate(j), rate(n))))
+                             numba_rate=rate(n), ratio=ratio(rate(j), rate(n)),
+                             time_ratio=ratio(n and n.get("wall_s"), j.get("wall_s"))))
     return rows
 
 
@@ -115,12 +116,15 @@ def _f(x, fmt) -> str:
 
 def format_comparisons(report: dict) -> list[str]:
     rows = [("workload", "cores", "jaxim, as called", "jaxim M/s", "numba", "numba M/s",
-             "jaxim/numba")]
+             "jaxim/numba", "time ratio")]
     for r in report["comparisons"]:
         rows.append((r["workload"], str(r["cores"]), r["jaxim_label"],
                      _f(r["jaxim_rate"] and r["jaxim_rate"] / 1e6, ".4g"), r["numba_label"],
-                     _f(r["numba_rate"] and r["numba_rate"] / 1e6, ".4g"), _f(r["ratio"], ".3f")))
-    out = ["Equal cores: simulated M agent-steps/s, measured side by side in this run", ""]
+                     _f(r["numba_rate"] and r["numba_rate"] / 1e6, ".4g"), _f(r["ratio"], ".3f"),
+                     _f(r.get("time_ratio"), ".3f")))
+    out = ["Equal cores: simulated M agent-steps/s, measured side by side in this run "
+           "(time ratio: numba's wall time / jaxim's for the same grid's results; run_grid "
+           "simulates the alpha = 0 agents once per epsilon x seed)", ""]
     out += [ln for ln in _table(rows, right_from=5) if ln]
     runs = report["runs"]
     for wl in report["workloads"]:

@@ -304,11 +304,11 @@ _NUM = r"([0-9.]+(?:e[+-]?\d+)?|n/a)"
 
 
 def _printed_comparisons(log: str) -> dict:
-    """``{(workload, jaxim label): (jaxim rate, numba rate, ratio)}`` as printed."""
+    """``{(workload, jaxim label): (jaxim rate, numba rate, ratio, time ratio)}`` as printed."""
     rows = {}
     for label in (lab for _, lab in report.JAXIM_RUNS.values()):
         for m in re.finditer(rf"^(\w+)\s+\d+\s+{re.escape(label)}\s+{_NUM}\s+.+?\s+{_NUM}\s+"
-                             rf"{_NUM}$", log, re.M):
+                             rf"{_NUM}\s+{_NUM}$", log, re.M):
             rows[m.group(1), label] = tuple(float(x) for x in m.groups()[1:])
     return rows
 
@@ -320,13 +320,15 @@ def test_quick_table_has_every_row_and_its_ratios_follow_from_its_numbers(quick_
     rows = _printed_comparisons(log)
     want = {(wl, lab) for wl in workloads.WORKLOADS for _, lab in report.JAXIM_RUNS.values()}
     assert set(rows) == want, sorted(rows)
-    for (wl, label), (jr, nr, ratio) in rows.items():
-        assert jr > 0 and nr > 0 and math.isfinite(ratio) and ratio > 0
+    for (wl, label), (jr, nr, ratio, time_ratio) in rows.items():
+        assert jr > 0 and nr > 0 and math.isfinite(ratio) and ratio > 0 and time_ratio > 0
         # the printed ratio is the quotient of the printed rates (4 significant digits each)
         assert ratio == pytest.approx(jr / nr, rel=2e-3, abs=1.5e-3), (wl, label)
     for c in r["comparisons"]:
         assert c["ratio"] == pytest.approx(c["jaxim_rate"] / c["numba_rate"])
         j = r["runs"][c["jaxim"]][c["workload"]]
+        assert c["time_ratio"] == pytest.approx(r["runs"][c["numba"]][c["workload"]]["wall_s"]
+                                                / j["wall_s"])
         assert c["jaxim_rate"] == pytest.approx(j["simulated_steps"] / j["wall_s"])
     # the same table again from the saved JSON
     shown = subprocess.run([sys.executable, "-m", "benchmarks.throughput", "--show",

@@ -45,7 +45,8 @@ class Pool:
     """``processes`` workers (default: one per usable core) for one world's tables."""
 
     def __init__(self, tables, start, optimal=None, processes=None, pin=True):
-        numba_loop._kernels()  # noqa: SLF001 - fail here, in the parent, if numba is missing
+        if not numba_loop.available():  # fail here, in the parent, not in every worker
+            raise numba_loop.NumbaUnavailable("numba is not available; pip install numba")
         cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
         self.processes = int(processes or (len(cpus) if cpus else os.cpu_count() or 1))
         ctx = mp.get_context("spawn")
