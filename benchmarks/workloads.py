@@ -148,6 +148,7 @@ def time_numba(w: dict, threads: str) -> dict:
     kw = dict(intrinsic=intrinsic, c=p.c)
     t0 = time.perf_counter()
     pool = None
+    n_threads = _numba_threads() if threads == "all" else 1
     if threads == "procs":
         pool = numba_procs.Pool(tables, env.start_index, optimal)
         run = pool.run_agents
@@ -168,14 +169,17 @@ def time_numba(w: dict, threads: str) -> dict:
         agents=int(steps.shape[0]), episodes=w["episodes"], horizon=w["horizon"],
         simulated_steps=int(steps.sum()), agent_steps=int(steps.sum()), wall_s=wall, cpu_s=cpu,
         setup_s=setup_s, threads=threads, processes=pool.processes if pool else 1,
-        numba_threads=_numba_threads() if threads == "all" else 1,
+        numba_threads=n_threads,
         digest=digest(steps, returns), mean_episode_steps=float(steps.mean()),
         peak_rss_mb=harness.peak_rss_mb()))
 
 
 def _numba_threads() -> int:
+    """numba's thread count, set to the usable CPUs (numba defaults to every CPU of the
+    machine, more than the process may use under ``taskset``)."""
     import numba
 
+    numba.set_num_threads(min(len(harness.usable_cpus()), numba.config.NUMBA_NUM_THREADS))
     return int(numba.get_num_threads())
 
 
