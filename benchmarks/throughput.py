@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    python -m benchmarks.throughput --out benchmarks/results-DATE.json   # the full run
+    python -m benchmarks.throughput --out benchmarks/results-DATE.json   # the full run (~8 min)
     python -m benchmarks.throughput --quick                              # tiny sizes, seconds
     python -m benchmarks.throughput --show FILE.json                     # print a saved run
 
