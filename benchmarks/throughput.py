@@ -76,9 +76,14 @@ def plan(args, cores: int) -> list[tuple[str, dict]]:
         configs.append(("numpy", dict(what="numpy", cpus=one)))
     size = "quick" if args.quick else "full"
     groups = [list(WORKLOADS)] if args.quick else [[w] for w in WORKLOADS]
-    return [(key, dict(spec, workloads=g, size=size, market_seeds=args.market_seeds))
-            for g in groups for key, spec in configs
-            if not (key == "numpy" and "headline" not in g)]
+    runs = []
+    for g in groups:
+        for key, spec in configs:
+            wls = [w for w in g if w == "headline"] if key == "numpy" else g  # NumPy: headline
+            if wls:
+                runs.append((key, dict(spec, workloads=wls, size=size,
+                                       market_seeds=args.market_seeds)))
+    return runs
 
 
 def run_benchmark(args) -> dict:

@@ -42,7 +42,7 @@ S..#....
 ........
 """
 QUICK_ARGS = ["--quick", "--quiet", "--methods-rows", "--worlds", "gridworld,market",
-              "--methods", "sarsa,im"]
+              "--methods", "sarsa,im", "--numpy"]
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -357,6 +357,9 @@ def test_quick_runs_are_the_configurations_they_claim(quick_run):
         assert len({d["digest"] for d in n}) == 1 and r["numba_identical"][wl] is True
         assert runs["numba_prange"][wl]["numba_threads"] == cores
         assert runs["numba_procs"][wl]["processes"] == cores
+    npl = runs["numpy"]["headline"]
+    assert npl["agents"] == workloads.SIZES["quick"]["numpy_agents"] == len(set(npl["subset"]))
+    assert len(npl["cpus"]) == 1 and npl["steps_per_s"] > 0 and "market" not in runs["numpy"]
     g = workloads.workload("headline", "quick")
     assert runs["jaxim_default"]["headline"]["agents"] == \
         len(g["grid"]["epsilon"]) * len(g["grid"]["alpha"]) * len(g["grid"]["gamma"]) * g["seeds"]
