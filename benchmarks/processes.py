@@ -90,9 +90,11 @@ def main(argv=None):
     same = len({r["digest"] for r in rows.values()}) == 1
     print("results bit-identical across configurations:", same)
     if a.out:
-        with open(a.out, "w") as f:
-            json.dump(dict(rows=rows, identical=same, quick=a.quick,
-                           date=time.strftime("%Y-%m-%dT%H:%M:%S%z")), f, indent=2)
+        from jaxim import io
+
+        io.atomic_text(a.out, json.dumps(dict(rows=rows, identical=same, quick=a.quick,
+                                              date=time.strftime("%Y-%m-%dT%H:%M:%S%z")),
+                                         indent=2) + "\n")
     return 0 if same else 1
 
 
