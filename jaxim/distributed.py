@@ -65,6 +65,76 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
                                process_id=process_id, initialization_timeout=int(timeout_s))
 
 
+#: Environment variables by which JAX's cluster detection recognises a scheduler that supplies
+#: the coordinator and process ids itself (jax._src.clusters: SLURM, Open MPI).
+CLUSTER_VARIABLES = {"SLURM": ("SLURM_JOB_ID", "SLURM_STEP_NODELIST", "SLURM_NTASKS",
+                               "SLURM_PROCID", "SLURM_LOCALID"),
+                     "Open MPI": ("OMPI_MCA_orte_hnp_uri",)}
+
+
+def detected_cluster(environ=None) -> str | None:
+    """The scheduler JAX would read the process layout from, or None."""
+    environ = os.environ if environ is None else environ
+    for name, variables in CLUSTER_VARIABLES.items():
+        if all(v in environ for v in variables):
+            return name
+    return None
+
+
+#: Most arguments compared by :func:`check_same_arguments` (a fixed size for the gather).
+MAX_ARGUMENTS = 128
+
+
+def argument_hashes(arguments: dict) -> "np.ndarray":
+    """One 64-bit hash per argument name (sorted), as ``uint32`` pairs, padded to
+    ``MAX_ARGUMENTS`` rows; row ``MAX_ARGUMENTS`` hashes the list of names itself."""
+    import hashlib
+    import json
+
+    import numpy as np
+
+    names = sorted(arguments)
+    if len(names) > MAX_ARGUMENTS:
+        raise ValueError(f"at most {MAX_ARGUMENTS} arguments can be compared, got {len(names)}")
+    out = np.zeros((MAX_ARGUMENTS + 1, 2), np.uint32)
+
+    def h(text):
+        return np.frombuffer(hashlib.sha256(text.encode()).digest()[:8], np.uint32)
+
+    for i, name in enumerate(names):
+        out[i] = h(name + "=" + json.dumps(arguments[name], sort_keys=True, default=repr))
+    out[MAX_ARGUMENTS] = h(json.dumps(names))
+    return out
+
+
+def check_same_arguments(arguments: dict, gathered=None) -> None:
+    """Right after joining: every process must have been given the same ``arguments`` (a dict
+    of name -> value; leave out what differs by design, such as the process id). The hashes of
+    all processes are gathered (``gathered``: that ``[processes, ...]`` array, for a test);
+    raises ``ValueError`` naming the arguments that differ, on every process."""
+    import jax
+    import numpy as np
+
+    mine = argument_hashes(arguments)
+    if gathered is None:
+        if jax.process_count() == 1:
+            return
+        from jax.experimental import multihost_utils
+
+        gathered = np.asarray(multihost_utils.process_allgather(mine))
+    if (gathered == mine).all():
+        return
+    names = sorted(arguments)
+    if not (gathered[:, MAX_ARGUMENTS] == mine[MAX_ARGUMENTS]).all():
+        raise ValueError("the processes of this study run different versions of jaxim (their "
+                         "argument names differ); install the same version everywhere")
+    differ = [n for i, n in enumerate(names) if not (gathered[:, i] == mine[i]).all()]
+    procs = [p for p in range(gathered.shape[0]) if not (gathered[p] == gathered[0]).all()]
+    mine_text = ", ".join(f"--{n.replace('_', '-')} {arguments[n]!r}" for n in differ)
+    raise ValueError(f"the processes of one study were given different arguments: "
+                     f"{', '.join('--' + n.replace('_', '-') for n in differ)} (processes "
+                     f"{procs} differ from process 0; this one has {mine_text}); start every "
+                     "process with the same arguments but --process-id")
 
 
 def process_count() -> int:

@@ -1,4 +1,6 @@
-"""Files jaxim writes: atomically, with the permissions the umask allows, by process 0 only.
+"""Files jaxim writes and reads back: atomically, with the permissions the umask allows, by
+process 0 only; array files that record what they hold and are verified on load; the lock that
+gives a study its output folder to itself.
 
 A reader never sees a half-written file: every write goes to a temporary file in the same
 folder and is renamed over the target. ``tempfile.mkstemp`` creates files 0600; the mode is set
@@ -8,13 +10,46 @@ folder stays readable to the people the user's umask allows.
 
 from __future__ import annotations
 
+import errno
+import hashlib
+import json
 import os
+import socket
+import sys
 import tempfile
+import time
 from typing import Callable
 
+import numpy as np
 
-def _umask() -> int:
-    mask = os.umask(0)
+#: The record every :func:`write_arrays` file carries (a JSON string array of this name).
+RECORD = "__record__"
+FORMAT = "jaxim-arrays/1"
+
+
+class FileCheckError(ValueError):
+    """A file jaxim wrote cannot be used as it is; ``path`` names it, ``reason`` says why."""
+
+    def __init__(self, path: str, reason: str):
+        super().__init__(f"{path}: {reason}")
+        self.path, self.reason = path, reason
+
+
+class FolderLocked(RuntimeError):
+    """Another live process holds the output folder's lock."""
+
+
+def umask() -> int:
+    """The process's umask, read without changing it where Linux reports it (``os.umask``
+    alone must set it to read it, which races with other threads creating files)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except OSError:
+        pass
+    mask = os.umask(0o022)
     os.umask(mask)
     return mask
 
@@ -28,7 +63,7 @@ def atomic_write(path: str, write: Callable[[str], None]) -> None:
     os.close(fd)
     try:
         write(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())
+        os.chmod(tmp, 0o666 & ~umask())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -51,3 +86,200 @@ def is_main_process() -> bool:
     import jax
 
     return jax.process_index() == 0
+
+
+# ----------------------------------------------------------------------------- verified arrays
+def checksum(arrays: dict) -> str:
+    """SHA-256 over every array's name, dtype, shape and bytes, in name order."""
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def write_arrays(path: str, arrays: dict, meta: dict) -> None:
+    """Write NumPy ``arrays`` and a JSON-able ``meta`` to an ``.npz`` file, atomically, with a
+    record of every array's shape and dtype and a checksum of them all."""
+    arrays = {k: np.asarray(v) for k, v in arrays.items()}
+    record = {"format": FORMAT, "meta": meta, "checksum": checksum(arrays),
+              "arrays": {k: [list(a.shape), a.dtype.str] for k, a in arrays.items()}}
+
+    def write(tmp):
+        with open(tmp, "wb") as f:
+            np.savez(f, **{RECORD: np.array(json.dumps(record))}, **arrays)
+
+    atomic_write(path, write)
+
+
+def read_arrays(path: str) -> tuple[dict, dict]:
+    """``(arrays, meta)`` of a :func:`write_arrays` file, after checking that every recorded
+    array is there with its shape and dtype and that the checksum matches. Raises
+    :class:`FileCheckError` naming the file and the problem (missing, truncated, not such a file,
+    a missing or extra array, changed contents)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = list(z.files)
+            if RECORD not in names:
+                raise FileCheckError(path, "has no jaxim record (not written by jaxim's "
+                                           "write_arrays/save_results, or by an older version)")
+            record = json.loads(str(z[RECORD]))
+            arrays = {k: z[k] for k in names if k != RECORD}
+    except FileCheckError:
+        raise
+    except FileNotFoundError:
+        raise FileCheckError(path, "does not exist") from None
+    except Exception as e:  # zipfile.BadZipFile, EOFError, pickled data, bad JSON, zlib ...
+        raise FileCheckError(path, f"cannot be read as a jaxim .npz file (truncated or "
+                                   f"overwritten? {type(e).__name__}: {e})") from None
+    if not isinstance(record, dict) or record.get("format") != FORMAT:
+        raise FileCheckError(path, f"record format is not {FORMAT!r}")
+    want = record.get("arrays", {})
+    missing = sorted(set(want) - set(arrays))
+    extra = sorted(set(arrays) - set(want))
+    if missing or extra:
+        raise FileCheckError(path, f"arrays missing {missing}, unexpected {extra}")
+    for k, (shape, dtype) in want.items():
+        if list(arrays[k].shape) != shape or arrays[k].dtype.str != dtype:
+            raise FileCheckError(path, f"array {k!r} is {arrays[k].dtype.str}{list(arrays[k].shape)},"
+                                       f" the record says {dtype}{shape}")
+    if checksum(arrays) != record.get("checksum"):
+        raise FileCheckError(path, "checksum does not match its contents (changed after writing)")
+    return arrays, record.get("meta", {})
+
+
+# ----------------------------------------------------------------------------- the folder lock
+LOCK_NAME = ".jaxim.lock"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def lock_holder(folder: str) -> dict | None:
+    """Who holds ``folder``'s lock (``{"pid", "host", "since", "command"}``), or None when it is
+    free: no lock file, or one left by a process that is gone."""
+    path = os.path.join(folder, LOCK_NAME)
+    try:
+        with open(path) as f:
+            text = f.read()
+    except FileNotFoundError:
+        return None
+    try:
+        import fcntl
+
+        with open(path) as f:
+            try:
+                fcntl.flock(f, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return _parse_holder(text)
+            return None  # nobody holds it: whatever the file says is stale
+    except (ImportError, OSError):
+        pass
+    holder = _parse_holder(text)
+    if holder.get("host") == socket.gethostname() and not _pid_alive(int(holder.get("pid", -1))):
+        return None
+    return holder
+
+
+def _parse_holder(text: str) -> dict:
+    try:
+        d = json.loads(text)
+        return d if isinstance(d, dict) else {}
+    except ValueError:
+        return {}
+
+
+def describe_holder(holder: dict) -> str:
+    return (f"process {holder.get('pid', '?')} on host {holder.get('host', '?')} since "
+            f"{holder.get('since', '?')} ({holder.get('command', '?')})")
+
+
+class FolderLock:
+    """An exclusive lock on an output folder while a study writes into it: a ``.jaxim.lock``
+    file holding the pid, host, start time and command, locked with ``flock`` (released by the
+    kernel if the process dies). A lock left by a process that is gone is taken over, saying
+    so on ``stream``. Use as a context manager; raises :class:`FolderLocked` naming the holder."""
+
+    def __init__(self, folder: str, command: str = "", stream=None):
+        self.folder, self.command = folder, command
+        self.stream = stream or sys.stderr
+        self.path = os.path.join(folder, LOCK_NAME)
+        self._f = None
+
+    def __enter__(self):
+        import fcntl
+
+        os.makedirs(self.folder, exist_ok=True)
+        for _ in range(10):  # retry if the file was replaced between open and flock
+            f = open(self.path, "a+")
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                f.seek(0)
+                holder = _parse_holder(f.read())
+                f.close()
+                raise FolderLocked(f"{self.folder!r} is in use by another study: "
+                                   f"{describe_holder(holder)}; wait for it to finish, or choose "
+                                   "another --out") from None
+            except OSError as e:
+                f.close()
+                if e.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS):
+                    raise
+                return self._enter_without_flock()
+            if os.path.exists(self.path) and os.path.samestat(os.fstat(f.fileno()),
+                                                               os.stat(self.path)):
+                break
+            f.close()
+        else:
+            raise FolderLocked(f"cannot take the lock {self.path}: it keeps changing")
+        f.seek(0)
+        self._report_stale(_parse_holder(f.read()))
+        self._f = f
+        self._write(f)
+        return self
+
+    def _enter_without_flock(self):
+        """Filesystems without ``flock`` (some network disks): the pid check alone."""
+        holder = lock_holder(self.folder)
+        if holder is not None:
+            raise FolderLocked(f"{self.folder!r} is in use by another study: "
+                               f"{describe_holder(holder)}; wait for it to finish, or remove "
+                               f"{self.path} if that process is gone")
+        if os.path.exists(self.path):
+            with open(self.path) as f:
+                self._report_stale(_parse_holder(f.read()))
+        self._f = open(self.path, "w")
+        self._write(self._f)
+        return self
+
+    def _report_stale(self, old: dict) -> None:
+        if old:
+            print(f"note: taking over the lock on {self.folder!r} left by "
+                  f"{describe_holder(old)}, which is no longer running", file=self.stream)
+
+    def _write(self, f) -> None:
+        f.seek(0)
+        f.truncate()
+        f.write(json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                            "since": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                            "command": self.command}))
+        f.flush()
+        os.chmod(self.path, 0o666 & ~umask())
+
+    def __exit__(self, *exc):
+        if self._f is not None:
+            try:
+                os.remove(self.path)  # still holding the lock: nobody else can have it
+            except FileNotFoundError:
+                pass
+            self._f.close()
+            self._f = None
+        return False

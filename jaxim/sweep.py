@@ -155,24 +155,41 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
                progress: Callable | None = None, dedupe: bool = True) -> engine.Results:
     """:func:`engine.learn` with exact de-duplication and, with ``cache_dir``, chunk files that
     make an interrupted run resumable. ``progress(done, total, seconds, agent_steps)`` is
-    called after every chunk."""
+    called after every chunk.
+
+    Before any work the results and the working set are checked against the available memory
+    (:func:`jaxim.budget.check_fits`), and a large run says how many agent-steps it may take.
+    A chunk file is used only if it verifies (:func:`load_chunk`); one that does not is reported
+    with a :class:`ChunkRejected` warning naming it, set aside as ``*.rejected`` and recomputed;
+    to stop instead, make the warning an error (``warnings.simplefilter("error",
+    ChunkRejected)``, as the study's ``--strict`` does): the file is then left as it is."""
+    from . import budget
+
     devices = tuple(devices or engine.default_devices())
+    budget.check_fits(env, cfg, len(params.seed), max_batch, what="run_agents")
+    if io.is_main_process():
+        budget.announce(env, cfg, len(params.seed))
     unique, back = _dedupe(params) if dedupe else (params, np.arange(len(params.seed)))
     want_q = cfg.return_q
-    # One compile serves calls with and without Q tables, and small calls of similar size.
-    cfg = dataclasses.replace(cfg, return_q=True)
+    # The chunk's name depends on what the caller asked for (with or without Q tables); the
+    # compiled loop always brings Q back, so one compile serves both, and small calls of
+    # similar size.
+    run_cfg = dataclasses.replace(cfg, return_q=True)
 
     def run_one(idx, per_dev):
-        path = None
+        path = fp = None
         if cache_dir is not None:
-            path = os.path.join(cache_dir, f"chunk-{_fingerprint(env, cfg, unique, idx)}.npz")
-        if path is not None and _cached(path):
-            return load_results(path)
-        out = engine.run_chunk(env, cfg, unique, idx, devices, per_dev)
+            fp = _fingerprint(env, cfg, unique, idx)
+            path = os.path.join(cache_dir, f"chunk-{fp}.npz")
+            cached = _cached(path, lambda: load_chunk(path, env, cfg, unique, idx, fp))
+            if cached is not None:
+                return cached
+        out = engine.run_chunk(env, run_cfg, unique, idx, devices, per_dev)
         if not want_q:
             out.q = None
         if path is not None and io.is_main_process():
-            save_results(path, out)
+            _write_results(path, out, {"kind": "chunk", "fingerprint": fp},
+                           _chunk_params(unique, idx))
         return out
 
     res = engine.run_chunks(unique, len(devices), run_one, max_batch=max_batch, slots=_slots,
@@ -180,23 +197,45 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
     return res.take(back) if dedupe else res
 
 
-def _cached(path: str) -> bool:
-    """Whether a chunk file exists, as process 0 sees it: with several processes every one must
-    take the same decision (a call is collective), so process 0's answer is broadcast; the folder
-    must then be one every process can read (one machine, or a shared disk)."""
+class ChunkRejected(UserWarning):
+    """A chunk file that does not verify (``path``, ``reason``): set aside and recomputed."""
+
+    def __init__(self, path: str, reason: str):
+        super().__init__(f"chunk {path} is not used: {reason}; it is set aside as "
+                         f"{os.path.basename(path)}.rejected and recomputed")
+        self.path, self.reason = path, reason
+
+
+def _cached(path: str, load: Callable):
+    """The verified chunk at ``path``, or None to compute it. Process 0 decides (a call is
+    collective, so every process must take the same decision) and its answer is broadcast; the
+    folder must then be one every process can read (one machine, or a shared disk)."""
+    import warnings
+
     import jax
 
-    have = os.path.exists(path)
+    res = None
+    if os.path.exists(path) and io.is_main_process():
+        try:
+            res = load()
+        except io.FileCheckError as e:
+            warnings.warn(ChunkRejected(e.path, e.reason), stacklevel=4)
+            os.replace(path, path + ".rejected")
     if jax.process_count() == 1:
-        return have
+        return res
     from jax.experimental import multihost_utils
 
-    main_has = bool(multihost_utils.broadcast_one_to_all(np.array(have)))
-    if main_has and not have:
-        raise RuntimeError(f"process 0 has the finished chunk {path} but process "
-                           f"{jax.process_index()} cannot read it: --resume with several "
-                           "processes needs --out on a disk every process sees")
-    return main_has
+    if not bool(multihost_utils.broadcast_one_to_all(np.array(res is not None))):
+        return None
+    if res is None:
+        try:
+            res = load()
+        except io.FileCheckError as e:
+            raise RuntimeError(f"process 0 has the finished chunk {path} but process "
+                               f"{jax.process_index()} cannot use it ({e.reason}): --resume "
+                               "with several processes needs --out on a disk every process "
+                               "sees") from None
+    return res
 
 
 def _slots(n: int) -> int:
@@ -208,8 +247,15 @@ def _slots(n: int) -> int:
     return -(-n // 256) * 256
 
 
+#: Bump when what a chunk holds changes: old chunk files then get other names and are not used.
+CHUNK_FORMAT = "chunk/2"
+_COUNTS = ("steps", "terminal", "relocations", "visits", "last_visit")
+
+
 def _fingerprint(env, cfg, params, idx) -> str:
-    h = hashlib.sha256()
+    """The name of a chunk: the world, the config (``return_q`` as the caller asked), and the
+    chunk's agents' parameters and seeds, in queue order."""
+    h = hashlib.sha256(CHUNK_FORMAT.encode())
     h.update(repr(env.content_key).encode())
     h.update(repr(dataclasses.asdict(cfg)).encode())
     for p in params:
@@ -217,24 +263,126 @@ def _fingerprint(env, cfg, params, idx) -> str:
     return h.hexdigest()[:20]
 
 
+def _chunk_params(params, idx) -> dict:
+    return {f"param_{k}": np.asarray(v)[idx] for k, v in params._asdict().items()}
+
+
+def _results_arrays(res: engine.Results, where: str) -> tuple[dict, dict]:
+    """The arrays and the scalar fields of ``res``; refuses anything else."""
+    if not isinstance(res, engine.Results):
+        if isinstance(getattr(res, "results", None), engine.Results):
+            raise TypeError(f"{where} takes a jaxim.engine.Results, got a "
+                            f"{type(res).__name__}: save its .results (the arrays, agents in "
+                            "flat grid order) and keep its .axes yourself (e.g. as JSON)")
+        raise TypeError(f"{where} takes a jaxim.engine.Results, got {type(res).__name__}")
+    arrays = {}
+    for f in dataclasses.fields(res):
+        v = getattr(res, f.name)
+        if f.name in ("useful_steps", "lane_steps") or (f.name == "q" and v is None):
+            continue
+        if v is None:
+            raise ValueError(f"{where}: Results.{f.name} is None; only q may be left out")
+        arrays[f.name] = np.asarray(v)
+    scalars = {"useful_steps": int(res.useful_steps), "lane_steps": int(res.lane_steps)}
+    return arrays, scalars
+
+
+def _write_results(path, res, meta: dict, extra: dict) -> None:
+    arrays, scalars = _results_arrays(res, "save_results")
+    io.write_arrays(path, {**arrays, **extra},
+                    {**meta, **scalars, "has_q": "q" in arrays})
+
+
 def save_results(path: str, res: engine.Results) -> None:
-    """Write :class:`engine.Results` to an ``.npz`` file, atomically."""
-    arrays = {f.name: getattr(res, f.name) for f in dataclasses.fields(res)
-              if isinstance(getattr(res, f.name), np.ndarray)}
-    meta = json.dumps({"useful_steps": res.useful_steps, "lane_steps": res.lane_steps})
+    """Write :class:`engine.Results` to an ``.npz`` file, atomically, with a record of every
+    array's shape, dtype and checksum (:func:`jaxim.io.write_arrays`). ``q = None`` is recorded
+    as left out. A :class:`GridResult` is refused: save its ``.results``."""
+    _write_results(path, res, {"kind": "results"}, {})
 
-    def write(tmp):
-        with open(tmp, "wb") as f:
-            np.savez(f, __meta__=np.array(meta), **arrays)
 
-    io.atomic_write(path, write)
+def _read_results(path: str):
+    arrays, meta = io.read_arrays(path)
+    names = [f.name for f in dataclasses.fields(engine.Results)
+             if f.name not in ("useful_steps", "lane_steps")]
+    need = [n for n in names if n != "q" or meta.get("has_q", True)]
+    missing = [n for n in need if n not in arrays]
+    if missing:
+        raise io.FileCheckError(path, f"is not a saved Results: arrays {missing} are missing")
+    try:
+        scalars = {k: int(meta[k]) for k in ("useful_steps", "lane_steps")}
+    except (KeyError, TypeError, ValueError):
+        raise io.FileCheckError(path, "is not a saved Results: useful_steps/lane_steps missing")
+    return engine.Results(**{n: arrays.get(n) for n in names}, **scalars), meta, arrays
 
 
 def load_results(path: str) -> engine.Results:
-    """Read what :func:`save_results` wrote."""
-    with np.load(path) as z:
-        meta = json.loads(str(z["__meta__"]))
-        fields = {f.name: (z[f.name] if f.name in z.files else None)
-                  for f in dataclasses.fields(engine.Results)
-                  if f.name not in ("useful_steps", "lane_steps")}
-    return engine.Results(**fields, **meta)
+    """Read what :func:`save_results` wrote, verified (:func:`jaxim.io.read_arrays`); raises
+    :class:`jaxim.io.FileCheckError` naming the file for anything else (a study's
+    ``arrays.npz`` is a plain ``.npz``: read it with ``numpy.load``)."""
+    return _read_results(path)[0]
+
+
+def load_chunk(path: str, env, cfg: engine.Config, params: engine.Params, idx,
+               fingerprint: str) -> engine.Results:
+    """A chunk file, used only if it is the chunk asked for: its record names this fingerprint
+    and these agents' parameters and seeds, its arrays have the shapes and kinds this world and
+    config give, and its numbers are possible (steps within the horizon, terminals of this
+    world, visits that add up, returns within what the rewards allow). Raises
+    :class:`jaxim.io.FileCheckError` naming the file and the first mismatch."""
+    res, meta, arrays = _read_results(path)
+
+    def bad(reason):
+        raise io.FileCheckError(path, reason)
+
+    if meta.get("kind") != "chunk" or meta.get("fingerprint") != fingerprint:
+        bad(f"records fingerprint {meta.get('fingerprint')!r}, not {fingerprint!r} (a file "
+            "of another chunk, renamed or copied here)")
+    for k, v in _chunk_params(params, idx).items():
+        if k not in arrays or not np.array_equal(arrays[k], v) or arrays[k].dtype != v.dtype:
+            bad(f"records other agents' {k[6:]} than this chunk's")
+    if cfg.return_q != (res.q is not None):
+        bad("Q tables " + ("missing" if cfg.return_q else "present") + " against the config")
+    n, e = len(idx), cfg.episodes
+    shapes = {"returns": (n, e), "intrinsic": (n, e), "steps": (n, e), "terminal": (n, e),
+              "epsilon": (n, e), "relocations": (n, e), "visits": (n, env.num_states),
+              "last_visit": (n, env.num_states), "q": (n, env.num_states, env.num_actions)}
+    for k, shape in shapes.items():
+        a = getattr(res, k)
+        if a is None:
+            continue
+        if a.shape != shape:
+            bad(f"{k} has shape {a.shape}, expected {shape}")
+        if np.issubdtype(a.dtype, np.integer) != (k in _COUNTS):
+            bad(f"{k} has dtype {a.dtype}")
+    _check_plausible(res, env, cfg, bad)
+    return res
+
+
+def _check_plausible(res: engine.Results, env, cfg, bad) -> None:
+    """Numbers no run of this world and config can give (a forged or corrupted chunk)."""
+    e = cfg.episodes
+    if ((res.steps < 1) | (res.steps > cfg.horizon)).any():
+        bad(f"steps outside [1, horizon={cfg.horizon}]")
+    if ((res.terminal < -1) | (res.terminal >= len(env.terminal_names))).any():
+        bad(f"terminal indices outside [-1, {len(env.terminal_names)})")
+    if ((res.relocations < 0) | (res.relocations > res.steps)).any():
+        bad("relocations outside [0, steps]")
+    if not ((res.epsilon >= 0) & (res.epsilon <= 1)).all():
+        bad("epsilon outside [0, 1]")
+    if ((res.last_visit < -1) | (res.last_visit >= e)).any() or (res.visits < 0).any():
+        bad("visit records out of range")
+    # every step enters one state, and every episode's start is counted
+    steps = res.steps.astype(np.int64)
+    if not np.array_equal(res.visits.astype(np.int64).sum(axis=1), steps.sum(axis=1) + e):
+        bad("visit counts do not add up to the steps taken")
+    per_step = max(abs(env.wall_reward), abs(env.trap_reward))
+    bound = steps * per_step + float(np.abs(env.terminal_rewards).max(initial=0.0))
+    if not (np.isfinite(res.returns).all() and (np.abs(res.returns) <= bound + 1e-3 * bound
+                                                + 1e-3).all()):
+        bad("returns beyond what this world's rewards allow")
+    for k in ("intrinsic", "q"):
+        a = getattr(res, k)
+        if a is not None and not np.isfinite(a).all():
+            bad(f"{k} not finite")
+    if res.useful_steps != int(steps.sum()) or res.lane_steps < res.useful_steps:
+        bad("step counters do not match the steps")

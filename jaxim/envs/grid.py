@@ -20,6 +20,7 @@ BFS optimum from S to every goal (:attr:`optimal_steps`), the ``p*_g`` of §3.4.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from typing import NamedTuple
 
@@ -87,6 +88,16 @@ class GridWorld:
         if len(fruit_rewards) != 3:
             raise ValueError(f"fruit_rewards must give 3 rewards (apple, orange, banana), "
                              f"got {len(fruit_rewards)}")
+        rewards = {**{f"target_rewards[{k!r}]": v for k, v in target_rewards.items()},
+                   **{f"fruit_rewards[{i}]": v for i, v in enumerate(fruit_rewards)},
+                   "wall_reward": wall_reward, "trap_reward": trap_reward}
+        for what, v in rewards.items():
+            try:
+                ok = math.isfinite(float(v))
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise ValueError(f"{what} must be a finite number, got {v!r}")
         if relocate_every is not None:
             if isinstance(relocate_every, bool) or not isinstance(relocate_every, (int, np.integer)) \
                     or relocate_every < 1:

@@ -6,8 +6,9 @@ import argparse
 import math
 import os
 import shutil
+import sys
 
-from .. import thesis
+from .. import io, thesis
 from ..devices import configure_cpu_devices
 
 SCENARIOS = thesis.SCENARIOS
@@ -45,6 +46,9 @@ def _grid(text: str):
         if name not in ("epsilon", "alpha", "gamma"):
             raise argparse.ArgumentTypeError(
                 f"--grid parameter {name!r} is unknown; allowed: epsilon, alpha, gamma")
+        if name in out:
+            raise argparse.ArgumentTypeError(f"--grid gives {name!r} twice; give each "
+                                             "parameter once, e.g. 'alpha=0.5,1'")
         vals = _unit_list(vals)
         bad = [v for v in vals if not 0 <= v <= 1]
         if bad:
@@ -63,6 +67,26 @@ def _pos_int(text: str):
     return v
 
 
+def _seed(text: str):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer in [0, 2**32 - 1], got {text!r}")
+    if not 0 <= v < 2**32:
+        raise argparse.ArgumentTypeError(f"expected an integer in [0, 2**32 - 1], got {v}")
+    return v
+
+
+def _number(text: str):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}")
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return v
+
+
 def build_parser():
     from ..engine import METHODS
 
@@ -78,38 +102,42 @@ def build_parser():
                    default=list(THESIS_METHODS),
                    help="comma-separated methods (default: the thesis's five: "
                         + ",".join(THESIS_METHODS) + "); available: " + ",".join(METHODS))
-    p.add_argument("--seeds", type=_pos_int, default=20, help="seeds per setting in the "
-                   "parameter study (default 20, as the thesis)")
+    p.add_argument("--seeds", type=_pos_int, default=None, help="seeds per setting in the "
+                   f"parameter study (default {thesis.STUDY_SEEDS}, as the thesis)")
     p.add_argument("--eval-seeds", type=_pos_int, default=None,
                    help="seeds in the comparison (default 50; 20 for the market, Fig 4.5)")
     p.add_argument("--episodes", type=_pos_int, default=None,
                    help="episodes per run (default the thesis's: 100 first world, 200 "
                         "scenarios 1-3, 300 market)")
-    p.add_argument("--horizon", type=_pos_int, default=5000, help="steps before a time-out "
-                   "(default 5000, §3.2)")
+    p.add_argument("--horizon", type=_pos_int, default=None, help="steps before a time-out "
+                   f"(default {thesis.HORIZON}, §3.2)")
     p.add_argument("--params", choices=("study", "thesis"), default="study",
                    help="compare with the best settings the study found (default) or with the "
                         "thesis's published ones (then the parameter study is skipped)")
     p.add_argument("--grid", type=_grid, default=None,
                    help="override the study grid, e.g. 'epsilon=0.01,0.1;alpha=0.5,1;gamma=1'")
-    p.add_argument("--c", type=float, default=-100.0, help="intrinsic constant c (§3.4, -100)")
+    p.add_argument("--c", type=_number, default=-100.0, help="intrinsic constant c (§3.4, -100)")
     p.add_argument("--theta", type=_pos_int, default=10, help="CPM window theta (§3.4.3, 10)")
-    p.add_argument("--tau", type=float, default=0.1, help="TDE decay (docs/design.md §3.7, 0.1)")
-    p.add_argument("--band", type=float, default=0.0,
+    p.add_argument("--tau", type=_number, default=0.1, help="TDE decay (docs/design.md §3.7, 0.1)")
+    p.add_argument("--band", type=_number, default=0.0,
                    help="ranged misachievement: l_g <= band counts as 0 (default 0, the thesis)")
-    p.add_argument("--beta", type=float, default=0.1, help="count bonus scale (method count)")
+    p.add_argument("--beta", type=_number, default=0.1, help="count bonus scale (method count)")
     p.add_argument("--relocate-every", type=_pos_int, default=None,
                    help="relocating world: visits before the target moves (default 10)")
     p.add_argument("--ties", choices=("random", "first"), default="random",
                    help="argmax ties broken uniformly at random (default) or by first index")
     p.add_argument("--out", default=None, help="output folder (default results/<scenario>/)")
-    p.add_argument("--quick", action="store_true", help="tiny sizes, for smoke tests")
+    p.add_argument("--quick", action="store_true", help="tiny sizes, for smoke tests; "
+                   "--seeds, --eval-seeds, --episodes, --horizon and --grid given with it win")
     p.add_argument("--max-batch", type=_pos_int, default=None,
                    help="most agents in one compiled call (default: by memory, ~1 GB)")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted study in --out, reusing finished chunks")
     p.add_argument("--force", action="store_true", help="overwrite existing results in --out")
-    p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    p.add_argument("--strict", action="store_true", help="with --resume: stop at a chunk file "
+                   "that does not verify instead of recomputing it")
+    p.add_argument("--seed", type=_seed, default=0, help="base seed in [0, 2**32 - 1] "
+                   "(default 0)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--coordinator", default=None,
                    help="HOST:PORT of process 0, to run as one of --num-processes processes")
@@ -137,27 +165,111 @@ def check_args(args) -> None:
         raise StudyError(f"--c must be finite, got {args.c}")
     if args.relocate_every is not None and args.scenario != "relocating":
         raise StudyError("--relocate-every applies only to --scenario relocating")
+    check_processes(args)
+    if args.resume and args.force:
+        raise StudyError("--resume and --force exclude each other")
+    if args.strict and not args.resume:
+        raise StudyError("--strict applies only with --resume (it decides what to do with "
+                         "chunk files that do not verify)")
+    check_out(args)
+
+
+def check_processes(args) -> None:
+    """The multi-process arguments: all three, or ``--num-processes`` alone on a cluster JAX
+    detects by itself."""
+    from ..distributed import detected_cluster
+
     if args.coordinator is not None and (args.num_processes is None or args.process_id is None):
         raise StudyError("--coordinator needs --num-processes and --process-id")
+    if args.coordinator is None and (args.num_processes or args.process_id is not None) \
+            and detected_cluster() is None:
+        raise StudyError("--num-processes and --process-id need --coordinator HOST:PORT (the "
+                         "address of process 0), unless the job runs under a scheduler JAX "
+                         "detects (SLURM, Open MPI)")
     if args.process_id is not None and args.num_processes is not None \
             and not 0 <= args.process_id < args.num_processes:
         raise StudyError(f"--process-id must be in [0, {args.num_processes}), got "
                          f"{args.process_id}")
-    if args.resume and args.force:
-        raise StudyError("--resume and --force exclude each other")
+
+
+def check_out(args) -> None:
+    """``--out`` must be a folder this user can write, with room for a study's file names,
+    not in use by another study, and not holding results unless ``--resume``/``--force``."""
     out = args.out
+    if not out or not out.strip():
+        raise StudyError("--out is empty; name a results folder, e.g. --out results/mine")
     probe = out
     while probe and not os.path.exists(probe):
         probe = os.path.dirname(os.path.abspath(probe))
     if probe and (not os.path.isdir(probe) or not os.access(probe, os.W_OK)):
         raise StudyError(f"--out {out!r} is not writable ({probe!r} is "
                          + ("not a folder" if not os.path.isdir(probe) else "read-only") + ")")
+    _check_path_length(out, probe)
+    chunks = os.path.join(out, "chunks")
+    if os.path.lexists(chunks) and not (os.path.isdir(chunks) and os.access(chunks, os.W_OK)):
+        raise StudyError(f"{chunks!r} is not a writable folder; a study keeps its finished "
+                         "chunks there: fix its permissions or choose another --out")
+    holder = io.lock_holder(out) if os.path.isdir(out) else None
+    if holder is not None:
+        raise StudyError(f"--out {out!r} is in use by another study: "
+                         f"{io.describe_holder(holder)}; wait for it, or choose another --out")
     if args.force:
         check_force_target(out)
-    if os.path.isdir(out) and not (args.resume or args.force):
-        if any(os.path.exists(os.path.join(out, f)) for f in ("summary.json", "chunks")):
-            raise StudyError(f"--out {out!r} already holds results; pass --resume to continue "
-                             "them or --force to overwrite them")
+    if os.path.isdir(out) and not (args.resume or args.force) and has_results(out):
+        raise StudyError(f"--out {out!r} already holds results; pass --resume to continue "
+                         "them or --force to overwrite them")
+
+
+#: The longest name a study writes inside --out (chunks/chunk-<20 hex>.npz.rejected), rounded up.
+LONGEST_INNER = len(os.path.join("chunks", ".tmp-chunk-" + "0" * 20 + ".npz.rejected")) + 16
+
+
+def _check_path_length(out: str, probe: str) -> None:
+    try:
+        name_max = os.pathconf(probe or ".", "PC_NAME_MAX")
+        path_max = os.pathconf(probe or ".", "PC_PATH_MAX")
+    except (OSError, ValueError, AttributeError):
+        name_max, path_max = 255, 4096
+    full = os.path.abspath(out)
+    for part in full.split(os.sep):
+        if len(part.encode()) > name_max:
+            raise StudyError(f"--out has a folder name of {len(part.encode())} bytes "
+                             f"({part[:20]}...); this filesystem allows at most {name_max}")
+    if len(full.encode()) + LONGEST_INNER >= path_max:
+        raise StudyError(f"--out is {len(full.encode())} bytes long as an absolute path; with "
+                         f"the study's file names inside it would pass this system's limit of "
+                         f"{path_max}: choose a shorter --out")
+
+
+def has_results(out: str) -> bool:
+    """Whether ``out`` holds a finished study or finished chunks (an empty ``chunks/`` left by
+    a run that failed before its first chunk does not count)."""
+    chunks = os.path.join(out, "chunks")
+    return os.path.exists(os.path.join(out, "summary.json")) or (
+        os.path.isdir(chunks) and any(n.startswith("chunk-") for n in os.listdir(chunks)))
+
+
+def resolve_sizes(args) -> tuple[dict, list[str]]:
+    """The run's sizes (seeds, eval_seeds, episodes, horizon, grid) from the thesis's defaults,
+    ``--quick``'s and the explicit flags, which win over both; and notes naming the explicit
+    flags that override ``--quick``."""
+    explicit = {"seeds": args.seeds, "eval_seeds": args.eval_seeds, "episodes": args.episodes,
+                "horizon": args.horizon}
+    sizes = {"seeds": thesis.STUDY_SEEDS, "eval_seeds": thesis.EVAL_SEEDS[args.scenario],
+             "episodes": thesis.EPISODES[args.scenario], "horizon": thesis.HORIZON,
+             "grid": thesis.study_grid()}
+    notes = []
+    if args.quick:
+        sizes.update({k: v for k, v in QUICK.items() if k != "grid"}, grid=dict(QUICK["grid"]))
+        given = [k for k, v in explicit.items() if v is not None] + (["grid"] if args.grid else [])
+        if given:
+            notes.append("--quick with explicit " + ", ".join("--" + k.replace("_", "-")
+                                                              for k in given)
+                         + ": the explicit values win")
+    sizes.update({k: v for k, v in explicit.items() if v is not None})
+    if args.grid:
+        sizes["grid"].update(args.grid)
+    return sizes, notes
 
 
 #: What a study writes into --out: --force removes these and nothing else.
@@ -185,7 +297,7 @@ def check_force_target(out: str) -> None:
                          "--force never clears it: name a results folder of its own")
     if not os.path.isdir(out):
         return
-    names = os.listdir(out)
+    names = [n for n in os.listdir(out) if n != io.LOCK_NAME]
     if names and not any(n in OWN_FILES or n in OWN_DIRS for n in names):
         raise StudyError(f"--out {out!r} is not empty and holds no study results "
                          f"(found e.g. {sorted(names)[0]!r}); --force only replaces a study's "
@@ -206,6 +318,8 @@ def remove_own_outputs(out: str) -> None:
 
 
 def main(argv=None) -> int:
+    """Parse, check, join the other processes (if any), run; exit code 2 for a bad argument,
+    1 for a run that had to stop (its folder in use, a chunk that fails --strict, ...)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.out is None:
@@ -215,17 +329,30 @@ def main(argv=None) -> int:
     except StudyError as e:
         parser.error(str(e))  # exit code 2
     if args.coordinator or args.num_processes or os.environ.get("JAXIM_DISTRIBUTED"):
-        from ..distributed import initialize
+        from ..distributed import check_same_arguments, initialize
 
         initialize(args.coordinator, args.num_processes, args.process_id)
+        try:
+            check_same_arguments({k: v for k, v in vars(args).items() if k != "process_id"})
+        except ValueError as e:
+            parser.exit(2, f"{parser.prog}: error: {e}\n")
     else:
         configure_cpu_devices()
+    from ..sweep import ChunkRejected
     from .pipeline import run
 
-    run(args)
+    try:
+        run(args)
+    except StudyError as e:
+        parser.error(str(e))
+    except ChunkRejected as e:
+        parser.exit(1, f"{parser.prog}: error: chunk {e.path} does not verify ({e.reason}); "
+                       "--strict stops here and leaves the file as it is: remove it to have it "
+                       "recomputed, or resume without --strict\n")
+    except io.FolderLocked as e:
+        parser.exit(1, f"{parser.prog}: error: {e}\n")
     return 0
 
 
 if __name__ == "__main__":
     sys.exit(main())
-

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import time
+import warnings
 
 import numpy as np
 
-from .. import io, thesis
-from .cli import QUICK, remove_own_outputs
+from .. import budget, io, thesis
+from .cli import StudyError, remove_own_outputs, resolve_sizes
 from .outputs import curves_csv, format_table, json_default, versions, write_figures
 from .select import best_setting, final_performance
 
@@ -45,31 +47,112 @@ def default_max_batch(env, episodes: int) -> int:
 # ----------------------------------------------------------------------------- the study
 def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
     """Run the study for parsed ``args``; returns the summary dict. ``after_chunk(n)`` is
-    called after the n-th finished chunk (a test uses it to simulate a kill)."""
-    import json
+    called after the n-th finished chunk (a test uses it to simulate a kill).
 
-    from .. import distributed, engine, sweep
+    Before any work: the sizes are resolved (explicit flags win over ``--quick``), the memory
+    the study needs is checked (:class:`StudyError` if it would not fit), and ``--out`` is
+    locked for the study's lifetime (:class:`jaxim.io.FolderLocked` if another study holds it).
+    A run that fails before its first chunk leaves no empty ``chunks/`` behind."""
+    from .. import sweep
     from ..envs import make
 
-    main = io.is_main_process()  # only process 0 writes files
     progress = progress or Progress()
-    t_start = time.perf_counter()
+    sizes, notes = resolve_sizes(args)
+    for note in notes:
+        progress.stage(note)
     kw = {}
     if args.relocate_every is not None:
         kw["relocate_every"] = args.relocate_every
     env = make(args.scenario, **kw)
-    episodes = args.episodes or thesis.EPISODES[args.scenario]
-    eval_seeds = args.eval_seeds or thesis.EVAL_SEEDS[args.scenario]
-    seeds, horizon = args.seeds, args.horizon
-    grid = thesis.study_grid()
-    if args.quick:
-        seeds, eval_seeds = QUICK["seeds"], QUICK["eval_seeds"]
-        episodes = args.episodes or QUICK["episodes"]
-        horizon = min(horizon, QUICK["horizon"])
-        grid = dict(QUICK["grid"])
-    if args.grid:
-        grid.update(args.grid)
-    max_batch = args.max_batch or default_max_batch(env, episodes)
+    max_batch = args.max_batch or default_max_batch(env, sizes["episodes"])
+    steps = check_memory(env, args, sizes, max_batch)
+    progress.stage(f"estimate: {budget.describe_steps(steps)}")
+    main = io.is_main_process()  # only process 0 writes files
+    chunks = os.path.join(args.out, "chunks")
+    made = not os.path.isdir(chunks)
+    with _locked(args.out, main), warnings.catch_warnings():
+        if args.strict:  # a chunk that does not verify stops the study, left as it is
+            warnings.simplefilter("error", sweep.ChunkRejected)
+        try:
+            return _study(args, env, sizes, max_batch, progress, after_chunk)
+        except BaseException:
+            if made and main and os.path.isdir(chunks) and not os.listdir(chunks):
+                os.rmdir(chunks)
+            raise
+
+
+def _stages(env, args, sizes):
+    """``(engine config, agents)`` of every run the study makes, for the estimates."""
+    from .. import engine
+
+    common = dict(episodes=sizes["episodes"], horizon=sizes["horizon"])
+    grid = sizes["grid"]
+    runs = []
+    if args.params == "study":
+        for m in args.methods:
+            n_eps = 1 if engine.METHODS[m].schedule == "tde" else len(grid["epsilon"])
+            runs.append((engine.Config(return_q=False, **common),
+                         n_eps * len(grid["alpha"]) * len(grid["gamma"]) * sizes["seeds"]))
+    runs += [(engine.Config(return_q=True, **common), sizes["eval_seeds"])] * len(args.methods)
+    return runs
+
+
+def check_memory(env, args, sizes, max_batch, available: int | None = None) -> int:
+    """Raise :class:`StudyError` if the study's results (all stages, kept to the end) and one
+    call's working set would not fit in ``available`` memory (default: MemAvailable); returns
+    the most agent-steps the study can take."""
+    runs = _stages(env, args, sizes)
+    results = sum(budget.need(env, cfg, n, max_batch)[0] for cfg, n in runs)
+    working = max(budget.need(env, cfg, n, max_batch)[1] for cfg, n in runs)
+    try:
+        budget.check(results, working, f"this study ({sum(n for _, n in runs):,} agents x "
+                     f"{sizes['episodes']:,} episodes)", available)
+    except MemoryError as e:
+        raise StudyError(str(e).replace("return_q=False", "--params thesis")
+                         .replace("max_batch", "--max-batch")
+                         .replace("fewer seeds or grid values per call", "fewer --seeds, "
+                                  "--eval-seeds or --grid values")
+                         .replace("fewer episodes", "fewer --episodes")) from None
+    return sum(budget.max_agent_steps(cfg, n) for cfg, n in runs)
+
+
+@contextlib.contextmanager
+def _locked(out: str, main: bool):
+    """Process 0 holds ``out``'s lock while the study runs; with several processes its success
+    is broadcast, so all stop together if it fails."""
+    import jax
+
+    lock = io.FolderLock(out, command=" ".join(sys.argv))
+    err = None
+    if main:
+        try:
+            lock.__enter__()
+        except io.FolderLocked as e:
+            err = e
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        ok = bool(multihost_utils.broadcast_one_to_all(np.array(err is None)))
+        if not ok and err is None:
+            err = io.FolderLocked(f"process 0 could not lock {out!r}; see its message")
+    if err is not None:
+        raise err
+    try:
+        yield
+    finally:
+        if main:
+            lock.__exit__(None, None, None)
+
+
+def _study(args, env, sizes, max_batch, progress, after_chunk) -> dict:
+    import json
+
+    from .. import distributed, engine, sweep
+
+    main = io.is_main_process()  # only process 0 writes files
+    t_start = time.perf_counter()
+    seeds, eval_seeds = sizes["seeds"], sizes["eval_seeds"]
+    episodes, horizon, grid = sizes["episodes"], sizes["horizon"], sizes["grid"]
     out = args.out
     chunks = os.path.join(out, "chunks")
     if args.force and os.path.isdir(out) and main:

@@ -1,0 +1,97 @@
+"""What a run will cost before it starts: the memory its results and working set take, checked
+against the memory available, and the agent-steps it may take (said aloud when large).
+
+Sizes follow :class:`jaxim.engine.Results`: six 4-byte numbers per agent and episode, two
+4-byte numbers per agent and state (visits, last visit), and with ``return_q`` a 4-byte Q value
+per agent, state and action. While :func:`jaxim.sweep.run_agents` merges its chunks the results
+exist in up to three copies (the chunks, the merged arrays, the de-duplicated copy); one call of
+``max_batch`` agents holds its loop state (always with Q tables) on the device and a host copy.
+"""
+
+from __future__ import annotations
+
+import sys
+
+#: Copies of the results alive at once while chunks are merged (see the module docstring).
+RESULT_COPIES = 3
+#: A rough single-core engine speed for time estimates (benchmarks/RESULTS.md: 10-25 M on
+#: one core of the development machine); only used to say "about how long".
+STEPS_PER_CORE_S = 10e6
+#: Runs whose agents x episodes x horizon reach this many agent-steps are announced.
+ANNOUNCE_STEPS = 10**10
+
+
+def available_memory() -> int | None:
+    """``MemAvailable`` from ``/proc/meminfo`` in bytes; None where the OS does not say."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def per_agent_bytes(env, episodes: int, return_q: bool) -> int:
+    """Bytes of one agent's :class:`jaxim.engine.Results`."""
+    q = env.num_states * env.num_actions * 4 if return_q else 0
+    return episodes * 6 * 4 + env.num_states * 2 * 4 + q
+
+
+def need(env, cfg, n_agents: int, max_batch: int | None) -> tuple[int, int]:
+    """``(results, working)`` bytes of a run of ``n_agents`` agents under ``cfg`` in calls of at
+    most ``max_batch`` agents (None: one call)."""
+    results = n_agents * per_agent_bytes(env, cfg.episodes, cfg.return_q)
+    chunk = n_agents if max_batch is None else min(int(max_batch), n_agents)
+    working = 2 * chunk * per_agent_bytes(env, cfg.episodes, True)
+    return results, working
+
+
+def gb(n: float) -> str:
+    return f"{n / 1e9:.1f} GB" if n >= 1e8 else f"{n / 1e6:.1f} MB"
+
+
+def check(results: int, working: int, what: str, available: int | None = None) -> None:
+    """Raise ``MemoryError`` naming the sizes and the fixes if ``RESULT_COPIES`` copies of the
+    results and the working set exceed the ``available`` memory (default: MemAvailable)."""
+    available = available_memory() if available is None else available
+    total = RESULT_COPIES * results + working
+    if available is None or total <= available:
+        return
+    raise MemoryError(
+        f"{what} would need about {gb(total)} of memory (results {gb(results)}, kept in up to "
+        f"{RESULT_COPIES} copies while chunks merge, plus {gb(working)} per compiled call), but "
+        f"{gb(available)} is available (MemAvailable in /proc/meminfo). Run fewer seeds or grid "
+        "values per call, fewer episodes, or without Q tables (return_q=False) to shrink the "
+        "results; a smaller max_batch shrinks the per-call working set")
+
+
+def check_fits(env, cfg, n_agents: int, max_batch: int | None, what: str) -> None:
+    """:func:`check` for one run."""
+    results, working = need(env, cfg, n_agents, max_batch)
+    check(results, working, f"{what}: {n_agents:,} agents x {cfg.episodes:,} episodes")
+
+
+def max_agent_steps(cfg, n_agents: int) -> int:
+    """The most agent-steps a run can take: every episode running to the horizon."""
+    return n_agents * cfg.episodes * cfg.horizon
+
+
+def describe_steps(steps: int) -> str:
+    from .devices import usable_cores
+
+    cores = usable_cores()
+    secs = steps / (STEPS_PER_CORE_S * cores)
+    when = f"{secs / 3600:.1f} h" if secs >= 3600 else f"{secs / 60:.1f} min"
+    return (f"at most {steps:.3g} agent-steps (agents x episodes x horizon; agents that learn "
+            f"to reach a goal take far fewer), at most about {when} on {cores} cores at "
+            f"~{STEPS_PER_CORE_S / 1e6:g} M agent-steps/s a core")
+
+
+def announce(env, cfg, n_agents: int, stream=None) -> None:
+    """Say how long a large run may take (``ANNOUNCE_STEPS`` agent-steps or more)."""
+    steps = max_agent_steps(cfg, n_agents)
+    if steps >= ANNOUNCE_STEPS:
+        print(f"note: {n_agents:,} agents in {env.name}: {describe_steps(steps)}",
+              file=stream or sys.stderr, flush=True)
