@@ -166,7 +166,7 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
     from . import budget
 
     devices = tuple(devices or engine.default_devices())
-    budget.check_fits(env, cfg, len(params.seed), max_batch, what="run_agents")
+    budget.check_fits(env, cfg, len(params.seed), max_batch, what="this run")
     if io.is_main_process():
         budget.announce(env, cfg, len(params.seed))
     unique, back = _dedupe(params) if dedupe else (params, np.arange(len(params.seed)))

@@ -1,0 +1,581 @@
+"""Nothing a user has is lost or silently wrong (issue 15): every bad input and fault below ends
+in the right result or a clear error naming the problem, through the API and the CLI."""
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+import jaxim
+from jaxim import budget, distributed, io, study, sweep
+from jaxim.study import pipeline
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+GRID = dict(epsilon=[0.1], alpha=[0.5, 1.0], gamma=[0.5], seeds=3, episodes=8, horizon=150,
+            max_batch=3)  # 6 agents: two chunks of 3
+QUICK = ["--scenario", "gridworld", "--quick", "--methods", "sarsa", "--no-figures"]
+
+
+def _grid(cache=None, **kw):
+    return sweep.run_grid(jaxim.make("gridworld"), "sarsa", cache_dir=cache, **{**GRID, **kw})
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return _grid()
+
+
+def _same(a, b):
+    for k in sweep.PER_EPISODE + sweep.PER_AGENT:
+        x, y = getattr(a, k), getattr(b, k)
+        assert (x is None) == (y is None), k
+        if x is not None:
+            np.testing.assert_array_equal(x, y, err_msg=k)
+
+
+def _chunks(folder):
+    return sorted(os.path.join(folder, f) for f in os.listdir(folder) if f.endswith(".npz"))
+
+
+def _rewrite(path, change):
+    """Rewrite a chunk with ``change(arrays, meta)`` applied and a fresh, valid record."""
+    arrays, meta = io.read_arrays(path)
+    change(arrays, meta)
+    io.write_arrays(path, arrays, meta)
+
+
+def _tamper(path):  # change one number, keep the old record: the checksum catches it
+    with np.load(path) as z:
+        d = {k: z[k] for k in z.files}
+    d["returns"] = d["returns"].copy()
+    d["returns"][0, 0] += 1
+    with open(path, "wb") as f:
+        np.savez(f, **d)
+
+
+def _forge(path):  # impossible numbers with a correct checksum
+    def change(a, m):
+        a["returns"] = np.full_like(a["returns"], 1e6)
+        a["terminal"] = np.full_like(a["terminal"], 99)
+    _rewrite(path, change)
+
+
+def _truncate(path):
+    size = os.path.getsize(path)
+    with open(path, "r+b") as f:
+        f.truncate(size // 2)
+
+
+def _garbage(path):
+    with open(path, "wb") as f:
+        f.write(np.random.default_rng(0).bytes(3000))
+
+
+def _empty(path):
+    open(path, "wb").close()
+
+
+def _drop_field(path):
+    _rewrite(path, lambda a, m: a.pop("steps"))
+
+
+def _other_seeds(path):
+    _rewrite(path, lambda a, m: a.__setitem__("param_seed", a["param_seed"] + 1))
+
+
+def _no_record(path):  # an old-format chunk (plain savez of the Results)
+    res = sweep.load_results(path)
+    with open(path, "wb") as f:
+        np.savez(f, **{k: getattr(res, k) for k in sweep.PER_EPISODE + sweep.PER_AGENT
+                       if getattr(res, k) is not None})
+
+
+def _swap(path, other):
+    tmp = path + ".swap"
+    os.replace(path, tmp)
+    os.replace(other, path)
+    os.replace(tmp, other)
+
+
+FAULTS = {"tampered": (_tamper, "checksum does not match"),
+          "forged": (_forge, "outside [1, horizon=150]|terminal indices|returns beyond"),
+          "truncated": (_truncate, "cannot be read"), "garbage": (_garbage, "cannot be read"),
+          "empty": (_empty, "cannot be read"), "missing field": (_drop_field, "['steps']"),
+          "other seeds": (_other_seeds, "other agents' seed"),
+          "no record": (_no_record, "has no jaxim record")}
+
+
+@pytest.mark.parametrize("fault", list(FAULTS) + ["swapped"])
+def test_a_bad_chunk_is_named_set_aside_and_recomputed(fault, tmp_path, reference):
+    cache = str(tmp_path / "chunks")
+    _grid(cache)
+    files = _chunks(cache)
+    assert len(files) == 2
+    if fault == "swapped":
+        _swap(*files)
+        needle = "records fingerprint"
+    else:
+        change, needle = FAULTS[fault]
+        change(files[0])
+    with pytest.warns(sweep.ChunkRejected) as record:
+        again = _grid(cache)
+    _same(again, reference)  # never used: the result is the right one
+    msgs = [str(w.message) for w in record if issubclass(w.category, sweep.ChunkRejected)]
+    assert any(files[0] in m for m in msgs), msgs
+    import re
+    assert any(re.search(needle if fault == "forged" else re.escape(needle), m) for m in msgs)
+    assert os.path.exists(files[0] + ".rejected")  # kept for inspection, not deleted
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", sweep.ChunkRejected)
+        _same(_grid(cache), reference)  # the recomputed chunks verify
+
+
+def test_strict_refuses_and_leaves_the_file(tmp_path):
+    cache = str(tmp_path / "chunks")
+    _grid(cache)
+    path = _chunks(cache)[0]
+    _tamper(path)
+    before = open(path, "rb").read()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", sweep.ChunkRejected)
+        with pytest.raises(sweep.ChunkRejected, match="checksum"):
+            _grid(cache)
+    assert open(path, "rb").read() == before
+
+
+def test_a_chunk_cached_without_q_does_not_serve_a_call_with_q(tmp_path):
+    cache = str(tmp_path / "chunks")
+    without = _grid(cache, return_q=False)
+    assert without.q is None
+    with_q = _grid(cache, return_q=True)
+    assert with_q.q is not None
+    np.testing.assert_array_equal(with_q.q, _grid(return_q=True).q)
+    np.testing.assert_array_equal(without.returns, with_q.returns)
+    assert _grid(cache, return_q=False).q is None  # each call finds its own chunks
+
+
+def test_save_results_refuses_what_it_cannot_round_trip(tmp_path, reference):
+    with pytest.raises(TypeError, match=r"got a GridResult: save its \.results"):
+        sweep.save_results(str(tmp_path / "g.npz"), reference)
+    with pytest.raises(TypeError, match="got dict"):
+        sweep.save_results(str(tmp_path / "d.npz"), {"returns": reference.returns})
+    broken = reference.results.take(np.arange(2))
+    broken.steps = None
+    with pytest.raises(ValueError, match="Results.steps is None"):
+        sweep.save_results(str(tmp_path / "b.npz"), broken)
+    assert not os.listdir(tmp_path)
+
+
+def test_load_results_round_trips_or_names_the_file(tmp_path, reference):
+    for q in (True, False):
+        res = reference.results.take(np.arange(6))
+        if not q:
+            res.q = None
+        path = str(tmp_path / f"r{q}.npz")
+        sweep.save_results(path, res)
+        back = sweep.load_results(path)
+        assert (back.q is None) == (not q)
+        assert (back.useful_steps, back.lane_steps) == (res.useful_steps, res.lane_steps)
+        for k in sweep.PER_EPISODE + ("visits", "last_visit"):
+            np.testing.assert_array_equal(getattr(back, k), getattr(res, k))
+    plain = str(tmp_path / "arrays.npz")
+    np.savez(plain, returns=reference.returns)
+    with pytest.raises(io.FileCheckError, match=f"{plain}: has no jaxim record"):
+        sweep.load_results(plain)
+    with pytest.raises(io.FileCheckError, match="does not exist"):
+        sweep.load_results(str(tmp_path / "nope.npz"))
+    path = str(tmp_path / "partial.npz")
+    io.write_arrays(path, {"returns": reference.returns}, {"kind": "results"})
+    with pytest.raises(io.FileCheckError, match=r"arrays \['intrinsic'"):
+        sweep.load_results(path)
+
+
+@pytest.mark.parametrize("kw, needle", [
+    (dict(target_rewards={"T": float("nan")}), "target_rewards['T'] must be a finite number"),
+    (dict(wall_reward=float("inf")), "wall_reward must be a finite number, got inf"),
+    (dict(trap_reward=-float("inf")), "trap_reward must be a finite number, got -inf"),
+    (dict(trap_reward="x"), "trap_reward must be a finite number, got 'x'"),
+])
+def test_non_finite_rewards_are_refused(kw, needle):
+    with pytest.raises(ValueError) as e:
+        jaxim.make("traps", **kw)
+    assert needle in str(e.value)
+
+
+def test_non_finite_fruit_reward_is_refused():
+    with pytest.raises(ValueError, match=r"fruit_rewards\[1\] must be a finite number"):
+        jaxim.make("market", fruit_rewards=(10.0, float("nan"), 100.0))
+
+
+def test_a_run_too_big_for_memory_fails_fast(monkeypatch):
+    monkeypatch.setattr(budget, "available_memory", lambda: 23 * 10**9)  # the issue's machine
+    t0 = time.monotonic()
+    with pytest.raises(MemoryError) as e:
+        sweep.run_grid(jaxim.make("market"), "sarsa", seeds=10**6)
+    assert time.monotonic() - t0 < 10
+    msg = str(e.value)
+    # 10**6 agents x (100 episodes x 24 B + 800 states x 8 B + 800 x 10 x 4 B of Q) = 40.8 GB,
+    # three copies while merging and one call of every agent (2 x 10**6 x 40.8 kB) = 204 GB
+    assert "this run: 1,000,000 agents x 100 episodes would need about 204.0 GB" in msg
+    assert "results 40.8 GB" in msg
+    assert "23.0 GB is available" in msg and "fewer seeds" in msg and "max_batch" in msg
+
+
+def test_memory_check_counts_results_and_working_set():
+    env = jaxim.make("gridworld")  # 100 states x 9 actions
+    cfg = jaxim.engine.Config(episodes=10, return_q=False)
+    res, work = budget.need(env, cfg, 50, max_batch=20)
+    assert res == 50 * (10 * 24 + 100 * 8)
+    assert work == 2 * 20 * (10 * 24 + 100 * 8 + 100 * 9 * 4)
+    budget.check(res, work, "x", available=3 * res + work)  # just fits
+    with pytest.raises(MemoryError, match="x would need about"):
+        budget.check(res, work, "x", available=3 * res + work - 1)
+
+
+def test_large_runs_announce_their_agent_steps(capsys):
+    env = jaxim.make("gridworld")
+    budget.announce(env, jaxim.engine.Config(episodes=1000, horizon=5000), 2000)
+    err = capsys.readouterr().err
+    assert "2,000 agents in gridworld: at most 1e+10 agent-steps" in err and "cores" in err
+    budget.announce(env, jaxim.engine.Config(episodes=10, horizon=100), 10)
+    assert capsys.readouterr().err == ""
+
+
+# ----------------------------------------------------------------------------- the lock
+def test_lock_excludes_a_second_holder_and_names_the_first(tmp_path):
+    folder = str(tmp_path / "out")
+    with io.FolderLock(folder, command="first study"):
+        holder = io.lock_holder(folder)
+        assert holder["pid"] == os.getpid() and holder["host"] == socket.gethostname()
+        with pytest.raises(io.FolderLocked, match=f"process {os.getpid()} on host .*first study"):
+            io.FolderLock(folder).__enter__()
+    assert io.lock_holder(folder) is None
+    assert not os.path.exists(os.path.join(folder, io.LOCK_NAME))
+
+
+def test_a_stale_lock_is_taken_over_saying_so(tmp_path, capsys):
+    folder = tmp_path / "out"
+    folder.mkdir()
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (folder / io.LOCK_NAME).write_text(json.dumps({"pid": dead.pid, "host": socket.gethostname(),
+                                                   "since": "then", "command": "old"}))
+    assert io.lock_holder(str(folder)) is None
+    with io.FolderLock(str(folder)):
+        pass
+    assert f"taking over the lock on {str(folder)!r} left by process {dead.pid}" in \
+        capsys.readouterr().err
+
+
+def test_a_second_study_into_a_locked_folder_stops_at_once(tmp_path, capsys):
+    out = str(tmp_path / "out")
+    with io.FolderLock(out, command="another study"):
+        t0 = time.monotonic()
+        with pytest.raises(SystemExit) as e:
+            study.main(QUICK + ["--out", out, "--force"])
+        assert e.value.code == 2 and time.monotonic() - t0 < 5
+        assert "is in use by another study" in capsys.readouterr().err
+        # a lock taken between the check and the run: the run itself refuses
+        args = study.build_parser().parse_args(QUICK + ["--out", out])
+        with pytest.raises(io.FolderLocked, match="another study"):
+            pipeline.run(args)
+    assert os.listdir(out) == []  # the refused runs wrote nothing
+
+
+def test_processes_with_different_arguments_are_named():
+    a = {"scenario": "market", "seeds": 2, "out": "r"}
+    b = {"scenario": "gridworld", "seeds": 2, "out": "r"}
+    gathered = np.stack([distributed.argument_hashes(a), distributed.argument_hashes(b)])
+    distributed.check_same_arguments(a, gathered=gathered[:1])
+    with pytest.raises(ValueError, match=r"different arguments: --scenario \(processes \[1\]"):
+        distributed.check_same_arguments(a, gathered=gathered)
+    with pytest.raises(ValueError, match="this one has --scenario 'gridworld'"):
+        distributed.check_same_arguments(b, gathered=gathered)
+    other = np.stack([distributed.argument_hashes(a), distributed.argument_hashes({"x": 1})])
+    with pytest.raises(ValueError, match="different versions"):
+        distributed.check_same_arguments(a, gathered=other)
+
+
+def test_cluster_detection():
+    assert distributed.detected_cluster({}) is None
+    assert distributed.detected_cluster({"OMPI_MCA_orte_hnp_uri": "x"}) == "Open MPI"
+    assert distributed.detected_cluster({"SLURM_JOB_ID": "1"}) is None  # not a full step
+
+
+# ----------------------------------------------------------------------------- the CLI
+LONG = "x" * 300
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--beta", "nan"], "--beta: expected a finite number, got 'nan'"),
+    (["--beta=-inf"], "--beta: expected a finite number, got '-inf'"),
+    (["--c", "inf"], "--c: expected a finite number"),
+    (["--tau", "nan"], "--tau: expected a finite number"),
+    (["--seed", "-1"], "--seed: expected an integer in [0, 2**32 - 1], got -1"),
+    (["--seed", str(2**70)], f"got {2**70}"),
+    (["--seed", "2**70"], "got '2**70'"),
+    (["--grid", "alpha=0.5;alpha=1"], "--grid gives 'alpha' twice"),
+    (["--num-processes", "2"], "--num-processes and --process-id need --coordinator"),
+    (["--process-id", "1"], "need --coordinator"),
+    (["--strict"], "--strict applies only with --resume"),
+])
+def test_bad_input_exits_2_before_any_work(extra, needle, tmp_path, capsys):
+    out = tmp_path / "o"
+    with pytest.raises(SystemExit) as e:
+        study.main(QUICK + extra + ["--out", str(out)])
+    assert e.value.code == 2
+    assert needle in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("out, needle", [
+    ("", "--out is empty"), ("  ", "--out is empty"),
+    (LONG, "folder name of 300 bytes"),
+    ("/".join(["y" * 200] * 21), "choose a shorter --out"),
+])
+def test_bad_out_exits_2(out, needle, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as e:
+        study.main(QUICK + ["--out", out])
+    assert e.value.code == 2 and needle in capsys.readouterr().err
+    assert os.listdir(tmp_path) == []
+
+
+def test_chunks_that_are_not_a_writable_folder_exit_2(tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "chunks").write_text("not a folder")
+    with pytest.raises(SystemExit) as e:
+        study.main(QUICK + ["--out", str(out), "--resume"])
+    assert e.value.code == 2 and "is not a writable folder" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_read_only_chunks_exit_2(tmp_path, capsys):
+    out = tmp_path / "o"
+    (out / "chunks").mkdir(parents=True)
+    os.chmod(out / "chunks", 0o555)
+    try:
+        with pytest.raises(SystemExit) as e:
+            study.main(QUICK + ["--out", str(out), "--resume"])
+        assert e.value.code == 2 and "is not a writable folder" in capsys.readouterr().err
+    finally:
+        os.chmod(out / "chunks", 0o755)
+
+
+def test_a_study_too_big_for_memory_exits_2_before_any_work(tmp_path, capsys):
+    out = tmp_path / "o"
+    with pytest.raises(SystemExit) as e:
+        study.main(QUICK + ["--episodes", "1000000000", "--out", str(out)])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    # 2 x 2 x 2 grid x 2 seeds in the study + 3 in the comparison
+    assert "this study (19 agents x 1,000,000,000 episodes) would need about" in err
+    assert "--max-batch" in err and "fewer --seeds" in err
+    assert not out.exists()
+
+
+class _Killed(Exception):
+    pass
+
+
+def _kill_after(n):
+    def after_chunk(done):
+        if done >= n:
+            raise _Killed(done)
+    return after_chunk
+
+
+ARGS = QUICK + ["--max-batch", "3"]
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("full") / "res")
+    assert study.main(ARGS + ["--out", out]) == 0
+    return out
+
+
+def _assert_same_arrays(a, b):
+    with np.load(os.path.join(a, "arrays.npz")) as x, np.load(os.path.join(b, "arrays.npz")) as y:
+        assert set(x.files) == set(y.files)
+        for k in x.files:
+            np.testing.assert_array_equal(x[k], y[k], err_msg=k)
+
+
+def test_failed_run_leaves_no_empty_chunks_folder(tmp_path, monkeypatch, full_run):
+    out = tmp_path / "o"
+
+    def boom(*a, **k):
+        raise RuntimeError("device lost")
+
+    monkeypatch.setattr(sweep, "run_grid", boom)
+    with pytest.raises(RuntimeError, match="device lost"):
+        pipeline.run(study.build_parser().parse_args(ARGS + ["--out", str(out)]))
+    assert os.listdir(out) == []  # no chunks/, no lock
+    monkeypatch.undo()
+    (out / "chunks").mkdir()  # as an older version left it: it does not block the next run
+    assert study.main(ARGS + ["--out", str(out)]) == 0
+    _assert_same_arrays(full_run, str(out))
+
+
+def test_quick_with_explicit_sizes_keeps_them_and_says_so(tmp_path, capsys, full_run):
+    out = tmp_path / "o"
+    assert study.main(ARGS + ["--seeds", "3", "--eval-seeds", "4", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "--quick with explicit --seeds, --eval-seeds: the explicit values win" in err
+    s = json.loads((out / "summary.json").read_text())
+    assert (s["sizes"]["seeds"], s["sizes"]["eval_seeds"]) == (3, 4)
+    assert s["sizes"]["episodes"] == study.QUICK["episodes"]
+    with np.load(out / "arrays.npz") as z:
+        assert z["study_sarsa_returns"].shape[-2] == 3 and z["compare_sarsa_returns"].shape[0] == 4
+
+
+def test_sizes_explicit_flags_win_over_quick_and_the_thesis():
+    from jaxim import thesis
+    from jaxim.study.cli import resolve_sizes
+
+    parse = study.build_parser().parse_args
+    sizes, notes = resolve_sizes(parse(["--scenario", "market"]))
+    assert (sizes["seeds"], sizes["episodes"], sizes["horizon"]) == (
+        thesis.STUDY_SEEDS, thesis.EPISODES["market"], thesis.HORIZON) and notes == []
+    sizes, notes = resolve_sizes(parse(["--scenario", "market", "--quick", "--horizon", "7000",
+                                        "--grid", "alpha=0.25"]))
+    assert sizes["horizon"] == 7000 and sizes["seeds"] == study.QUICK["seeds"]
+    assert sizes["grid"]["alpha"] == [0.25]
+    assert sizes["grid"]["gamma"] == study.QUICK["grid"]["gamma"]
+    assert notes == ["--quick with explicit --horizon, --grid: the explicit values win"]
+
+
+def test_force_on_a_foreign_folder_deletes_nothing(tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "thesis.tex").write_text("keep")
+    (out / io.LOCK_NAME).write_text("{}")  # a stale lock does not make it a study folder
+    with pytest.raises(SystemExit) as e:
+        study.main(QUICK + ["--out", str(out), "--force"])
+    assert e.value.code == 2
+    assert sorted(os.listdir(out)) == sorted(["thesis.tex", io.LOCK_NAME])
+
+
+def test_resume_after_a_kill_with_a_tampered_chunk(tmp_path, full_run, capsys):
+    cut = str(tmp_path / "cut")
+    with pytest.raises(_Killed):
+        pipeline.run(study.build_parser().parse_args(ARGS + ["--out", cut]),
+                     after_chunk=_kill_after(2))
+    assert not os.path.exists(os.path.join(cut, io.LOCK_NAME))  # released on the way out
+    files = _chunks(os.path.join(cut, "chunks"))
+    assert len(files) == 2
+    _forge(files[0])
+    before = open(files[0], "rb").read()
+    with pytest.raises(SystemExit) as e:  # --strict: stop, leave the file
+        study.main(ARGS + ["--out", cut, "--resume", "--strict"])
+    assert e.value.code == 1
+    err = capsys.readouterr().err
+    assert f"chunk {files[0]} does not verify" in err and "--strict stops here" in err
+    assert open(files[0], "rb").read() == before
+    with pytest.warns(sweep.ChunkRejected, match=files[0]):
+        assert study.main(ARGS + ["--out", cut, "--resume"]) == 0
+    _assert_same_arrays(full_run, cut)
+
+
+def _files_and_modes(out):
+    found = {}
+    for root, dirs, files in os.walk(out):
+        for n in dirs + files:
+            p = os.path.join(root, n)
+            found[os.path.relpath(p, out)] = os.stat(p).st_mode & 0o777
+    return found
+
+
+@pytest.mark.slow
+def test_every_file_a_study_writes_gets_the_umask_mode(tmp_path):
+    out = tmp_path / "o"
+    old = os.umask(0o027)
+    try:
+        assert io.umask() == 0o027
+        assert study.main(["--scenario", "relocating", "--quick", "--methods", "sarsa",
+                           "--out", str(out)]) == 0
+    finally:
+        os.umask(old)
+    modes = _files_and_modes(out)
+    names = set(modes)
+    assert {"summary.json", "curves.csv", "arrays.npz", "layout.png", "comparison.png",
+            "study_sarsa.png", "heatmap_sarsa.png", "policy_sarsa.png", "relocations.png",
+            "chunks"} <= names
+    assert any(n.startswith("chunks/chunk-") for n in names)
+    for n, mode in modes.items():
+        want = 0o750 if os.path.isdir(out / n) else 0o640
+        assert mode == want, (n, oct(mode))
+
+
+def _env():
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES")}
+    env["JAX_PLATFORMS"] = "cpu"
+    env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def _study_proc(args, slow=False):
+    """The study CLI in a subprocess; ``slow``: through ``pipeline.run`` with a pause after
+    every chunk, so that a test can act while it runs."""
+    if slow:
+        code = ("import sys, time; from jaxim import study; from jaxim.study import pipeline; "
+                "pipeline.run(study.build_parser().parse_args(sys.argv[1:]), "
+                "after_chunk=lambda n: time.sleep(1.5))")
+        cmd = [sys.executable, "-c", code, *args]
+    else:
+        cmd = [sys.executable, "-m", "jaxim.study", *args]
+    return subprocess.Popen(cmd, env=_env(), cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+
+
+def _wait_for(pred, timeout=120):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+SLOW_ARGS = QUICK + ["--max-batch", "2"]
+
+
+@pytest.mark.slow
+def test_kill_9_then_resume_is_bit_identical_and_a_second_run_is_refused(tmp_path):
+    full = str(tmp_path / "full")
+    assert study.main(SLOW_ARGS + ["--out", full]) == 0
+    cut = str(tmp_path / "cut")
+    chunks = os.path.join(cut, "chunks")
+    p = _study_proc(SLOW_ARGS + ["--out", cut], slow=True)
+    try:
+        assert _wait_for(lambda: os.path.isdir(chunks) and len(os.listdir(chunks)) >= 1)
+        second = _study_proc(SLOW_ARGS + ["--out", cut, "--resume"])
+        out2, _ = second.communicate(timeout=120)
+        assert second.returncode == 2 and "is in use by another study" in out2, out2[-2000:]
+        assert p.poll() is None, "the first run ended before the kill"
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert not os.path.exists(os.path.join(cut, "summary.json"))
+    assert os.path.exists(os.path.join(cut, io.LOCK_NAME))  # left behind by the killed run
+    kept = {f: os.path.getmtime(os.path.join(chunks, f)) for f in os.listdir(chunks)
+            if f.startswith("chunk-")}
+    assert kept
+    r = _study_proc(SLOW_ARGS + ["--out", cut, "--resume"])
+    out, _ = r.communicate(timeout=300)
+    assert r.returncode == 0, out[-3000:]
+    assert "taking over the lock" in out
+    for f, t in kept.items():
+        assert os.path.getmtime(os.path.join(chunks, f)) == t
+    _assert_same_arrays(full, cut)
