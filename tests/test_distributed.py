@@ -117,3 +117,18 @@ def test_bad_process_arguments():
         distributed.initialize("127.0.0.1:1", 2, 5)
     with pytest.raises(ValueError, match="HOST:PORT"):
         distributed.wait_for_coordinator("nonsense", 1)
+
+
+@pytest.mark.slow
+def test_processes_given_different_arguments_stop_naming_them(tmp_path):
+    addr = f"127.0.0.1:{_free_port()}"
+    common = ["--quick", "--methods", "sarsa", "--no-figures", "--out", str(tmp_path / "o"),
+              "--coordinator", addr, "--num-processes", "2"]
+    outs = _run_all([[sys.executable, "-m", "jaxim.study", "--scenario", sc, *common,
+                      "--process-id", str(i)] for i, sc in enumerate(("market", "gridworld"))],
+                    timeout=120)
+    for (rc, out), mine in zip(outs, ("market", "gridworld")):
+        assert rc == 2, out[-3000:]
+        assert "were given different arguments: --scenario (processes [1]" in out, out[-3000:]
+        assert f"this one has --scenario {mine!r}" in out
+    assert not os.path.exists(tmp_path / "o")  # stopped before any work

@@ -34,3 +34,31 @@ def test_doc_example_runs(code, line, capsys):
     # Compile against the doc's own line numbers so a failure points into docs/api.md.
     compiled = compile("\n" * (line - 1) + code, str(DOC), "exec")
     exec(compiled, {"__name__": "__docs__"})
+
+
+def _try_nodes(code):
+    import ast
+
+    return [n for n in ast.walk(ast.parse(code)) if isinstance(n, ast.Try)]
+
+
+def test_examples_that_expect_an_error_assert_it():
+    """A ``try: ... except E: print(err)`` example passes when nothing raises; every ``try`` in
+    the doc must fail when the error does not come (an ``else: raise``) and check what it says
+    (an ``assert`` in the handler)."""
+    import ast
+
+    tries = [(line, t) for code, line in (b.values for b in blocks()) for t in _try_nodes(code)]
+    assert tries, "the doc shows no error examples any more; drop this test"
+    for line, t in tries:
+        where = f"docs/api.md line {line + t.lineno - 1}"
+        assert any(isinstance(n, ast.Raise) for n in t.orelse), f"{where}: no else: raise"
+        for h in t.handlers:
+            assert any(isinstance(n, ast.Assert) for n in ast.walk(h)), f"{where}: no assert"
+
+
+def test_the_error_check_catches_the_old_pattern():
+    import ast
+
+    (t,) = _try_nodes("try:\n    f()\nexcept ValueError as err:\n    print(err)\n")
+    assert not any(isinstance(n, ast.Raise) for n in t.orelse)
