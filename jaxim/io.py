@@ -142,8 +142,8 @@ def read_arrays(path: str) -> tuple[dict, dict]:
         raise FileCheckError(path, f"arrays missing {missing}, unexpected {extra}")
     for k, (shape, dtype) in want.items():
         if list(arrays[k].shape) != shape or arrays[k].dtype.str != dtype:
-            raise FileCheckError(path, f"array {k!r} is {arrays[k].dtype.str}{list(arrays[k].shape)},"
-                                       f" the record says {dtype}{shape}")
+            got = f"{arrays[k].dtype.str}{list(arrays[k].shape)}"
+            raise FileCheckError(path, f"array {k!r} is {got}, the record says {dtype}{shape}")
     if checksum(arrays) != record.get("checksum"):
         raise FileCheckError(path, "checksum does not match its contents (changed after writing)")
     return arrays, record.get("meta", {})

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import json
 import os
 from typing import Callable, Sequence
 
@@ -208,34 +207,42 @@ class ChunkRejected(UserWarning):
 
 def _cached(path: str, load: Callable):
     """The verified chunk at ``path``, or None to compute it. Process 0 decides (a call is
-    collective, so every process must take the same decision) and its answer is broadcast; the
-    folder must then be one every process can read (one machine, or a shared disk)."""
+    collective, so every process must take the same decision: use it, compute it, or stop
+    because a rejected chunk's warning is an error) and its answer is broadcast; the folder
+    must then be one every process can read (one machine, or a shared disk)."""
     import warnings
 
     import jax
 
-    res = None
+    res, refused, decision = None, None, _COMPUTE
     if os.path.exists(path) and io.is_main_process():
         try:
-            res = load()
+            res, decision = load(), _USE
         except io.FileCheckError as e:
-            warnings.warn(ChunkRejected(e.path, e.reason), stacklevel=4)
-            os.replace(path, path + ".rejected")
-    if jax.process_count() == 1:
-        return res
-    from jax.experimental import multihost_utils
+            try:
+                warnings.warn(ChunkRejected(e.path, e.reason), stacklevel=4)
+            except ChunkRejected as w:  # the warning is an error (--strict): leave the file
+                refused, decision = w, _STOP
+            else:
+                os.replace(path, path + ".rejected")
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
 
-    if not bool(multihost_utils.broadcast_one_to_all(np.array(res is not None))):
-        return None
-    if res is None:
-        try:
-            res = load()
-        except io.FileCheckError as e:
-            raise RuntimeError(f"process 0 has the finished chunk {path} but process "
-                               f"{jax.process_index()} cannot use it ({e.reason}): --resume "
-                               "with several processes needs --out on a disk every process "
-                               "sees") from None
-    return res
+        decision = int(multihost_utils.broadcast_one_to_all(np.array(decision, np.int32)))
+    if decision == _STOP:
+        raise refused or ChunkRejected(path, "process 0 refused it")
+    if decision == _COMPUTE or res is not None:
+        return res
+    try:
+        return load()
+    except io.FileCheckError as e:
+        raise RuntimeError(f"process 0 has the finished chunk {path} but process "
+                           f"{jax.process_index()} cannot use it ({e.reason}): --resume "
+                           "with several processes needs --out on a disk every process "
+                           "sees") from None
+
+
+_COMPUTE, _USE, _STOP = range(3)
 
 
 def _slots(n: int) -> int:

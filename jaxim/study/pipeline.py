@@ -74,6 +74,9 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
         if args.strict:  # a chunk that does not verify stops the study, left as it is
             warnings.simplefilter("error", sweep.ChunkRejected)
         try:
+            if args.force and main:
+                remove_own_outputs(args.out)
+            os.makedirs(chunks, exist_ok=True)
             return _study(args, env, sizes, max_batch, progress, after_chunk)
         except BaseException:
             if made and main and os.path.isdir(chunks) and not os.listdir(chunks):
@@ -155,9 +158,6 @@ def _study(args, env, sizes, max_batch, progress, after_chunk) -> dict:
     episodes, horizon, grid = sizes["episodes"], sizes["horizon"], sizes["grid"]
     out = args.out
     chunks = os.path.join(out, "chunks")
-    if args.force and os.path.isdir(out) and main:
-        remove_own_outputs(out)
-    os.makedirs(chunks, exist_ok=True)
     devices = engine.default_devices()
     progress.stage(f"{args.scenario}: {env!r}; {distributed.describe()}; methods "
                    f"{','.join(args.methods)}; {episodes} episodes, horizon {horizon}")
