@@ -324,7 +324,6 @@ LONG = "x" * 300
     (["--grid", "alpha=0.5;alpha=1"], "--grid gives 'alpha' twice"),
     (["--num-processes", "2"], "--num-processes and --process-id need --coordinator"),
     (["--process-id", "1"], "need --coordinator"),
-    (["--strict"], "--strict applies only with --resume"),
 ])
 def test_bad_input_exits_2_before_any_work(extra, needle, tmp_path, capsys):
     out = tmp_path / "o"
@@ -443,11 +442,12 @@ def test_sizes_explicit_flags_win_over_quick_and_the_thesis():
     from jaxim.study.cli import resolve_sizes
 
     parse = study.build_parser().parse_args
-    sizes, notes = resolve_sizes(parse(["--scenario", "market"]))
-    assert (sizes["seeds"], sizes["episodes"], sizes["horizon"]) == (
-        thesis.STUDY_SEEDS, thesis.EPISODES["market"], thesis.HORIZON) and notes == []
+    sizes, notes = resolve_sizes(parse(["--scenario", "market"]), episodes=300, eval_seeds=20)
+    assert (sizes["seeds"], sizes["episodes"], sizes["horizon"], sizes["eval_seeds"]) == (
+        thesis.STUDY_SEEDS, 300, thesis.HORIZON, 20) and notes == []
+    assert sizes["grid"] == thesis.study_grid()
     sizes, notes = resolve_sizes(parse(["--scenario", "market", "--quick", "--horizon", "7000",
-                                        "--grid", "alpha=0.25"]))
+                                        "--grid", "alpha=0.25"]), episodes=300, eval_seeds=20)
     assert sizes["horizon"] == 7000 and sizes["seeds"] == study.QUICK["seeds"]
     assert sizes["grid"]["alpha"] == [0.25]
     assert sizes["grid"]["gamma"] == study.QUICK["grid"]["gamma"]

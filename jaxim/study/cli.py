@@ -135,7 +135,7 @@ def build_parser():
                    help="continue an interrupted study in --out, reusing finished chunks")
     p.add_argument("--force", action="store_true", help="overwrite existing results in --out")
     p.add_argument("--strict", action="store_true", help="with --resume: stop at a chunk file "
-                   "that does not verify instead of recomputing it")
+                   "that does not verify instead of setting it aside and recomputing it")
     p.add_argument("--seed", type=_seed, default=0, help="base seed in [0, 2**32 - 1] "
                    "(default 0)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -168,9 +168,6 @@ def check_args(args) -> None:
     check_processes(args)
     if args.resume and args.force:
         raise StudyError("--resume and --force exclude each other")
-    if args.strict and not args.resume:
-        raise StudyError("--strict applies only with --resume (it decides what to do with "
-                         "chunk files that do not verify)")
     check_out(args)
 
 
@@ -249,15 +246,14 @@ def has_results(out: str) -> bool:
         os.path.isdir(chunks) and any(n.startswith("chunk-") for n in os.listdir(chunks)))
 
 
-def resolve_sizes(args) -> tuple[dict, list[str]]:
-    """The run's sizes (seeds, eval_seeds, episodes, horizon, grid) from the thesis's defaults,
-    ``--quick``'s and the explicit flags, which win over both; and notes naming the explicit
-    flags that override ``--quick``."""
+def resolve_sizes(args, episodes: int, eval_seeds: int) -> tuple[dict, list[str]]:
+    """The run's sizes (seeds, eval_seeds, episodes, horizon, grid) from the thesis's defaults
+    (``episodes`` and ``eval_seeds``: the world's), ``--quick``'s, and the explicit flags, which
+    win over both; and notes naming the explicit flags that override ``--quick``."""
     explicit = {"seeds": args.seeds, "eval_seeds": args.eval_seeds, "episodes": args.episodes,
                 "horizon": args.horizon}
-    sizes = {"seeds": thesis.STUDY_SEEDS, "eval_seeds": thesis.EVAL_SEEDS[args.scenario],
-             "episodes": thesis.EPISODES[args.scenario], "horizon": thesis.HORIZON,
-             "grid": thesis.study_grid()}
+    sizes = {"seeds": thesis.STUDY_SEEDS, "eval_seeds": eval_seeds, "episodes": episodes,
+             "horizon": thesis.HORIZON, "grid": thesis.study_grid()}
     notes = []
     if args.quick:
         sizes.update({k: v for k, v in QUICK.items() if k != "grid"}, grid=dict(QUICK["grid"]))
@@ -333,7 +329,8 @@ def main(argv=None) -> int:
 
         initialize(args.coordinator, args.num_processes, args.process_id)
         try:
-            check_same_arguments({k: v for k, v in vars(args).items() if k != "process_id"})
+            check_same_arguments({k: v for k, v in vars(args).items()
+                                  if k not in ("process_id", "argv")})
         except ValueError as e:
             parser.exit(2, f"{parser.prog}: error: {e}\n")
     else:

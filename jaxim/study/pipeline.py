@@ -57,13 +57,14 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
     from ..envs import make
 
     progress = progress or Progress()
-    sizes, notes = resolve_sizes(args)
-    for note in notes:
-        progress.stage(note)
     kw = {}
     if args.relocate_every is not None:
         kw["relocate_every"] = args.relocate_every
     env = make(args.scenario, **kw)
+    sizes, notes = resolve_sizes(args, episodes=thesis.EPISODES[args.scenario],
+                                 eval_seeds=thesis.EVAL_SEEDS[args.scenario])
+    for note in notes:
+        progress.stage(note)
     max_batch = args.max_batch or default_max_batch(env, sizes["episodes"])
     steps = check_memory(env, args, sizes, max_batch)
     progress.stage(f"estimate: {budget.describe_steps(steps)}")
