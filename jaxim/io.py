@@ -154,6 +154,8 @@ LOCK_NAME = ".jaxim.lock"
 
 
 def _pid_alive(pid: int) -> bool:
+    if pid <= 0:  # os.kill(0, ...) would signal the process group
+        return False
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -183,8 +185,10 @@ def lock_holder(folder: str) -> dict | None:
             return None  # nobody holds it: whatever the file says is stale
     except (ImportError, OSError):
         pass
-    holder = _parse_holder(text)
-    if holder.get("host") == socket.gethostname() and not _pid_alive(int(holder.get("pid", -1))):
+    holder = _parse_holder(text)  # no flock here: the pid decides, on this host
+    if not isinstance(holder.get("pid"), int) or "host" not in holder:
+        return None  # empty or unreadable: no process records itself as holding it
+    if holder["host"] == socket.gethostname() and not _pid_alive(holder["pid"]):
         return None
     return holder
 

@@ -254,6 +254,8 @@ def test_lock_excludes_a_second_holder_and_names_the_first(tmp_path):
     with io.FolderLock(folder, command="first study"):
         holder = io.lock_holder(folder)
         assert holder["pid"] == os.getpid() and holder["host"] == socket.gethostname()
+        mode = os.stat(os.path.join(folder, io.LOCK_NAME)).st_mode & 0o777
+        assert mode == 0o666 & ~io.umask()
         with pytest.raises(io.FolderLocked, match=f"process {os.getpid()} on host .*first study"):
             io.FolderLock(folder).__enter__()
     assert io.lock_holder(folder) is None
@@ -272,6 +274,29 @@ def test_a_stale_lock_is_taken_over_saying_so(tmp_path, capsys):
         pass
     assert f"taking over the lock on {str(folder)!r} left by process {dead.pid}" in \
         capsys.readouterr().err
+
+
+def test_without_flock_the_pid_decides(tmp_path, monkeypatch, capsys):
+    import errno
+    import fcntl
+
+    def no_flock(*a):
+        raise OSError(errno.ENOLCK, "no locks on this disk")
+
+    monkeypatch.setattr(fcntl, "flock", no_flock)
+    folder = tmp_path / "out"
+    with io.FolderLock(str(folder), command="first"):
+        with pytest.raises(io.FolderLocked, match="remove .*jaxim.lock if that process is gone"):
+            io.FolderLock(str(folder)).__enter__()
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (folder / io.LOCK_NAME).write_text(json.dumps({"pid": dead.pid, "host": socket.gethostname()}))
+    with io.FolderLock(str(folder)):
+        assert io.lock_holder(str(folder))["pid"] == os.getpid()
+    assert f"left by process {dead.pid}" in capsys.readouterr().err
+    (folder / io.LOCK_NAME).write_text(json.dumps({"pid": 1, "host": "elsewhere"}))
+    with pytest.raises(io.FolderLocked, match="host elsewhere"):  # cannot tell: refuse
+        io.FolderLock(str(folder)).__enter__()
 
 
 def test_a_second_study_into_a_locked_folder_stops_at_once(tmp_path, capsys):
@@ -425,11 +450,26 @@ def test_failed_run_leaves_no_empty_chunks_folder(tmp_path, monkeypatch, full_ru
     _assert_same_arrays(full_run, str(out))
 
 
+def test_a_write_that_fails_mid_run_is_an_error_and_resumable(tmp_path, capsys, full_run):
+    out = tmp_path / "o"
+    (out / "arrays.npz").mkdir(parents=True)  # a user's folder where the study writes a file
+    (out / "arrays.npz" / "mine.txt").write_text("keep")
+    with pytest.raises(SystemExit) as e:
+        study.main(ARGS + ["--out", str(out), "--force"])
+    assert e.value.code == 1
+    err = capsys.readouterr().err
+    assert "error: cannot write" in err and "arrays.npz" in err and "--resume" in err
+    assert (out / "arrays.npz" / "mine.txt").read_text() == "keep"
+    assert not (out / "summary.json").exists() and not (out / io.LOCK_NAME).exists()
+    assert _chunks(str(out / "chunks"))  # the finished chunks stay for --resume
+
+
 def test_quick_with_explicit_sizes_keeps_them_and_says_so(tmp_path, capsys, full_run):
     out = tmp_path / "o"
     assert study.main(ARGS + ["--seeds", "3", "--eval-seeds", "4", "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert "--quick with explicit --seeds, --eval-seeds: the explicit values win" in err
+    assert "estimate: at most 3.36e+04 agent-steps" in err  # (3 x 8 + 4) agents x 8 x 150
     s = json.loads((out / "summary.json").read_text())
     assert (s["sizes"]["seeds"], s["sizes"]["eval_seeds"]) == (3, 4)
     assert s["sizes"]["episodes"] == study.QUICK["episodes"]

@@ -348,6 +348,11 @@ def main(argv=None) -> int:
                        "recomputed, or resume without --strict\n")
     except io.FolderLocked as e:
         parser.exit(1, f"{parser.prog}: error: {e}\n")
+    except OSError as e:  # a disk that filled up, a folder made read-only during the run
+        where = getattr(e, "filename2", None) or e.filename or args.out
+        parser.exit(1, f"{parser.prog}: error: cannot write {where!r}: "
+                       f"{e.strerror or e}; finished chunks are kept: fix it and run again "
+                       "with --resume\n")
     return 0
 
 
