@@ -359,6 +359,19 @@ def test_bad_input_exits_2_before_any_work(extra, needle, tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("name, value, needle", [
+    ("beta", float("nan"), "--beta must be finite, got nan"),
+    ("seed", -1, "--seed must be an integer in [0, 2**32 - 1], got -1"),
+    ("seed", 2**70, f"got {2**70}"), ("seed", 1.5, "got 1.5"),
+])
+def test_values_set_without_argparse_are_checked_too(name, value, needle, tmp_path):
+    args = study.build_parser().parse_args(QUICK + ["--out", str(tmp_path / "o")])
+    setattr(args, name, value)  # as a replayed --config or a script would set them
+    with pytest.raises(study.StudyError) as e:
+        study.check_args(args)
+    assert needle in str(e.value)
+
+
 @pytest.mark.parametrize("out, needle", [
     ("", "--out is empty"), ("  ", "--out is empty"),
     (LONG, "folder name of 300 bytes"),

@@ -163,6 +163,12 @@ def check_args(args) -> None:
         raise StudyError(f"--band must be >= 0, got {args.band}")
     if not math.isfinite(args.c):
         raise StudyError(f"--c must be finite, got {args.c}")
+    # argparse's types check typed values; these also hold for values set another way
+    if not math.isfinite(args.beta):
+        raise StudyError(f"--beta must be finite, got {args.beta}")
+    if isinstance(args.seed, bool) or not isinstance(args.seed, int) \
+            or not 0 <= args.seed < 2**32:
+        raise StudyError(f"--seed must be an integer in [0, 2**32 - 1], got {args.seed!r}")
     if args.relocate_every is not None and args.scenario != "relocating":
         raise StudyError("--relocate-every applies only to --scenario relocating")
     check_processes(args)
