@@ -67,6 +67,16 @@ def _forge(path):  # impossible numbers with a correct checksum
     _rewrite(path, change)
 
 
+def _forger(name, value):
+    """One impossible number, with a correct checksum."""
+    def forge(path):
+        def change(a, m):
+            a[name] = a[name].copy()
+            a[name][0, 0] = value
+        _rewrite(path, change)
+    return forge
+
+
 def _truncate(path):
     size = os.path.getsize(path)
     with open(path, "r+b") as f:
@@ -109,7 +119,31 @@ FAULTS = {"tampered": (_tamper, "checksum does not match"),
           "truncated": (_truncate, "cannot be read"), "garbage": (_garbage, "cannot be read"),
           "empty": (_empty, "cannot be read"), "missing field": (_drop_field, "['steps']"),
           "other seeds": (_other_seeds, "other agents' seed"),
-          "no record": (_no_record, "has no jaxim record")}
+          "no record": (_no_record, "has no jaxim record"),
+          "forged return": (_forger("returns", 1e6), "returns beyond what this world"),
+          "forged terminal": (_forger("terminal", 99), "terminal indices outside [-1, 1)"),
+          "forged steps": (_forger("steps", 0), "steps outside [1, horizon=150]"),
+          "forged visits": (_forger("visits", 10**6), "visit counts do not add up"),
+          "forged epsilon": (_forger("epsilon", 2.0), "epsilon outside [0, 1]"),
+          "forged relocations": (_forger("relocations", -1), "relocations outside"),
+          "forged last visit": (_forger("last_visit", 99), "visit records out of range")}
+
+
+def test_a_chunk_of_another_world_is_not_used(tmp_path, reference):
+    """Same agents, same config, same shapes (the relocating world is the first grid world
+    with a moving target): only the fingerprint tells the chunks apart."""
+    ours, theirs = str(tmp_path / "ours"), str(tmp_path / "theirs")
+    _grid(ours)
+    sweep.run_grid(jaxim.make("relocating"), "sarsa", cache_dir=theirs, **GRID)
+    def agents(f):
+        a = io.read_arrays(f)[0]
+        return b"".join(a[k].tobytes() for k in sorted(a) if k.startswith("param_"))
+
+    by_agents = {agents(f): f for f in _chunks(theirs)}
+    for f in _chunks(ours):  # each of our chunks replaced by the other world's, same agents
+        os.replace(by_agents[agents(f)], f)
+    with pytest.warns(sweep.ChunkRejected, match="records fingerprint"):
+        _same(_grid(ours), reference)
 
 
 @pytest.mark.parametrize("fault", list(FAULTS) + ["swapped"])
