@@ -573,6 +573,22 @@ def test_resume_after_a_kill_with_a_tampered_chunk(tmp_path, full_run, capsys):
     _assert_same_arrays(full_run, cut)
 
 
+@pytest.mark.parametrize("mask", [0o022, 0o027, 0o002])
+def test_written_files_get_the_umask_mode(tmp_path, mask, reference):
+    old = os.umask(mask)
+    try:
+        assert io.umask() == mask
+        io.atomic_text(str(tmp_path / "a.txt"), "x")
+        sweep.save_results(str(tmp_path / "r.npz"), reference.results)
+        with io.FolderLock(str(tmp_path / "locked")):
+            lock_mode = os.stat(tmp_path / "locked" / io.LOCK_NAME).st_mode & 0o777
+    finally:
+        os.umask(old)
+    for name in ("a.txt", "r.npz"):
+        assert os.stat(tmp_path / name).st_mode & 0o777 == 0o666 & ~mask, name
+    assert lock_mode == 0o666 & ~mask
+
+
 def _files_and_modes(out):
     found = {}
     for root, dirs, files in os.walk(out):
