@@ -96,6 +96,13 @@ def _drop_field(path):
     _rewrite(path, lambda a, m: a.pop("steps"))
 
 
+def _drop_member(path):  # an array gone from the file, its record kept
+    with np.load(path) as z:
+        d = {k: z[k] for k in z.files if k != "steps"}
+    with open(path, "wb") as f:
+        np.savez(f, **d)
+
+
 def _other_seeds(path):
     _rewrite(path, lambda a, m: a.__setitem__("param_seed", a["param_seed"] + 1))
 
@@ -118,6 +125,7 @@ FAULTS = {"tampered": (_tamper, "checksum does not match"),
           "forged": (_forge, "outside [1, horizon=150]|terminal indices|returns beyond"),
           "truncated": (_truncate, "cannot be read"), "garbage": (_garbage, "cannot be read"),
           "empty": (_empty, "cannot be read"), "missing field": (_drop_field, "['steps']"),
+          "missing member": (_drop_member, "arrays missing ['steps']"),
           "other seeds": (_other_seeds, "other agents' seed"),
           "no record": (_no_record, "has no jaxim record"),
           "forged return": (_forger("returns", 1e6), "returns beyond what this world"),
@@ -184,6 +192,7 @@ def test_strict_refuses_and_leaves_the_file(tmp_path):
     assert open(path, "rb").read() == before
 
 
+@pytest.mark.filterwarnings("error::jaxim.sweep.ChunkRejected")  # each call finds its own file
 def test_a_chunk_cached_without_q_does_not_serve_a_call_with_q(tmp_path):
     cache = str(tmp_path / "chunks")
     without = _grid(cache, return_q=False)
