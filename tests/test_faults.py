@@ -96,6 +96,13 @@ def _drop_field(path):
     _rewrite(path, lambda a, m: a.pop("steps"))
 
 
+def _drop_q(path):  # a valid Results file without Q tables where the call wants them
+    def change(a, m):
+        a.pop("q")
+        m["has_q"] = False
+    _rewrite(path, change)
+
+
 def _drop_member(path):  # an array gone from the file, its record kept
     with np.load(path) as z:
         d = {k: z[k] for k in z.files if k != "steps"}
@@ -126,6 +133,7 @@ FAULTS = {"tampered": (_tamper, "checksum does not match"),
           "truncated": (_truncate, "cannot be read"), "garbage": (_garbage, "cannot be read"),
           "empty": (_empty, "cannot be read"), "missing field": (_drop_field, "['steps']"),
           "missing member": (_drop_member, "arrays missing ['steps']"),
+          "q dropped": (_drop_q, "Q tables missing against the config"),
           "other seeds": (_other_seeds, "other agents' seed"),
           "no record": (_no_record, "has no jaxim record"),
           "forged return": (_forger("returns", 1e6), "returns beyond what this world"),
