@@ -41,6 +41,16 @@ def test_bad_input_exits_2_before_any_work(extra, needle, tmp_path, capsys):
     assert not out.exists()
 
 
+def test_distributed_from_the_environment_needs_a_scheduler(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("JAXIM_DISTRIBUTED", "1")
+    for var in ("OMPI_MCA_orte_hnp_uri", "SLURM_JOB_ID"):
+        monkeypatch.delenv(var, raising=False)
+    with pytest.raises(SystemExit) as e:
+        study.main(QUICK + ["--out", str(tmp_path / "o")])
+    assert e.value.code == 2 and "JAXIM_DISTRIBUTED is set but no scheduler" in \
+        capsys.readouterr().err
+
+
 @pytest.mark.parametrize("name, value, needle", [
     ("beta", float("nan"), "--beta must be finite, got nan"),
     ("seed", -1, "--seed must be an integer in [0, 2**32 - 1], got -1"),

@@ -189,6 +189,11 @@ def check_processes(args) -> None:
         raise StudyError("--num-processes and --process-id need --coordinator HOST:PORT (the "
                          "address of process 0), unless the job runs under a scheduler JAX "
                          "detects (SLURM, Open MPI)")
+    if os.environ.get("JAXIM_DISTRIBUTED") and args.coordinator is None \
+            and detected_cluster() is None:
+        raise StudyError("JAXIM_DISTRIBUTED is set but no scheduler JAX detects (SLURM, Open "
+                         "MPI) is running this job: pass --coordinator, --num-processes and "
+                         "--process-id, or unset JAXIM_DISTRIBUTED")
     if args.process_id is not None and args.num_processes is not None \
             and not 0 <= args.process_id < args.num_processes:
         raise StudyError(f"--process-id must be in [0, {args.num_processes}), got "
