@@ -52,9 +52,16 @@ def gb(n: float) -> str:
     return f"{n / 1e9:.1f} GB" if n >= 1e8 else f"{n / 1e6:.1f} MB"
 
 
-def check(results: int, working: int, what: str, available: int | None = None) -> None:
-    """Raise ``MemoryError`` naming the sizes and the fixes if ``RESULT_COPIES`` copies of the
-    results and the working set exceed the ``available`` memory (default: MemAvailable)."""
+#: What shrinks a run, as the API spells it.
+API_FIXES = ("Run fewer seeds or grid values per call, fewer episodes, or without Q tables "
+             "(return_q=False) to shrink the results; a smaller max_batch shrinks the per-call "
+             "working set")
+
+
+def check(results: int, working: int, what: str, available: int | None = None,
+          fixes: str = API_FIXES) -> None:
+    """Raise ``MemoryError`` naming the sizes and the ``fixes`` if ``RESULT_COPIES`` copies of
+    the results and the working set exceed the ``available`` memory (default: MemAvailable)."""
     available = available_memory() if available is None else available
     total = RESULT_COPIES * results + working
     if available is None or total <= available:
@@ -62,9 +69,7 @@ def check(results: int, working: int, what: str, available: int | None = None) -
     raise MemoryError(
         f"{what} would need about {gb(total)} of memory (results {gb(results)}, kept in up to "
         f"{RESULT_COPIES} copies while chunks merge, plus {gb(working)} per compiled call), but "
-        f"{gb(available)} is available (MemAvailable in /proc/meminfo). Run fewer seeds or grid "
-        "values per call, fewer episodes, or without Q tables (return_q=False) to shrink the "
-        "results; a smaller max_batch shrinks the per-call working set")
+        f"{gb(available)} is available (MemAvailable in /proc/meminfo). {fixes}")
 
 
 def check_fits(env, cfg, n_agents: int, max_batch: int | None, what: str) -> None:

@@ -110,13 +110,12 @@ def check_memory(env, args, sizes, max_batch, available: int | None = None) -> i
     working = max(budget.need(env, cfg, n, max_batch)[1] for cfg, n in runs)
     try:
         budget.check(results, working, f"this study ({sum(n for _, n in runs):,} agents x "
-                     f"{sizes['episodes']:,} episodes)", available)
+                     f"{sizes['episodes']:,} episodes)", available,
+                     fixes="Run fewer --seeds, --eval-seeds or --grid values, or fewer "
+                           "--episodes, to shrink the results; a smaller --max-batch shrinks "
+                           "the per-call working set")
     except MemoryError as e:
-        raise StudyError(str(e).replace("return_q=False", "--params thesis")
-                         .replace("max_batch", "--max-batch")
-                         .replace("fewer seeds or grid values per call", "fewer --seeds, "
-                                  "--eval-seeds or --grid values")
-                         .replace("fewer episodes", "fewer --episodes")) from None
+        raise StudyError(str(e)) from None
     return sum(budget.max_agent_steps(cfg, n) for cfg, n in runs)
 
 
