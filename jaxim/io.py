@@ -99,6 +99,20 @@ def checksum(arrays: dict) -> str:
     return h.hexdigest()
 
 
+def _why(e: Exception) -> str:
+    """What an ``np.load`` failure means for a file jaxim wrote (NumPy's own words suggest
+    unpickling, which is never the fix here)."""
+    import zipfile
+
+    if isinstance(e, EOFError) or "empty" in str(e):
+        return "it is empty"
+    if isinstance(e, zipfile.BadZipFile):
+        return f"it is truncated or damaged ({e})"
+    if "pickle" in str(e):
+        return "its bytes are no .npz archive (overwritten by something else?)"
+    return f"{type(e).__name__}: {e}"
+
+
 def write_arrays(path: str, arrays: dict, meta: dict) -> None:
     """Write NumPy ``arrays`` and a JSON-able ``meta`` to an ``.npz`` file, atomically, with a
     record of every array's shape and dtype and a checksum of them all."""
@@ -131,8 +145,7 @@ def read_arrays(path: str) -> tuple[dict, dict]:
     except FileNotFoundError:
         raise FileCheckError(path, "does not exist") from None
     except Exception as e:  # zipfile.BadZipFile, EOFError, pickled data, bad JSON, zlib ...
-        raise FileCheckError(path, f"cannot be read as a jaxim .npz file (truncated or "
-                                   f"overwritten? {type(e).__name__}: {e})") from None
+        raise FileCheckError(path, f"cannot be read as a jaxim .npz file: {_why(e)}") from None
     if not isinstance(record, dict) or record.get("format") != FORMAT:
         raise FileCheckError(path, f"record format is not {FORMAT!r}")
     want = record.get("arrays", {})

@@ -130,8 +130,9 @@ def _swap(path, other):
 
 FAULTS = {"tampered": (_tamper, "checksum does not match"),
           "forged": (_forge, "outside [1, horizon=150]|terminal indices|returns beyond"),
-          "truncated": (_truncate, "cannot be read"), "garbage": (_garbage, "cannot be read"),
-          "empty": (_empty, "cannot be read"), "missing field": (_drop_field, "['steps']"),
+          "truncated": (_truncate, "it is truncated or damaged"),
+          "garbage": (_garbage, "its bytes are no .npz archive"),
+          "empty": (_empty, "it is empty"), "missing field": (_drop_field, "['steps']"),
           "missing member": (_drop_member, "arrays missing ['steps']"),
           "q dropped": (_drop_q, "Q tables missing against the config"),
           "other seeds": (_other_seeds, "other agents' seed"),

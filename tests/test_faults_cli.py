@@ -226,8 +226,8 @@ def test_resume_after_a_kill_with_a_tampered_chunk(tmp_path, full_run, capsys):
     err = capsys.readouterr().err
     assert f"chunk {files[0]} does not verify" in err and "--strict stops here" in err
     assert open(files[0], "rb").read() == before
-    with pytest.warns(sweep.ChunkRejected, match=files[0]):
-        assert study.main(ARGS + ["--out", cut, "--resume"]) == 0
+    assert study.main(ARGS + ["--out", cut, "--resume"]) == 0
+    assert f"warning: chunk {files[0]} is not used: " in capsys.readouterr().err
     _assert_same_arrays(full_run, cut)
 
 

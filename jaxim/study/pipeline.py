@@ -74,6 +74,15 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
     with _locked(args.out, main), warnings.catch_warnings():
         if args.strict:  # a chunk that does not verify stops the study, left as it is
             warnings.simplefilter("error", sweep.ChunkRejected)
+        shown = warnings.showwarning
+
+        def show(message, category, *rest, **kw):  # a rejected chunk as one plain line
+            if issubclass(category, sweep.ChunkRejected):
+                print(f"warning: {message}", file=sys.stderr, flush=True)
+            else:
+                shown(message, category, *rest, **kw)
+
+        warnings.showwarning = show
         try:
             if args.force and main:
                 remove_own_outputs(args.out)
