@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import jaxim
-from jaxim import budget, distributed, io, study, sweep
+from jaxim import budget, distributed, io, results, study, sweep
 from jaxim.study import pipeline
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -33,7 +33,7 @@ def reference():
 
 
 def _same(a, b):
-    for k in sweep.PER_EPISODE + sweep.PER_AGENT:
+    for k in results.PER_EPISODE + results.PER_AGENT:
         x, y = getattr(a, k), getattr(b, k)
         assert (x is None) == (y is None), k
         if x is not None:
@@ -117,7 +117,7 @@ def _other_seeds(path):
 def _no_record(path):  # an old-format chunk (plain savez of the Results)
     res = sweep.load_results(path)
     with open(path, "wb") as f:
-        np.savez(f, **{k: getattr(res, k) for k in sweep.PER_EPISODE + sweep.PER_AGENT
+        np.savez(f, **{k: getattr(res, k) for k in results.PER_EPISODE + results.PER_AGENT
                        if getattr(res, k) is not None})
 
 
@@ -235,7 +235,7 @@ def test_load_results_round_trips_or_names_the_file(tmp_path, reference):
         back = sweep.load_results(path)
         assert (back.q is None) == (not q)
         assert (back.useful_steps, back.lane_steps) == (res.useful_steps, res.lane_steps)
-        for k in sweep.PER_EPISODE + ("visits", "last_visit"):
+        for k in results.PER_EPISODE + ("visits", "last_visit"):
             np.testing.assert_array_equal(getattr(back, k), getattr(res, k))
     plain = str(tmp_path / "arrays.npz")
     np.savez(plain, returns=reference.returns)

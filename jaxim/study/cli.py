@@ -362,7 +362,7 @@ def replay_defaults(parser, argv) -> None:
     parser's defaults, so flags given on the command line still win."""
     import json
 
-    pre = argparse.ArgumentParser(add_help=False)
+    pre = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
     pre.add_argument("--config")
     known, _ = pre.parse_known_args(argv)
     if not known.config:
