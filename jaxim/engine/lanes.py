@@ -1,0 +1,159 @@
+"""The lane pool's machinery: the per-lane fields and how they are carried, the agent table a
+lane loads from, refilling from the queue, the shrinking phases, and the XLA:CPU workarounds
+(each with the measurement that justified it). Nothing here knows a learning rule."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from .. import rng
+
+# Loop-carried per-lane state. XLA:CPU gives every loop-carried array its own copy and update
+# kernel each iteration (~1 ns a lane each); the fields are therefore packed, as int32 bits, into
+# [W, <= 8] arrays (XLA:CPU fuses a concatenate of at most 8 operands into one kernel, measured:
+# 9 operands -> one kernel per operand plus the concatenate). Fields a configuration does not
+# use (the moving target outside the relocating world, the intrinsic return without an
+# intrinsic reward) are constants, not carried.
+LANE_FIELDS = {
+    "s": jnp.int32,        # current state
+    "a": jnp.int32,        # action chosen at s
+    "qsa": jnp.float32,    # Q(s, a) now (saves a gather from the Q tables)
+    "e": jnp.int32,        # episode index
+    "t": jnp.int32,        # steps taken this episode; -1: the next iteration only chooses the
+                           # first action at S (after a time-out or a new agent)
+    "ret": jnp.float32,    # external return so far
+    "ctr": jnp.uint32,     # the agent's own iteration counter (its RNG position)
+    "iret": jnp.float32,   # intrinsic return so far
+    "nreloc": jnp.int32,   # relocations this episode
+    "target_r": jnp.int32,  # relocating target, row
+    "target_c": jnp.int32,  # relocating target, column
+    "tvisits": jnp.int32,  # visits to the target since it moved
+}
+RELOCATION_FIELDS = ("nreloc", "target_r", "target_c", "tvisits")
+# The lane's agent and its parameters: loaded with the agent (one gather per refill instead of
+# a gather per parameter per iteration); row n of the table (idle lanes) is zeros, so alpha = 0.
+AGENT_FIELDS = {"agent": jnp.int32, "key": jnp.uint32, "eps": jnp.float32,
+                "alpha": jnp.float32, "gamma": jnp.float32, "c": jnp.float32,
+                "beta": jnp.float32}
+_MAX_CONCAT = 8
+
+
+def lane_types(intrinsic_return: bool, relocating: bool) -> dict:
+    """The lane fields a configuration carries (the others are constants)."""
+    return {k: v for k, v in LANE_FIELDS.items()
+            if (k != "iret" or intrinsic_return) and (k not in RELOCATION_FIELDS or relocating)}
+
+
+def _to_bits(x, dtype):
+    x = jnp.asarray(x).astype(dtype)
+    return x if dtype == jnp.int32 else lax.bitcast_convert_type(x, jnp.int32)
+
+
+def _from_bits(x, dtype):
+    return x if dtype == jnp.int32 else lax.bitcast_convert_type(x, dtype)
+
+
+def pack(values: dict, types: dict) -> tuple:
+    """Fields (``[W]`` arrays) as a tuple of int32 ``[W, <= 8]`` arrays, in ``types`` order."""
+    names = list(types)
+    rows = [_to_bits(values[k], types[k]) for k in names]
+    return tuple(jnp.stack(rows[i:i + _MAX_CONCAT], axis=-1)
+                 for i in range(0, len(rows), _MAX_CONCAT))
+
+
+def unpack(packed: tuple, types: dict) -> dict:
+    names = list(types)
+    cols = [p[:, j] for p in packed for j in range(p.shape[1])]
+    return {k: _from_bits(c, types[k]) for k, c in zip(names, cols)}
+
+
+def as_float32(bits):
+    """An int32 word holding float32 bits (the world table's reward column) as float32."""
+    return _from_bits(bits, jnp.float32)
+
+
+def agent_table(params, n: int) -> tuple:
+    """The packed ``[n + 1, ...]`` agent table; row ``n`` (idle lanes) is zeros but agent id n."""
+    ptab = pack(dict(agent=jnp.arange(n, dtype=jnp.int32), key=rng.seed_key(params.seed),
+                     eps=params.epsilon, alpha=params.alpha, gamma=params.gamma,
+                     c=params.c, beta=params.beta), AGENT_FIELDS)
+    ptab = tuple(jnp.concatenate([p, jnp.zeros((1,) + p.shape[1:], p.dtype)]) for p in ptab)
+    return (ptab[0].at[n, 0].set(n),) + ptab[1:]
+
+
+def load(ptab: tuple, agent) -> tuple:
+    """The packed agent rows of ``agent`` (``[W]`` ids)."""
+    return tuple(p[agent] for p in ptab)
+
+
+def refill(ptab, queue, ptr, agents, aid, finished, n: int):
+    """Lanes whose agent ``finished`` load the next agents of the ``queue`` (or the idle row
+    once it is empty). Agents finish rarely (once per E episodes), so the queue's cumsum (a slow
+    reduce-window on XLA:CPU, ~8 ns a lane) and the parameter gather run only when one did."""
+
+    def go(_):
+        slot = ptr + jnp.cumsum(finished.astype(jnp.int32)) - 1
+        new_agent = jnp.where(slot < n, queue[jnp.clip(slot, 0, n - 1)], n)
+        loaded = load(ptab, jnp.where(finished, new_agent, aid).astype(jnp.int32))
+        return loaded, ptr + jnp.sum(finished, dtype=jnp.int32)  # int32 under x64 too
+
+    return lax.cond(jnp.any(finished), go, lambda _: (agents, ptr), None)
+
+
+def runtime_one(queue, n: int):
+    """1.0 computed at run time (XLA cannot fold it): the divisor of :func:`materialise`."""
+    n_real = jnp.sum(queue < n, dtype=jnp.int32)
+    return jnp.where(n_real >= 0, 1.0, 2.0).astype(jnp.float32)
+
+
+def materialise(x, one):
+    """``x`` unchanged (``x / 1.0`` is exact; small ints survive the float round trip), computed
+    once. XLA:CPU fuses cheap element-wise producers into every consumer, so the
+    epsilon-greedy choice (a ~60-op chain over the A columns) was recomputed in each of the
+    three fusions that use it; a division is "expensive" to XLA's fusion pass, which then
+    materialises it once instead. ``one`` must be a runtime 1.0 (see :func:`runtime_one`).
+    Measured: 22 -> 10 ns a lane for the choice and its three consumers. Only XLA:CPU needs it:
+    on other backends ``one`` is None and ``x`` is returned as is."""
+    if one is None:
+        return x
+    if jnp.issubdtype(x.dtype, jnp.integer):
+        return (x.astype(jnp.float32) / one).astype(x.dtype)
+    return x / one
+
+
+def phase_widths(w0: int, min_width: int = 16, phases: int = 5) -> tuple:
+    """Lane-pool widths of the successive phases: halving from ``w0``, at most ``phases``, none
+    below ``min_width`` (a narrower pool costs more per lane than its idle lanes save).
+
+    The pool shrinks as the queue drains: a phase ends when its live agents fit the next width,
+    and they are compacted into its first lanes. Measured on the headline study (3000 agents, 2
+    devices): one 512-lane pool spends 39% of its lane-iterations idle while the last long
+    agents finish; the per-lane cost stays that of a wide pool for the bulk of the work."""
+    widths = [w0]
+    while len(widths) < phases and widths[-1] // 2 >= min_width:
+        widths.append(widths[-1] // 2)
+    return tuple(widths)
+
+
+def compact(lanes: tuple, agents: tuple, n: int, width: int):
+    """The live lanes moved to the first ``width`` lanes (stable), for the next phase."""
+    live = (agents[0][:, 0] < n).astype(jnp.int32)
+    keep = jnp.argsort(1 - live, stable=True)[:width]
+    return tuple(p[keep] for p in lanes), tuple(p[keep] for p in agents)
+
+
+def phase_cond(ptr, n_real, w0: int, w_next):
+    """Whether a phase goes on. Every agent finishes exactly once and takes one queue slot, so
+    ``ptr - w0`` agents are done: scalar tests instead of a reduction over the lanes. A phase
+    with a next width ends once the queue is empty and the live agents fit that width."""
+    running = ptr - w0 < n_real
+    if w_next is None:
+        return running
+    return running & ~((ptr >= n_real) & (n_real - (ptr - w0) <= w_next))
+
+
+def is_cpu() -> bool:
+    """Whether the default backend is XLA:CPU (where the workarounds above pay)."""
+    return jax.default_backend() == "cpu"

@@ -1,0 +1,254 @@
+"""The learning loop: every agent's whole learning life in one compiled ``while_loop``.
+
+Design (docs/design.md §4, issue 3). Episodes last 5 to 5000 steps, so a ``vmap`` over agents of an
+episode loop pays, every episode, for the slowest agent. Instead a fixed pool of ``lanes`` runs
+one flat ``while_loop`` over steps: each lane holds one agent, steps it, resets it at episode end,
+and when its agent has done its E episodes loads the next agent from a queue
+(:mod:`jaxim.engine.lanes`). All agents' Q tables live in one ``[agents + 1, S, A]`` array
+indexed by agent id (row ``agents`` is a scratch row for idle lanes), so the TD update is one
+in-place scatter. Per-episode metrics are scattered into fixed ``[agents, E]`` arrays at the
+agent's episode index.
+
+The loop body is the thesis's Algorithm 2 (SARSA; Alg. 1's Q-learning and expected SARSA through
+the TD table) with the hooks of :mod:`jaxim.engine.rules`: the epsilon schedule, the intrinsic
+reward (§3.4) and the TD target.
+
+An agent's random numbers are a pure function of its seed and its own step counter
+(:mod:`jaxim.rng`), so its results are bit-identical whatever the batch, the lane count, the queue
+order or the number of devices.
+
+SARSA with a time-out (truncation at the horizon) bootstraps from the action chosen at the last
+state; the lane then spends one iteration choosing the first action of the next episode at S
+(no environment step, not counted as an agent-step).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from .. import rng
+from ..agents import exploration, intrinsic, td
+from ..agents.columns import col_select
+from ..envs.grid import GridWorld
+from . import lanes as ln
+from .results import NSTAT
+from .rules import INTRINSIC_RULES, SCHEDULE_RULES, TD_TARGETS, Step, state_shapes
+from .spec import Config, Params
+
+
+class Carry(NamedTuple):
+    lanes: tuple       # packed lane fields
+    agents: tuple      # packed agent fields
+    ptr: jax.Array     # next queue position
+    q: jax.Array       # f32 [(n + 1) * S, A]: every agent's Q table, row agent * S + state
+    stats: jax.Array   # f32 [n + 1, E + 1, NSTAT]: per-episode statistics (column E: scratch)
+    visits: jax.Array  # int32 [(n + 1) * S]
+    last: jax.Array    # int32 [(n + 1) * S]
+    istate: dict       # the intrinsic reward's per-agent state, each [n + 1, ...]
+    iters: jax.Array
+
+
+def world_table(env: GridWorld) -> np.ndarray:
+    """One ``[S * A, 3]`` int32 table (next state, reward bits, terminal) from
+    :meth:`GridWorld.tables`: one gather per step instead of three."""
+    nxt, rew, term = env.tables()
+    n_states, n_actions = nxt.shape
+    return np.stack([nxt, rew.astype(np.float32).view(np.int32), term],
+                    axis=-1).reshape(n_states * n_actions, 3).astype(np.int32)
+
+
+def world_step(env: GridWorld, envtab, L, real, u_reloc):
+    """Alg. 2's "take action a, observe r, s'" from the world table; in the relocating world
+    (§3.3.3) the moving target, carried per lane, through :meth:`GridWorld.visit_target`.
+    Returns ``(s2, r, terminal, goal, tvisits, target, relocated)``."""
+    n_actions = env.num_actions
+    step = envtab[L["s"] * n_actions + L["a"]]
+    s2, r, tid = step[:, 0], ln.as_float32(step[:, 1]), step[:, 2]
+    goal = tid
+    target = jnp.stack([L["target_r"], L["target_c"]], axis=-1)
+    tvisits, relocated = L["tvisits"], jnp.zeros(s2.shape, bool)
+    if env.relocate_every:
+        tcell = L["target_r"] * env.width + L["target_c"]
+        hit = (s2 == tcell) & real
+        tid = jnp.where(hit, 0, -1)
+        goal = jnp.where(hit, tcell, -1)
+        r = r + jnp.where(hit, float(env.terminal_rewards[0]), 0.0)
+        tvisits, target, relocated = jax.vmap(env.visit_target)(tvisits, target, hit, u_reloc)
+    return s2, r, tid, goal, tvisits, target, relocated
+
+
+def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
+    """The per-device learning loop over ``n`` agent slots: ``(params, queue) -> outputs``.
+    ``cpu``: apply the XLA:CPU workarounds of :mod:`jaxim.engine.lanes`."""
+    n_states, n_actions = env.num_states, env.num_actions
+    E, H = cfg.episodes, cfg.horizon
+    W0 = min(cfg.lanes, n)
+    start = env.start_index
+    reloc = env.relocate_every > 0
+    rule = INTRINSIC_RULES[cfg.method.intrinsic]
+    td_target = TD_TARGETS[cfg.method.td]
+    schedule = SCHEDULE_RULES[cfg.method.schedule]
+    ishapes = state_shapes(rule, env, cfg)
+    env_np = world_table(env)
+    init_target = tuple(int(v) for v in env.initial_target)
+    lane_types = ln.lane_types(rule.reward is not None, reloc)
+    lane_consts = dict(iret=0.0, nreloc=0, target_r=init_target[0], target_c=init_target[1],
+                       tvisits=0)
+
+    def run(params: Params, queue):
+        envtab = jnp.asarray(env_np)
+        pstar = jnp.asarray(env.optimal_steps, jnp.float32)
+        ptab = ln.agent_table(params, n)
+        n_real = jnp.sum(queue < n, dtype=jnp.int32)
+        one = ln.runtime_one(queue, n) if cpu else None
+        zi = jnp.zeros((W0,), jnp.int32)
+        lanes = dict(s=zi + start, a=zi, qsa=zi, e=zi, t=zi - 1, ret=zi, ctr=zi, iret=zi,
+                     nreloc=zi, target_r=zi + init_target[0], target_c=zi + init_target[1],
+                     tvisits=zi)
+        carry = Carry(
+            lanes=ln.pack(lanes, lane_types), agents=ln.load(ptab, queue[:W0].astype(jnp.int32)),
+            ptr=jnp.int32(W0), q=jnp.zeros(((n + 1) * n_states, n_actions), jnp.float32),
+            stats=jnp.zeros((n + 1, E + 1, NSTAT), jnp.float32),
+            visits=jnp.zeros(((n + 1) * n_states,), jnp.int32),
+            last=jnp.full(((n + 1) * n_states,), -1, jnp.int32),
+            istate={k: jnp.zeros((n + 1,) + shape, dtype) for k, (shape, dtype) in ishapes.items()},
+            iters=jnp.zeros((), jnp.int32))
+
+        def body(cs: Carry, W):
+            L = ln.unpack(cs.lanes, lane_types)
+            for k, v in lane_consts.items():
+                L.setdefault(k, jnp.full((W,), v, ln.LANE_FIELDS[k]))
+            P_ = ln.unpack(cs.agents, ln.AGENT_FIELDS)
+            aid = P_["agent"]
+            live = aid < n
+            real = live & (L["t"] >= 0)  # lanes that take an environment step
+            # u[:, 0]: explore?; u[:, 1]: which random action or which tied maximiser (only one
+            # is used in a step); u[:, 2]: the relocation draw.
+            u = rng.uniforms(P_["key"], L["ctr"], 3 if reloc else 2)
+
+            # --- take action a, observe r, s' (Alg. 2)
+            s, a, qsa_old = L["s"], L["a"], L["qsa"]
+            s2, r, tid, goal, tvisits, target, relocated = world_step(
+                env, envtab, L, real, u[:, 2] if reloc else None)
+            s2 = jnp.where(real, s2, start)
+            r = jnp.where(real, r, 0.0)
+            terminated = real & (tid >= 0)
+            t1 = L["t"] + 1
+            truncated = real & ~terminated & (t1 >= H)
+            ended = terminated | truncated
+            srow = aid * n_states  # the agent's first row in the flat tables
+
+            # --- the intrinsic reward r_i (§3.4), added to r
+            istate, ri = cs.istate, jnp.zeros((W,), jnp.float32)
+            if rule.reward is not None:
+                counts = real if rule.every_step else terminated
+                g = jnp.maximum(goal, 0)
+                step = Step(agent=aid, write=jnp.where(counts, aid, n), goal=goal,
+                            terminated=terminated, real=real, steps=t1,
+                            misachievement=intrinsic.misachievement(pstar[g], t1, cfg.band),
+                            optimal=pstar[g], c=P_["c"], beta=P_["beta"],
+                            visits=cs.visits[srow + s2])
+                ri, istate = rule.reward(step, istate, cfg)
+                ri = jnp.where(counts, ri, 0.0)
+
+            # --- choose a' from s' by the epsilon-greedy policy (Alg. 3); at S after a terminal
+            s_sel = jnp.where(terminated, start, s2)
+            eps_sel = schedule(P_["eps"], L["e"] + terminated, cfg)
+            row = cs.q[srow + s_sel]  # [W, A]
+            a2 = exploration.epsilon_greedy(row, eps_sel, u[:, 0], u[:, 1], u[:, 1],
+                                            cfg.random_ties)
+            a2 = ln.materialise(a2, one)
+            q_next = ln.materialise(col_select(row, a2), one)
+
+            # --- Q(s, a) += alpha [r + gamma Q(s', a') - Q(s, a)]: a terminal does not
+            # bootstrap, a time-out does
+            discount = jnp.where(terminated, 0.0, P_["gamma"])
+            r_total = r + ri
+            target_v = td_target(r_total, discount, row, a2, eps_sel, cfg.random_ties)
+            delta = jnp.where(real, td.td_update(qsa_old, target_v, P_["alpha"]) - qsa_old, 0.0)
+            q = cs.q.at[srow + s, a].add(delta)
+            # Q(s_sel, a2) for the next update: the row was read before this update, so where
+            # the next pair is the one just updated, take the updated value.
+            same = real & (s_sel == s) & (a2 == a)
+            qsa = jnp.where(same, qsa_old + delta, q_next)
+
+            vidx = srow + s2
+            visits = cs.visits.at[vidx].add(real.astype(jnp.int32))
+            # episodes only increase, so the last write is the last visit
+            last = cs.last.at[jnp.where(real, vidx, n * n_states)].set(L["e"])
+
+            # --- per-episode statistics, written at the agent's episode index
+            ret = L["ret"] + r
+            iret = L["iret"] + ri
+            nreloc = L["nreloc"] + relocated.astype(jnp.int32)
+            stat_row = jnp.stack([ret, iret, t1.astype(jnp.float32),
+                                  jnp.where(terminated, tid, -1).astype(jnp.float32),
+                                  schedule(P_["eps"], L["e"], cfg) * jnp.ones((W,), jnp.float32),
+                                  nreloc.astype(jnp.float32)], axis=-1)
+            stats = cs.stats.at[aid, jnp.where(ended, L["e"], E)].set(stat_row)
+
+            # --- advance the lanes; a lane whose agent is done loads the next from the queue
+            e = L["e"] + ended.astype(jnp.int32)
+            finished = live & (e >= E)
+            agents, ptr = ln.refill(ptab, queue, cs.ptr, cs.agents, aid, finished, n)
+            reset_ep = ended | finished
+            lanes = dict(
+                s=jnp.where(finished, start, s_sel),
+                a=jnp.where(finished, 0, a2),
+                qsa=jnp.where(finished, 0.0, qsa),
+                e=jnp.where(finished, 0, e),
+                # -1: a time-out or a new agent spends the next iteration choosing at S
+                t=jnp.where(truncated | finished, -1, jnp.where(reset_ep | ~real, 0, t1)),
+                ret=jnp.where(reset_ep, 0.0, ret),
+                ctr=jnp.where(finished, jnp.uint32(0), L["ctr"] + jnp.uint32(1)),
+                iret=jnp.where(reset_ep, 0.0, iret),
+                nreloc=jnp.where(reset_ep, 0, nreloc),
+                target_r=jnp.where(finished, init_target[0], target[:, 0]),
+                target_c=jnp.where(finished, init_target[1], target[:, 1]),
+                tvisits=jnp.where(finished, 0, tvisits))
+            return Carry(lanes=ln.pack(lanes, lane_types), agents=agents, ptr=ptr, q=q,
+                         stats=stats, visits=visits, last=last, istate=istate,
+                         iters=cs.iters + 1)
+
+        out = _run_phases(carry, body, n_real, W0, n)
+        # Every episode starts on S: count those occupations too.
+        visits = out.visits.reshape(n + 1, n_states)[:n].at[:, start].add(E)
+        last = out.last.reshape(n + 1, n_states)[:n].at[:, start].set(E - 1)
+        result = dict(stats=out.stats[:n, :E], visits=visits, last=last,
+                      lane_steps=out.lane_steps[None])
+        if cfg.return_q:
+            result["q"] = out.q.reshape(n + 1, n_states, n_actions)[:n]
+        return result
+
+    return run
+
+
+class _Finished(NamedTuple):
+    q: jax.Array
+    stats: jax.Array
+    visits: jax.Array
+    last: jax.Array
+    lane_steps: jax.Array
+
+
+def _run_phases(carry: Carry, body, n_real, w0: int, n: int) -> _Finished:
+    """The phases of a shrinking lane pool (:func:`lanes.phase_widths`), each a while_loop."""
+    widths = ln.phase_widths(w0)
+    # float32: iterations x lanes can pass 2**31 on big batches (7 significant digits are
+    # plenty for a fraction)
+    lane_steps = jnp.zeros((), jnp.float32)
+    for k, W in enumerate(widths):
+        w_next = widths[k + 1] if k + 1 < len(widths) else None
+        if k:
+            lanes, agents = ln.compact(carry.lanes, carry.agents, n, W)
+            carry = carry._replace(lanes=lanes, agents=agents, iters=jnp.zeros((), jnp.int32))
+        carry = lax.while_loop(lambda cs, w_next=w_next: ln.phase_cond(cs.ptr, n_real, w0, w_next),
+                               functools.partial(body, W=W), carry)
+        lane_steps = lane_steps + carry.iters.astype(jnp.float32) * W
+    return _Finished(carry.q, carry.stats, carry.visits, carry.last, lane_steps)

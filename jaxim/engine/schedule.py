@@ -1,0 +1,144 @@
+"""Scheduling: the queue order, the split of a batch into compiled calls and over devices, and
+one call's way from host arrays to :class:`Results` and back."""
+
+from __future__ import annotations
+
+import functools
+import time
+
+import jax
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+from ..envs.grid import GridWorld
+from .loop import local_loop
+from .results import Results, from_outputs, merge
+from .spec import Config, Params, positive_int, validate_config
+
+_ENVS: dict = {}
+
+
+@functools.lru_cache(maxsize=32)
+def _compiled_for(env_key, cfg: Config, n: int, devices: tuple):
+    env = _ENVS[env_key]
+    mesh = Mesh(np.array(devices), ("agents",))
+    cpu = devices[0].platform == "cpu"
+    run = jax.shard_map(local_loop(env, cfg, n, cpu=cpu), mesh=mesh,
+                        in_specs=(P("agents"), P("agents")), out_specs=P("agents"),
+                        check_vma=False)
+    return jax.jit(run), mesh
+
+
+def compiled(env: GridWorld, cfg: Config, n: int, devices: tuple):
+    """The jitted, sharded loop for ``n`` agent slots per device, cached by the world's content
+    (two equal worlds share one compile)."""
+    key = env.content_key
+    _ENVS.setdefault(key, env)
+    return _compiled_for(key, cfg, n, tuple(devices))
+
+
+def default_devices() -> tuple:
+    return tuple(jax.devices())
+
+
+def cost_order(params: Params) -> np.ndarray:
+    """Queue order, longest predicted agents first (docs/design.md §4: starting the long agents first
+    keeps the lanes busy to the end). A heuristic fitted to the first grid world's appendix
+    study (mean steps over 100 episodes, horizon 5000, per alpha x gamma x epsilon cell): agents
+    that learn slowly (small alpha) with 0 < gamma < 1 and some exploration are the longest
+    (~460k steps at alpha 0.25, epsilon 0.1), non-learners (alpha = 0: ~170k) and myopic ones
+    (gamma = 0: ~110k) come next, gamma = 1 and tiny epsilon are short (~20-70k). It changes
+    speed only, never results."""
+    eps = np.asarray(params.epsilon, np.float64)
+    alpha = np.asarray(params.alpha, np.float64)
+    gamma = np.asarray(params.gamma, np.float64)
+    learner = 22 + 440 * np.minimum(np.sqrt(eps / 0.05), 1.0)
+    learner = learner * (1 - 0.6 * alpha ** 2) * np.where(gamma >= 1, 0.2, 1.0)
+    cost = np.where(alpha == 0, 167.0, np.where(gamma == 0, 110.0, learner))
+    return np.argsort(-cost, kind="stable")
+
+
+def learn(env: GridWorld, config: Config, params: Params, devices=None,
+          max_batch: int | None = None, progress=None) -> Results:
+    """Run every agent's learning life; returns :class:`Results` in the order of ``params``.
+
+    The batch is ordered by :func:`cost_order`, dealt round-robin over ``devices`` (default all
+    of ``jax.devices()``), and split into calls of at most ``max_batch`` agents (one compile:
+    every call has the same shape). ``progress(done, total)`` is called after each call.
+    """
+    validate_config(config)
+    if not isinstance(params, Params):
+        raise TypeError("params must be a jaxim.engine.Params (see make_params)")
+    devices = tuple(devices or default_devices())
+
+    def run_one(idx, per_dev):
+        return run_chunk(env, config, params, idx, devices, per_dev)
+
+    def report(done, total, seconds, steps):
+        if progress is not None:
+            progress(done, total)
+
+    return run_chunks(params, len(devices), run_one, max_batch=max_batch, progress=report)
+
+
+def run_chunks(params: Params, n_devices: int, run_one, *, max_batch: int | None = None,
+               slots=None, progress=None) -> Results:
+    """The chunk loop shared by :func:`learn` and :func:`jaxim.sweep.run_agents`: order the
+    agents by :func:`cost_order`, split them into calls of at most ``max_batch``, get each
+    call's :class:`Results` from ``run_one(idx, slots_per_device)`` (which may run it or load it
+    from a file), and merge them back into the order of ``params``. ``slots(n)`` may round the
+    slots per device up (so calls of nearby sizes share a compile). ``progress(done, total,
+    seconds, agent_steps)`` is called after each call."""
+    total = int(params.seed.shape[0])
+    if total == 0:
+        raise ValueError("no agents to run")
+    order = cost_order(params)
+    chunk = total if max_batch is None else min(positive_int("max_batch", max_batch), total)
+    per_dev = -(-chunk // n_devices)
+    if slots is not None:
+        per_dev = slots(per_dev)
+    outs = []
+    for lo in range(0, total, chunk):
+        idx = order[lo:lo + chunk]
+        t0 = time.perf_counter()
+        out = run_one(idx, per_dev)
+        outs.append((idx, out))
+        if progress is not None:
+            progress(min(lo + chunk, total), total, time.perf_counter() - t0, out.agent_steps)
+    return merge(outs, total)
+
+
+def run_chunk(env: GridWorld, config: Config, params: Params, idx: np.ndarray, devices: tuple,
+              per_dev: int) -> Results:
+    """One compiled call on the agents ``idx`` (already in queue order): agent ``idx[r]`` goes to
+    device ``r % D`` at local slot ``r // D``; slots past the end stay empty."""
+    n_dev = len(devices)
+    slots = per_dev * n_dev
+    m = len(idx)
+    if m > slots:
+        raise ValueError(f"{m} agents do not fit {n_dev} devices x {per_dev} slots")
+    r = np.arange(m)
+    flat_pos = (r % n_dev) * per_dev + r // n_dev  # position in the device-major global array
+    gathered = np.zeros(slots, dtype=np.int64)
+    gathered[flat_pos] = idx
+    filled = np.zeros(slots, dtype=bool)
+    filled[flat_pos] = True
+    local_params = Params(*(np.where(filled, np.asarray(p)[gathered], 0).astype(np.asarray(p).dtype)
+                            for p in params))
+    local_slot = np.tile(np.arange(per_dev, dtype=np.int32), n_dev)
+    queue = np.where(filled, local_slot, per_dev).astype(np.int32)
+    # Filled slots come first on each device (r // D increases), so the queue is in cost order.
+    fn, mesh = compiled(env, config, per_dev, devices)
+    sharding = NamedSharding(mesh, P("agents"))
+    # make_array_from_callback builds the global arrays from each process's own shards, so the
+    # same code serves one process and N cooperating ones (jax.distributed); every process
+    # passes the same host arrays, and gets the whole result back.
+    args = jax.tree.map(lambda x: jax.make_array_from_callback(x.shape, sharding,
+                                                               lambda i, x=x: x[i]),
+                        (local_params, queue))
+    out = fn(*args)
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        out = multihost_utils.process_allgather(out, tiled=True)
+    return from_outputs(jax.device_get(out), flat_pos, config.return_q)

@@ -1,0 +1,167 @@
+"""What a run is: the method, the static configuration and the per-agent parameters, validated
+before anything compiles (every error names the field, the bad value and what is allowed)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .. import thesis
+from .rules import INTRINSICS, SCHEDULES, TD_RULES
+
+CPM_FIRST = ("zero-reward", "zero-mean")
+
+
+@dataclasses.dataclass(frozen=True)
+class Method:
+    """A learner: TD rule, epsilon schedule, intrinsic reward (names in ``TD_RULES``,
+    ``SCHEDULES``, ``INTRINSICS``)."""
+
+    td: str = "sarsa"
+    schedule: str = "constant"
+    intrinsic: str = "none"
+
+
+#: The named methods: the thesis's five (§3.2-3.4) and the additions the issues ask for;
+#: :func:`register_method` adds more.
+METHODS = {
+    "sarsa": Method("sarsa", "constant", "none"),
+    "tde": Method("sarsa", "tde", "none"),
+    "im": Method("sarsa", "constant", "im"),
+    "cm": Method("sarsa", "constant", "cm"),
+    "cpm": Method("sarsa", "constant", "cpm"),
+    "qlearning": Method("qlearning", "constant", "none"),
+    "expected-sarsa": Method("expected_sarsa", "constant", "none"),
+    "count": Method("sarsa", "constant", "count"),
+}
+THESIS_METHODS = thesis.THESIS_METHODS
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """Static settings of one compiled learning loop (everything that is not per agent).
+
+    episodes: E episodes per agent; horizon: H steps before a time-out (§3.2: 5000);
+    theta: CPM's window (§3.4.3: 10); tau: TDE's decay (docs/design.md §3.7); epsilon0: TDE's start
+    (§3.3.5: 0.5); band: ranged misachievement (0 = the thesis); random_ties: break argmax ties
+    uniformly (else first index); lanes: size of the lane pool; return_q: bring Q tables back;
+    cpm_first: CPM's first visit to a goal, "zero-reward" (r_i = 0) or "zero-mean" (the empty
+    mean taken as 0), see ``agents.intrinsic.cpm_reward``.
+    """
+
+    method: Method = Method()
+    episodes: int = 100
+    horizon: int = 5000
+    theta: int = thesis.THETA
+    tau: float = thesis.TDE_TAU
+    epsilon0: float = thesis.TDE_EPSILON0
+    band: float = 0.0
+    random_ties: bool = True
+    lanes: int = 512
+    return_q: bool = True
+    cpm_first: str = "zero-reward"
+
+
+class Params(NamedTuple):
+    """Per-agent numbers, each an array ``[agents]``: epsilon, alpha, gamma (Alg. 2-3), the
+    intrinsic constant c (§3.4), the count bonus beta, and the integer seed."""
+
+    epsilon: np.ndarray
+    alpha: np.ndarray
+    gamma: np.ndarray
+    c: np.ndarray
+    beta: np.ndarray
+    seed: np.ndarray
+
+
+def _check_method(m: Method) -> Method:
+    for field, allowed in (("td", TD_RULES), ("schedule", SCHEDULES), ("intrinsic", INTRINSICS)):
+        if getattr(m, field) not in allowed:
+            raise ValueError(f"unknown {field} {getattr(m, field)!r}; valid: {', '.join(allowed)}")
+    return m
+
+
+def resolve_method(method: str | Method, td_rule: str | None = None) -> Method:
+    """A :class:`Method` from a name in :data:`METHODS` (optionally with another TD rule, e.g.
+    IM with Q-learning)."""
+    if isinstance(method, Method):
+        m = method
+    elif method in METHODS:
+        m = METHODS[method]
+    else:
+        raise ValueError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
+    if td_rule is not None:
+        if td_rule not in TD_RULES:
+            raise ValueError(f"unknown TD rule {td_rule!r}; valid: {', '.join(TD_RULES)}")
+        m = dataclasses.replace(m, td=td_rule)
+    return _check_method(m)
+
+
+def register_method(name: str, method: Method) -> None:
+    """Add ``name`` to :data:`METHODS`, so that ``run_grid(env, name)`` and the study's
+    ``--methods name`` run it. ``method``'s rules must exist (see
+    :func:`jaxim.engine.register_intrinsic`); a name already taken is refused."""
+    if not isinstance(name, str) or not name or "," in name or name != name.strip():
+        raise ValueError(f"method name must be a non-empty string without commas or surrounding "
+                         f"spaces, got {name!r}")
+    if name in METHODS:
+        raise ValueError(f"method {name!r} is already registered; taken: {', '.join(METHODS)}")
+    if not isinstance(method, Method):
+        raise TypeError(f"method must be a jaxim.engine.Method, got {method!r}")
+    METHODS[name] = _check_method(method)
+
+
+def positive_int(name, value) -> int:
+    """``value`` as an int, or a ``ValueError`` naming ``name`` unless it is a positive integer."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def validate_config(cfg: Config) -> Config:
+    """Raise ``ValueError`` naming the field, its value and what is allowed."""
+    resolve_method(cfg.method)
+    for name in ("episodes", "horizon", "theta", "lanes"):
+        positive_int(name, getattr(cfg, name))
+    if not (cfg.tau > 0 and math.isfinite(cfg.tau)):
+        raise ValueError(f"tau must be a positive number, got {cfg.tau!r}")
+    if not 0 <= cfg.epsilon0 <= 1:
+        raise ValueError(f"epsilon0 must be in [0, 1], got {cfg.epsilon0!r}")
+    if not (cfg.band >= 0 and math.isfinite(cfg.band)):
+        raise ValueError(f"band must be a non-negative number, got {cfg.band!r}")
+    if cfg.cpm_first not in CPM_FIRST:
+        raise ValueError(f"cpm_first must be one of {', '.join(CPM_FIRST)}, got {cfg.cpm_first!r}")
+    return cfg
+
+
+def make_params(n: int | None = None, *, epsilon=0.1, alpha=0.5, gamma=0.5, c=-100.0, beta=0.1,
+                seed=0) -> Params:
+    """Per-agent parameters, broadcast to ``[n]`` (n inferred from the longest argument), with
+    range checks that name the parameter, the bad value and the allowed range."""
+    raw = dict(epsilon=epsilon, alpha=alpha, gamma=gamma, c=c, beta=beta, seed=seed)
+    arrays = {k: np.atleast_1d(np.asarray(v)) for k, v in raw.items()}
+    if n is None:
+        n = max(a.shape[0] for a in arrays.values())
+    out = {}
+    for k, a in arrays.items():
+        if a.ndim != 1 or a.shape[0] not in (1, n):
+            raise ValueError(f"{k} must be a scalar or have {n} values, got shape {a.shape}")
+        out[k] = np.broadcast_to(a, (n,))
+    for k in ("epsilon", "alpha", "gamma"):
+        v = out[k].astype(np.float64)
+        bad = ~((v >= 0) & (v <= 1))
+        if bad.any():
+            raise ValueError(f"{k} must be in [0, 1], got {v[bad][0]!r}")
+    for k in ("c", "beta"):
+        v = out[k].astype(np.float64)
+        if not np.isfinite(v).all():
+            raise ValueError(f"{k} must be finite, got {v[~np.isfinite(v)][0]!r}")
+    seeds = out["seed"]
+    if not np.issubdtype(seeds.dtype, np.integer) or (seeds < 0).any() or (seeds >= 2**32).any():
+        raise ValueError(f"seed must be integers in [0, 2**32), got {seeds[:3]!r}...")
+    return Params(epsilon=out["epsilon"].astype(np.float32), alpha=out["alpha"].astype(np.float32),
+                  gamma=out["gamma"].astype(np.float32), c=out["c"].astype(np.float32),
+                  beta=out["beta"].astype(np.float32), seed=out["seed"].astype(np.uint32))
