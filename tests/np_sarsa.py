@@ -27,7 +27,8 @@ Semantics (docs/design.md §3, §4; the engine module docstring):
   ``band``), p_g the actions taken this episode; IM ``c / l_g`` (c if 0); CM ``-c / l_g`` (-c if
   0); CPM ``c / (mean_l - l_g)`` (c if 0) with mean_l over the previous <= theta visits to g
   (no previous visit: 0). The count bonus ``-beta * log(1 + n(s'))`` on every step, n(s') the
-  earlier steps into s'.
+  earlier steps into s'. ``"terminal-bonus"`` (a user rule registered in the registry test):
+  ``r_i = c`` on every step into a terminal.
 * Relocating world (§3.3.3): the target is the extra part of the state. A step onto it ends the
   episode with reward ``terminal_rewards[0]``; every ``relocate_every``-th visit moves it to the
   ``floor(u2 * m)``-th of the m free cells (row-major) other than S and the current target. The
@@ -263,6 +264,8 @@ def run_agent(world: RefWorld, stream, *, episodes, horizon, epsilon=0.1, alpha=
                     prev.append(lg)
             elif intrinsic == "count":
                 ri = F(-beta * F(np.log1p(F(arrivals[s2]))))
+            elif terminated and intrinsic == "terminal-bonus":   # tests/test_registry.py's rule
+                ri = c
             arrivals[s2] += 1
             last[s2] = e
 
