@@ -144,6 +144,14 @@ def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
             ended = terminated | truncated
             srow = aid * n_states  # the agent's first row in the flat tables
 
+            # --- count the arrival at s'; its earlier visits n(s') are read back after the
+            # write (each real lane is a different agent, so the cell is its own): a read before
+            # the write, not ordered by a data dependence, makes XLA copy the whole visit array
+            # every iteration (see rules.ordered_after)
+            vidx = srow + s2
+            visits = cs.visits.at[vidx].add(real.astype(jnp.int32))
+            earlier = visits[vidx] - real.astype(jnp.int32)
+
             # --- the intrinsic reward r_i (§3.4), added to r
             istate, ri = cs.istate, jnp.zeros((W,), jnp.float32)
             if rule.reward is not None:
@@ -153,7 +161,7 @@ def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
                             terminated=terminated, real=real, steps=t1,
                             misachievement=intrinsic.misachievement(pstar[g], t1, cfg.band),
                             optimal=pstar[g], c=P_["c"], beta=P_["beta"],
-                            visits=cs.visits[srow + s2])
+                            visits=earlier)
                 ri, istate = rule.reward(step, istate, cfg)
                 ri = jnp.where(counts, ri, 0.0)
 
@@ -178,8 +186,6 @@ def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
             same = real & (s_sel == s) & (a2 == a)
             qsa = jnp.where(same, qsa_old + delta, q_next)
 
-            vidx = srow + s2
-            visits = cs.visits.at[vidx].add(real.astype(jnp.int32))
             # episodes only increase, so the last write is the last visit
             last = cs.last.at[jnp.where(real, vidx, n * n_states)].set(L["e"])
 

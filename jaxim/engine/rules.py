@@ -88,25 +88,35 @@ def _cm(step, state, cfg):  # Alg. 5
 
 
 def _cpm_state(env, cfg):
-    # the last theta misachievements of every goal, and how many visits each goal has had
+    # the last theta misachievements of every goal (a ring buffer per goal), and how many
+    # visits each goal has had
     return {"hist": ((env.num_goals, cfg.theta), jnp.float32),
             "hist_n": ((env.num_goals,), jnp.int32)}
 
 
 def _cpm(step, state, cfg):
     """Alg. 6: the mean over the previous (at most theta) visits to g, then this visit enters
-    g's window (a ring buffer of theta slots)."""
+    g's window.
+
+    Written so that every read of the state is ordered before its in-place write by a data
+    dependence: otherwise XLA cannot prove the order and copies the whole loop-carried state
+    every iteration (the HLO's ``copy`` ops; measured: on the relocating world, 100 goals, CPM
+    ran at 3.8x SARSA's per-step cost with the copies). The visit count is read back after its
+    increment (each agent is in one lane, so its cell is its own); the window must be read
+    before the write, so the value written depends on it (``isnan`` of a finite mean is false:
+    the value is l_g itself)."""
     theta = cfg.theta
     g = jnp.maximum(step.goal, 0)
-    hist, hist_n = state["hist"], state["hist_n"]
-    n_prev = hist_n[step.agent, g]
+    counts = (step.write == step.agent).astype(jnp.int32)
+    hist_n = state["hist_n"].at[step.write, g].add(1)
+    n_prev = hist_n[step.agent, g] - counts
     k = jnp.minimum(n_prev, theta)
-    window = hist[step.agent, g]  # [W, theta]
+    window = state["hist"][step.agent, g]  # [W, theta]
     valid = jnp.arange(theta) < k[:, None]
     mean = col_sum(jnp.where(valid, window, 0.0)) / jnp.maximum(k, 1)
     ri = intrinsic.cpm_reward(step.misachievement, mean, k, step.c, cfg.cpm_first)
-    hist = hist.at[step.write, g, n_prev % theta].set(step.misachievement)
-    hist_n = hist_n.at[step.write, g].add(1)
+    written = jnp.where(jnp.isnan(mean), mean, step.misachievement)
+    hist = state["hist"].at[step.write, g, n_prev % theta].set(written)
     return ri, {"hist": hist, "hist_n": hist_n}
 
 
