@@ -462,12 +462,37 @@ def test_queue_order_does_not_change_results():
     assert_results_equal(shuffled, run(TWO, cfg).take(perm))
 
 
+def test_learned_order_puts_the_long_agents_first_and_changes_no_result():
+    """pilot_order learns from a short pilot that the epsilon-1 agents (time-outs towards a far
+    target) are the long ones and queues them first, which keeps the lanes busier; the natural,
+    a shuffled and the learned order give bit-identical results."""
+    cfg = Config(episodes=30, horizon=200, lanes=4)  # a pilot of 3 episodes
+    params = make_params(30, epsilon=np.r_[np.zeros(24), np.ones(6)], alpha=0.5, gamma=0.9,
+                         seed=np.arange(30))  # the long agents come last in the natural order
+    devices = engine.default_devices()
+    order = engine.pilot_order(FAR, cfg, params, devices, min_agents=0)
+    assert set(order[:6].tolist()) == set(range(24, 30)), order
+    natural = learn(FAR, cfg, params, order=np.arange(30))
+    learned = learn(FAR, cfg, params, order=order)
+    assert learned.useful_fraction > natural.useful_fraction
+    for res in (learned, learn(FAR, cfg, params, order=np.random.default_rng(3).permutation(30))):
+        assert_results_equal(res, natural)
+    # one agent per setting: nothing to learn from, so the natural order
+    single = make_params(4, epsilon=[0.0, 0.1, 0.2, 0.3], seed=np.arange(4))
+    np.testing.assert_array_equal(engine.pilot_order(FAR, cfg, single, devices, min_agents=0),
+                                  np.arange(4))
+    with pytest.raises(ValueError, match="permutation of the 30 agents"):
+        learn(FAR, cfg, params, order=np.zeros(30, int))
+
+
 def test_two_devices_equal_one(background):
     """The same batch split over 2 XLA host devices (a subprocess: XLA_FLAGS must be set before
     jax is imported) gives bit-identical results."""
     out = finish(background["devices"])
     assert int(out["num_devices"]) == 2
-    one = run(TWO, cfg_for("cpm"))
+    import jax
+
+    one = run(TWO, cfg_for("cpm"), devices=tuple(jax.devices()[:1]))  # import jaxim gives 2 here
     for f in FIELDS:
         np.testing.assert_array_equal(out[f], getattr(one, f), err_msg=f)
 

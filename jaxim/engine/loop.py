@@ -83,6 +83,56 @@ def world_step(env: GridWorld, envtab, L, real, u_reloc):
     return s2, r, tid, goal, tvisits, target, relocated
 
 
+def _initial_carry(env, cfg: Config, n: int, w0: int, lane_types, ishapes, ptab, queue):
+    """Every lane holds the next agent of the queue, about to choose its first action at S."""
+    n_states, n_actions = env.num_states, env.num_actions
+    target = tuple(int(v) for v in env.initial_target)
+    zi = jnp.zeros((w0,), jnp.int32)
+    lanes = dict(s=zi + env.start_index, a=zi, qsa=zi, e=zi, t=zi - 1, ret=zi, ctr=zi, iret=zi,
+                 nreloc=zi, target_r=zi + target[0], target_c=zi + target[1], tvisits=zi)
+    return Carry(
+        lanes=ln.pack(lanes, lane_types), agents=ln.load(ptab, queue[:w0].astype(jnp.int32)),
+        ptr=jnp.int32(w0), q=jnp.zeros(((n + 1) * n_states, n_actions), jnp.float32),
+        stats=jnp.zeros((n + 1, cfg.episodes + 1, NSTAT), jnp.float32),
+        visits=jnp.zeros(((n + 1) * n_states,), jnp.int32),
+        last=jnp.full(((n + 1) * n_states,), -1, jnp.int32),
+        istate={k: jnp.zeros((n + 1,) + shape, dtype) for k, (shape, dtype) in ishapes.items()},
+        iters=jnp.zeros((), jnp.int32))
+
+
+def _outputs(env, cfg: Config, n: int, out) -> dict:
+    """The host-bound arrays of the finished loop (the scratch rows dropped)."""
+    n_states, start, E = env.num_states, env.start_index, cfg.episodes
+    # Every episode starts on S: count those occupations too.
+    visits = out.visits.reshape(n + 1, n_states)[:n].at[:, start].add(E)
+    last = out.last.reshape(n + 1, n_states)[:n].at[:, start].set(E - 1)
+    result = dict(stats=out.stats[:n, :E], visits=visits, last=last,
+                  lane_steps=out.lane_steps[None])
+    if cfg.return_q:
+        result["q"] = out.q.reshape(n + 1, n_states, env.num_actions)[:n]
+    return result
+
+
+def _next_lanes(v: dict, finished, ended, truncated, real, start: int, target0: tuple) -> dict:
+    """The lane fields after a step (``v``: the step's new values): an ended episode resets
+    its sums; a lane whose agent ``finished`` starts the next agent at S. ``t = -1``: a time-out
+    or a new agent spends the next iteration choosing the first action at S."""
+    reset_ep = ended | finished
+    return dict(
+        s=jnp.where(finished, start, v["s"]),
+        a=jnp.where(finished, 0, v["a"]),
+        qsa=jnp.where(finished, 0.0, v["qsa"]),
+        e=jnp.where(finished, 0, v["e"]),
+        t=jnp.where(truncated | finished, -1, jnp.where(reset_ep | ~real, 0, v["t"])),
+        ret=jnp.where(reset_ep, 0.0, v["ret"]),
+        ctr=jnp.where(finished, jnp.uint32(0), v["ctr"]),
+        iret=jnp.where(reset_ep, 0.0, v["iret"]),
+        nreloc=jnp.where(reset_ep, 0, v["nreloc"]),
+        target_r=jnp.where(finished, target0[0], v["target_r"]),
+        target_c=jnp.where(finished, target0[1], v["target_c"]),
+        tvisits=jnp.where(finished, 0, v["tvisits"]))
+
+
 def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
     """The per-device learning loop over ``n`` agent slots: ``(params, queue) -> outputs``.
     ``cpu``: apply the XLA:CPU workarounds of :mod:`jaxim.engine.lanes`."""
@@ -107,18 +157,7 @@ def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
         ptab = ln.agent_table(params, n)
         n_real = jnp.sum(queue < n, dtype=jnp.int32)
         one = ln.runtime_one(queue, n) if cpu else None
-        zi = jnp.zeros((W0,), jnp.int32)
-        lanes = dict(s=zi + start, a=zi, qsa=zi, e=zi, t=zi - 1, ret=zi, ctr=zi, iret=zi,
-                     nreloc=zi, target_r=zi + init_target[0], target_c=zi + init_target[1],
-                     tvisits=zi)
-        carry = Carry(
-            lanes=ln.pack(lanes, lane_types), agents=ln.load(ptab, queue[:W0].astype(jnp.int32)),
-            ptr=jnp.int32(W0), q=jnp.zeros(((n + 1) * n_states, n_actions), jnp.float32),
-            stats=jnp.zeros((n + 1, E + 1, NSTAT), jnp.float32),
-            visits=jnp.zeros(((n + 1) * n_states,), jnp.int32),
-            last=jnp.full(((n + 1) * n_states,), -1, jnp.int32),
-            istate={k: jnp.zeros((n + 1,) + shape, dtype) for k, (shape, dtype) in ishapes.items()},
-            iters=jnp.zeros((), jnp.int32))
+        carry = _initial_carry(env, cfg, n, W0, lane_types, ishapes, ptab, queue)
 
         def body(cs: Carry, W):
             L = ln.unpack(cs.lanes, lane_types)
@@ -203,34 +242,16 @@ def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
             e = L["e"] + ended.astype(jnp.int32)
             finished = live & (e >= E)
             agents, ptr = ln.refill(ptab, queue, cs.ptr, cs.agents, aid, finished, n)
-            reset_ep = ended | finished
-            lanes = dict(
-                s=jnp.where(finished, start, s_sel),
-                a=jnp.where(finished, 0, a2),
-                qsa=jnp.where(finished, 0.0, qsa),
-                e=jnp.where(finished, 0, e),
-                # -1: a time-out or a new agent spends the next iteration choosing at S
-                t=jnp.where(truncated | finished, -1, jnp.where(reset_ep | ~real, 0, t1)),
-                ret=jnp.where(reset_ep, 0.0, ret),
-                ctr=jnp.where(finished, jnp.uint32(0), L["ctr"] + jnp.uint32(1)),
-                iret=jnp.where(reset_ep, 0.0, iret),
-                nreloc=jnp.where(reset_ep, 0, nreloc),
-                target_r=jnp.where(finished, init_target[0], target[:, 0]),
-                target_c=jnp.where(finished, init_target[1], target[:, 1]),
-                tvisits=jnp.where(finished, 0, tvisits))
+            lanes = _next_lanes(
+                dict(s=s_sel, a=a2, qsa=qsa, e=e, t=t1, ret=ret, ctr=L["ctr"] + jnp.uint32(1),
+                     iret=iret, nreloc=nreloc, target_r=target[:, 0], target_c=target[:, 1],
+                     tvisits=tvisits),
+                finished, ended, truncated, real, start, init_target)
             return Carry(lanes=ln.pack(lanes, lane_types), agents=agents, ptr=ptr, q=q,
                          stats=stats, visits=visits, last=last, istate=istate,
                          iters=cs.iters + 1)
 
-        out = _run_phases(carry, body, n_real, W0, n)
-        # Every episode starts on S: count those occupations too.
-        visits = out.visits.reshape(n + 1, n_states)[:n].at[:, start].add(E)
-        last = out.last.reshape(n + 1, n_states)[:n].at[:, start].set(E - 1)
-        result = dict(stats=out.stats[:n, :E], visits=visits, last=last,
-                      lane_steps=out.lane_steps[None])
-        if cfg.return_q:
-            result["q"] = out.q.reshape(n + 1, n_states, n_actions)[:n]
-        return result
+        return _outputs(env, cfg, n, _run_phases(carry, body, n_real, W0, n))
 
     return run
 

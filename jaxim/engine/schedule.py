@@ -13,7 +13,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from ..envs.grid import GridWorld
 from .loop import local_loop
 from .results import Results, from_outputs, merge
-from .spec import Config, Params, positive_int, validate_config
+from .spec import Config, Params, positive_int
 
 _ENVS: dict = {}
 
@@ -41,58 +41,21 @@ def default_devices() -> tuple:
     return tuple(jax.devices())
 
 
-def cost_order(params: Params) -> np.ndarray:
-    """Queue order, longest predicted agents first (docs/design.md §4: starting the long agents first
-    keeps the lanes busy to the end). A heuristic fitted to the first grid world's appendix
-    study (mean steps over 100 episodes, horizon 5000, per alpha x gamma x epsilon cell): agents
-    that learn slowly (small alpha) with 0 < gamma < 1 and some exploration are the longest
-    (~460k steps at alpha 0.25, epsilon 0.1), non-learners (alpha = 0: ~170k) and myopic ones
-    (gamma = 0: ~110k) come next, gamma = 1 and tiny epsilon are short (~20-70k). It changes
-    speed only, never results."""
-    eps = np.asarray(params.epsilon, np.float64)
-    alpha = np.asarray(params.alpha, np.float64)
-    gamma = np.asarray(params.gamma, np.float64)
-    learner = 22 + 440 * np.minimum(np.sqrt(eps / 0.05), 1.0)
-    learner = learner * (1 - 0.6 * alpha ** 2) * np.where(gamma >= 1, 0.2, 1.0)
-    cost = np.where(alpha == 0, 167.0, np.where(gamma == 0, 110.0, learner))
-    return np.argsort(-cost, kind="stable")
-
-
-def learn(env: GridWorld, config: Config, params: Params, devices=None,
-          max_batch: int | None = None, progress=None) -> Results:
-    """Run every agent's learning life; returns :class:`Results` in the order of ``params``.
-
-    The batch is ordered by :func:`cost_order`, dealt round-robin over ``devices`` (default all
-    of ``jax.devices()``), and split into calls of at most ``max_batch`` agents (one compile:
-    every call has the same shape). ``progress(done, total)`` is called after each call.
-    """
-    validate_config(config)
-    if not isinstance(params, Params):
-        raise TypeError("params must be a jaxim.engine.Params (see make_params)")
-    devices = tuple(devices or default_devices())
-
-    def run_one(idx, per_dev):
-        return run_chunk(env, config, params, idx, devices, per_dev)
-
-    def report(done, total, seconds, steps):
-        if progress is not None:
-            progress(done, total)
-
-    return run_chunks(params, len(devices), run_one, max_batch=max_batch, progress=report)
-
-
-def run_chunks(params: Params, n_devices: int, run_one, *, max_batch: int | None = None,
-               slots=None, progress=None) -> Results:
-    """The chunk loop shared by :func:`learn` and :func:`jaxim.sweep.run_agents`: order the
-    agents by :func:`cost_order`, split them into calls of at most ``max_batch``, get each
-    call's :class:`Results` from ``run_one(idx, slots_per_device)`` (which may run it or load it
-    from a file), and merge them back into the order of ``params``. ``slots(n)`` may round the
-    slots per device up (so calls of nearby sizes share a compile). ``progress(done, total,
-    seconds, agent_steps)`` is called after each call."""
+def run_chunks(params: Params, n_devices: int, run_one, *, order=None,
+               max_batch: int | None = None, slots=None, progress=None) -> Results:
+    """The chunk loop shared by :func:`learn` and :func:`jaxim.sweep.run_agents`: take the
+    agents in ``order`` (a permutation, e.g. from :mod:`jaxim.engine.order`; default the
+    natural order), split them into calls of at
+    most ``max_batch``, get each call's :class:`Results` from ``run_one(idx, slots_per_device)``
+    (which may run it or load it from a file), and merge them back into the order of
+    ``params``. ``slots(n)`` may round the slots per device up (so calls of nearby sizes share a
+    compile). ``progress(done, total, seconds, agent_steps)`` is called after each call."""
     total = int(params.seed.shape[0])
     if total == 0:
         raise ValueError("no agents to run")
-    order = cost_order(params)
+    order = np.arange(total) if order is None else np.asarray(order)
+    if order.shape != (total,) or not np.array_equal(np.sort(order), np.arange(total)):
+        raise ValueError(f"order must be a permutation of the {total} agents, got {order!r}")
     chunk = total if max_batch is None else min(positive_int("max_batch", max_batch), total)
     per_dev = -(-chunk // n_devices)
     if slots is not None:
@@ -127,7 +90,7 @@ def run_chunk(env: GridWorld, config: Config, params: Params, idx: np.ndarray, d
                             for p in params))
     local_slot = np.tile(np.arange(per_dev, dtype=np.int32), n_dev)
     queue = np.where(filled, local_slot, per_dev).astype(np.int32)
-    # Filled slots come first on each device (r // D increases), so the queue is in cost order.
+    # Filled slots come first on each device (r // D increases), so the queue keeps idx's order.
     fn, mesh = compiled(env, config, per_dev, devices)
     sharding = NamedSharding(mesh, P("agents"))
     # make_array_from_callback builds the global arrays from each process's own shards, so the
