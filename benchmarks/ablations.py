@@ -57,17 +57,19 @@ def print_method_table(rows):
         print(f"| {w} | {m} | {steps} | {sec:.3f} | {ns:.1f} | {ratio:.2f} |")
 
 
-def order_fractions(worlds, seeds, lanes, repeats=1):
+def order_fractions(worlds, seeds, lanes, horizon, show=None):
     """Rows ``(world, agents, order, useful fraction, seconds)`` for the appendix grid with
-    ``seeds`` seeds (Config's horizon, the thesis's episodes) in four queue orders: natural,
-    shuffled, the fitted ``cost_order`` and the learned ``pilot_order`` (its pilot timed apart)."""
+    ``seeds`` seeds (the thesis's episodes) in four queue orders: natural,
+    shuffled, the fitted ``cost_order`` and the learned ``pilot_order`` (its pilot timed apart;
+    the natural order's seconds include the compile)."""
     rows = []
     devices = engine.default_devices()
     for w in worlds:
         env = jaxim.make(w)
         g = thesis.study_grid()
         params, _ = grid_params(g["epsilon"], g["alpha"], g["gamma"], seeds)
-        cfg = engine.Config(episodes=thesis.EPISODES[w], lanes=lanes, return_q=False)
+        cfg = engine.Config(episodes=thesis.EPISODES[w], horizon=horizon, lanes=lanes,
+                            return_q=False)
         n = len(params.seed)
         per_dev = -(-n // len(devices))
         t0 = time.perf_counter()
@@ -76,21 +78,22 @@ def order_fractions(worlds, seeds, lanes, repeats=1):
         orders = {"natural": np.arange(n),
                   "shuffled": np.random.default_rng(0).permutation(n),
                   "fitted cost_order": engine.cost_order(params), "learned (pilot)": learned}
-        engine.run_chunk(env, cfg, params, orders["natural"], devices, per_dev)  # compile
         for name, idx in orders.items():
             t0 = time.perf_counter()
             res = engine.run_chunk(env, cfg, params, idx, devices, per_dev)
             sec = time.perf_counter() - t0
             rows.append((w, n, name, res.useful_fraction, sec))
+            if show:
+                show(rows[-1])
         rows.append((w, n, "(the pilot itself, compile included)", float("nan"), pilot_s))
+        if show:
+            show(rows[-1])
     return rows
 
 
-def print_order_table(rows):
-    print("| world | agents | order | useful fraction | s |")
-    print("|---|---:|---|---:|---:|")
-    for w, n, name, frac, sec in rows:
-        print(f"| {w} | {n} | {name} | {frac:.3f} | {sec:.1f} |")
+def print_order_row(row):
+    w, n, name, frac, sec = row
+    print(f"| {w} | {n} | {name} | {frac:.3f} | {sec:.1f} |", flush=True)
 
 
 def main(argv=None):
@@ -100,7 +103,8 @@ def main(argv=None):
     p.add_argument("--methods", default="sarsa,tde,im,cm,cpm,qlearning,expected-sarsa,count")
     p.add_argument("--agents", type=int, default=256)
     p.add_argument("--episodes", type=int, default=20)
-    p.add_argument("--horizon", type=int, default=1000)
+    p.add_argument("--horizon", type=int, default=None,
+                   help="methods: default 1000; order: default the thesis's 5000")
     p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--seeds", type=int, default=3, help="order: seeds per grid cell")
     p.add_argument("--lanes", type=int, default=77, help="order: lanes (512 x seeds / 20 keeps "
@@ -111,9 +115,12 @@ def main(argv=None):
         if methods[0] != "sarsa":
             p.error("--methods must start with sarsa (the baseline of each world)")
         print_method_table(method_costs(a.worlds.split(","), methods, a.agents, a.episodes,
-                                        a.horizon, a.repeats))
+                                        a.horizon or 1000, a.repeats))
     else:
-        print_order_table(order_fractions(a.worlds.split(","), a.seeds, a.lanes))
+        print("| world | agents | order | useful fraction | s |")
+        print("|---|---:|---|---:|---:|", flush=True)
+        order_fractions(a.worlds.split(","), a.seeds, a.lanes, a.horizon or thesis.HORIZON,
+                        show=print_order_row)
 
 
 if __name__ == "__main__":
