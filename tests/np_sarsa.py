@@ -183,14 +183,15 @@ def choose(qrow, eps, u, random_ties=True):
 
 
 def expected_value(qrow, eps, random_ties=True):
-    """sum_a pi(a|s) Q(s, a) under epsilon-greedy."""
-    n_actions = len(qrow)
-    ties = set(greedy_actions(qrow, random_ties))
+    """sum_a pi(a|s) Q(s, a) under epsilon-greedy: each action with eps / A, the greedy part
+    (1 - eps) on maximisers, all of which have the value max Q (so the tie rule drops out):
+    eps * mean Q + (1 - eps) * max Q, in float32 in the engine's order of operations."""
+    del random_ties
     total = F(0)
-    for a, v in enumerate(qrow):
-        p = F(eps) / F(n_actions) + ((F(1) - F(eps)) / F(len(ties)) if a in ties else F(0))
-        total = F(total + F(p * v))
-    return total
+    for v in qrow:
+        total = F(total + F(v))
+    mean = F(total / F(len(qrow)))
+    return F(F(F(eps) * mean) + F(F(F(1) - F(eps)) * F(max(qrow))))
 
 
 def misachievement(optimal, steps, band=0.0):

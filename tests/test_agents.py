@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from jaxim.agents import (cm_reward, count_reward, cpm_reward, epsilon_greedy,
-                          expected_sarsa_target, greedy_mask, im_reward, misachievement,
+                          expected_sarsa_greedy_target, expected_sarsa_target, greedy_mask, im_reward, misachievement,
                           policy_probs, q_learning_target, sarsa_target, tde_epsilon, td_update)
 
 F32 = dict(rtol=1e-6, atol=1e-6)
@@ -73,6 +73,21 @@ def test_expected_sarsa_target_is_the_policy_expectation(mode):
     probs = policy_probs(Q_T, 0.2)
     assert np.isclose(mode(expected_sarsa_target, f32(0.0), f32(1.0), Q_T, probs),
                       0.05 * (0 + 2 + 4 - 1) + 0.8 * 4.0)
+
+
+@pytest.mark.parametrize("random_ties", [True, False])
+def test_closed_form_expected_sarsa_equals_the_policy_expectation(mode, random_ties):
+    """eps * mean Q + (1 - eps) * max Q is sum_a pi(a|s) Q(s, a) for either tie rule, ties
+    included (rows 0-1 tie at the max), under jit and vmap."""
+    q = f32([[1.0, 3.0, 3.0, -2.0], [0.0, 0.0, 0.0, 0.0], [-1.0, 2.5, 0.5, 2.0]])
+    eps = f32([0.1, 0.5, 1.0])
+    r, d = f32([1.0, -1.0, 0.0]), f32([0.9, 0.0, 0.5])
+    want = expected_sarsa_target(r, d, q, policy_probs(q, eps, random_ties))
+    got = mode(expected_sarsa_greedy_target, r, d, q, eps)
+    np.testing.assert_allclose(got, want, **F32)
+    np.testing.assert_allclose(got[2], 0.5 * (1.0 * 1.0), **F32)   # eps 1: the mean, 4 / 4
+    one = jax.vmap(expected_sarsa_greedy_target)(r, d, q, eps)
+    np.testing.assert_allclose(one, want, **F32)
 
 
 def test_td_update(mode):

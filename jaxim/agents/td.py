@@ -25,6 +25,18 @@ def expected_sarsa_target(r_t, discount_t, q_t, probs_t):
     return r_t + discount_t * col_sum(probs_t * q_t)
 
 
+def expected_sarsa_greedy_target(r_t, discount_t, q_t, epsilon_t):
+    """Expected SARSA under the epsilon-greedy policy of Alg. 3, in closed form:
+    ``sum_a pi(a | s_t) Q(s_t, a) = epsilon * mean_a Q(s_t, a) + (1 - epsilon) * max_a Q(s_t, a)``
+    (every maximiser has the value max Q, so the tie rule does not matter). The same expectation
+    as :func:`expected_sarsa_target` with ``policy_probs``, without building the probabilities
+    (measured on the traps world: 3.2x -> 1.3x SARSA's per-step cost, benchmarks/ABLATIONS.md);
+    it rounds differently in the last bits."""
+    n_actions = q_t.shape[-1]
+    mean = col_sum(q_t) / n_actions
+    return r_t + discount_t * (epsilon_t * mean + (1 - epsilon_t) * col_max(q_t))
+
+
 def td_update(q_tm1, target, alpha):
     """The update of Alg. 1 and 2: ``Q(s, a) + alpha * (target - Q(s, a))``."""
     return q_tm1 + alpha * (target - q_tm1)

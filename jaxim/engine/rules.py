@@ -26,8 +26,7 @@ from ..agents.columns import col_sum
 TD_TARGETS: dict[str, Callable] = {
     "sarsa": lambda r, d, q, a, eps, ties: td.sarsa_target(r, d, q, a),
     "qlearning": lambda r, d, q, a, eps, ties: td.q_learning_target(r, d, q),
-    "expected_sarsa": lambda r, d, q, a, eps, ties: td.expected_sarsa_target(
-        r, d, q, exploration.policy_probs(q, eps, ties)),
+    "expected_sarsa": lambda r, d, q, a, eps, ties: td.expected_sarsa_greedy_target(r, d, q, eps),
 }
 
 # --------------------------------------------------------------------------- epsilon schedules
