@@ -507,7 +507,7 @@ def _devices_job(path):
 
 def test_engine_runs_with_jax_enable_x64():
     """KNOWN BUG while this test fails (found by this suite; docs/design.md §5 asks for a test job
-    with JAX_ENABLE_X64=1): jaxim/engine.py, ``_local_loop`` -> ``run`` -> ``body``: the loop
+    with JAX_ENABLE_X64=1): jaxim/engine/loop.py, ``local_loop`` -> ``run`` -> ``body``: the loop
     carry's ``ptr`` (and, in the committed version, ``useful``) is int32, but the body returns
     ``cs.ptr + jnp.sum(finished.astype(jnp.int32))``, and with 64-bit mode on ``jnp.sum`` of
     int32 returns int64, so ``lax.while_loop`` raises "TypeError: while_loop body function carry

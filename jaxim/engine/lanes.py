@@ -4,7 +4,6 @@ lane loads from, refilling from the queue, the shrinking phases, and the XLA:CPU
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 from jax import lax
 
@@ -152,8 +151,3 @@ def phase_cond(ptr, n_real, w0: int, w_next):
     if w_next is None:
         return running
     return running & ~((ptr >= n_real) & (n_real - (ptr - w0) <= w_next))
-
-
-def is_cpu() -> bool:
-    """Whether the default backend is XLA:CPU (where the workarounds above pay)."""
-    return jax.default_backend() == "cpu"
