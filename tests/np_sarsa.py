@@ -27,7 +27,8 @@ Semantics (docs/design.md §3, §4; the engine module docstring):
   ``band``), p_g the actions taken this episode; IM ``c / l_g`` (c if 0); CM ``-c / l_g`` (-c if
   0); CPM ``c / (mean_l - l_g)`` (c if 0) with mean_l over the previous <= theta visits to g
   (no previous visit: 0). The count bonus ``-beta * log(1 + n(s'))`` on every step, n(s') the
-  earlier steps into s'.
+  earlier steps into s'. ``"terminal-bonus"`` (a user rule registered in the registry test):
+  ``r_i = c`` on every step into a terminal.
 * Relocating world (§3.3.3): the target is the extra part of the state. A step onto it ends the
   episode with reward ``terminal_rewards[0]``; every ``relocate_every``-th visit moves it to the
   ``floor(u2 * m)``-th of the m free cells (row-major) other than S and the current target. The
@@ -182,14 +183,15 @@ def choose(qrow, eps, u, random_ties=True):
 
 
 def expected_value(qrow, eps, random_ties=True):
-    """sum_a pi(a|s) Q(s, a) under epsilon-greedy."""
-    n_actions = len(qrow)
-    ties = set(greedy_actions(qrow, random_ties))
+    """sum_a pi(a|s) Q(s, a) under epsilon-greedy: each action with eps / A, the greedy part
+    (1 - eps) on maximisers, all of which have the value max Q (so the tie rule drops out):
+    eps * mean Q + (1 - eps) * max Q, in float32 in the engine's order of operations."""
+    del random_ties
     total = F(0)
-    for a, v in enumerate(qrow):
-        p = F(eps) / F(n_actions) + ((F(1) - F(eps)) / F(len(ties)) if a in ties else F(0))
-        total = F(total + F(p * v))
-    return total
+    for v in qrow:
+        total = F(total + F(v))
+    mean = F(total / F(len(qrow)))
+    return F(F(F(eps) * mean) + F(F(F(1) - F(eps)) * F(max(qrow))))
 
 
 def misachievement(optimal, steps, band=0.0):
@@ -263,6 +265,8 @@ def run_agent(world: RefWorld, stream, *, episodes, horizon, epsilon=0.1, alpha=
                     prev.append(lg)
             elif intrinsic == "count":
                 ri = F(-beta * F(np.log1p(F(arrivals[s2]))))
+            elif terminated and intrinsic == "terminal-bonus":   # tests/test_registry.py's rule
+                ri = c
             arrivals[s2] += 1
             last[s2] = e
 
