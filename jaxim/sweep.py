@@ -57,7 +57,7 @@ def grid_params(epsilon, alpha, gamma, seeds: int, base_seed: int = 0, c=None,
                 beta: float = 0.1):
     """The Cartesian product ``epsilon x alpha x gamma (x c) x seeds`` as flat per-agent
     :class:`engine.Params`, and the axes dict. Each axis takes a number or a list of numbers."""
-    seeds = engine._positive_int("seeds", seeds)
+    seeds = engine.positive_int("seeds", seeds)
     axes = {"epsilon": axis_values("epsilon", epsilon), "alpha": axis_values("alpha", alpha),
             "gamma": axis_values("gamma", gamma)}
     if c is not None:
@@ -155,8 +155,11 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
                            _chunk_params(unique, idx))
         return out
 
-    res = engine.run_chunks(unique, len(devices), run_one, max_batch=max_batch, slots=_slots,
-                            progress=progress)
+    # The queue order (longest agents first) comes from a short pilot of the run itself; it
+    # changes speed only, never results (docs/design.md §4.2).
+    order = engine.pilot_order(env, cfg, unique, devices)
+    res = engine.run_chunks(unique, len(devices), run_one, order=order, max_batch=max_batch,
+                            slots=_slots, progress=progress)
     return res.take(back) if dedupe else res
 
 

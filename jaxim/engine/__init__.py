@@ -28,6 +28,3 @@ __all__ = ["CPM_FIRST", "INTRINSICS", "METHODS", "SCHEDULES", "TD_RULES", "THESI
            "cost_order", "default_devices", "learn", "make_params", "pilot_order", "positive_int",
            "register_intrinsic", "register_method", "resolve_method", "run_chunk", "run_chunks",
            "settings_of", "validate_config"]
-
-# The old private name, still used by jaxim.sweep until it calls positive_int (the lead's merge).
-_positive_int = positive_int
