@@ -27,8 +27,23 @@ def test_doc_has_examples():
     assert len(blocks()) >= 7
 
 
+@pytest.fixture
+def registries():
+    """An example that registers a method or an intrinsic reward leaves no trace for the tests
+    that run after it (they iterate over every registered method)."""
+    from jaxim import engine
+    from jaxim.engine import rules
+
+    methods, intrinsics = dict(engine.METHODS), dict(rules.INTRINSIC_RULES)
+    yield
+    engine.METHODS.clear()
+    engine.METHODS.update(methods)
+    rules.INTRINSIC_RULES.clear()
+    rules.INTRINSIC_RULES.update(intrinsics)
+
+
 @pytest.mark.parametrize("code,line", blocks())
-def test_doc_example_runs(code, line, capsys):
+def test_doc_example_runs(code, line, capsys, registries):
     if "jaxim.gym." in code or "jaxim.gym import" in code:
         pytest.importorskip("gymnasium")
     if "jaxim.gymnax" in code:
