@@ -67,20 +67,33 @@ def test_quick_summary_makes_sense(quick_runs, scenario):
         assert 0 < d["useful_fraction"] <= 1
         for k in ("epsilon", "alpha", "gamma"):
             assert 0 <= d["best"][k] <= 1
-    assert s["best_setting_criterion"].startswith("highest mean external return")
+    assert s["selection"]["criterion"] == "efficient-return"
     with np.load(os.path.join(out, "arrays.npz")) as z:
         ret = z["compare_sarsa_returns"]
         assert ret.shape == (s["sizes"]["eval_seeds"], s["sizes"]["episodes"])
         assert np.isfinite(z["compare_cpm_intrinsic"]).all()
-    # the chosen settings are the argmax of the saved study arrays (criterion re-checked)
+    # the chosen setting is the best of the saved study arrays, the criterion recomputed here by
+    # hand: G * min(1, p*/T) over the last 20% of episodes, time-outs 0, mean over seeds
+    opt = list(s["optimal_steps"].values())
     with np.load(os.path.join(out, "arrays.npz")) as z:
-        r = z["study_sarsa_returns"].mean(axis=(-2, -1))
+        r, st, te = (z[f"study_sarsa_{k}"] for k in ("returns", "steps", "terminal"))
+    k = thesis.final_window(r.shape[-1])
+    score = np.zeros(r.shape[:-2])
+    for idx in np.ndindex(*score.shape):
+        per_seed = [np.mean([0.0 if te[idx][i, e] < 0 else
+                             r[idx][i, e] * min(1.0, opt[te[idx][i, e]] / st[idx][i, e])
+                             for e in range(r.shape[-1] - k, r.shape[-1])])
+                    for i in range(r.shape[-2])]
+        score[idx] = np.mean(per_seed)
     best = s["parameter_study"]["sarsa"]["best"]
     g = s["parameter_study"]["sarsa"]["grid"]
-    i = np.unravel_index(np.argmax(r), r.shape)
-    assert np.isclose(r[i], s["parameter_study"]["sarsa"]["best_mean_return"])
-    assert r[i] == r[(g["epsilon"].index(best["epsilon"]), g["alpha"].index(best["alpha"]),
-                      g["gamma"].index(best["gamma"]))]
+    at = (g["epsilon"].index(best["epsilon"]), g["alpha"].index(best["alpha"]),
+          g["gamma"].index(best["gamma"]))
+    assert np.isclose(score[at], score.max(), rtol=0, atol=1e-9)
+    assert np.isclose(s["parameter_study"]["sarsa"]["best_score"], score[at])
+    top = s["parameter_study"]["sarsa"]["top5"]
+    assert top[0]["setting"] == best and len(top) == min(5, score.size)
+    assert [t["score"] for t in top] == sorted((t["score"] for t in top), reverse=True)
 
 
 class _Killed(Exception):

@@ -1,7 +1,11 @@
 """Matplotlib figures from result arrays (no JAX here; docs/design.md §1).
 
 Every function takes plain NumPy arrays (and a parsed :class:`~jaxim.envs.layouts.Layout` for
-the drawings), returns the ``Figure`` and, given ``path``, saves it as PNG.
+the drawings), returns the ``Figure`` and, given ``path``, saves it as PNG. Each figure stands
+alone: a title naming world, method and setting (the caller's ``title``), axis labels, a legend
+on every panel with curves, one colour per method in every figure (:func:`method_colour`; a band
+has its line's colour), Student-t bands that stay positive on log axes, walls in a grey no
+colour map uses, and a layout legend listing only the cell kinds the world has.
 """
 
 from __future__ import annotations
@@ -12,23 +16,38 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
 from ..envs.layouts import FRUITS, MOVES, Layout  # noqa: E402
+from ..stats import mean_ci  # noqa: E402,F401  (re-exported: jaxim.reproduce uses plots.mean_ci)
 
-_METHOD_COLOURS = {"sarsa": "tab:blue", "tde": "tab:orange", "im": "tab:green", "cm": "tab:red",
-                   "cpm": "tab:purple", "qlearning": "tab:brown", "expected-sarsa": "tab:pink",
-                   "count": "tab:olive"}
+METHOD_COLOURS = {"sarsa": "tab:blue", "tde": "tab:orange", "im": "tab:green", "cm": "tab:red",
+                  "cpm": "tab:purple", "qlearning": "tab:brown", "expected-sarsa": "tab:pink",
+                  "count": "tab:olive"}
+#: Colours for curves that are not a method (custom keys), in order of appearance.
+_OTHER_COLOURS = ("black", "tab:cyan", "tab:gray", "goldenrod", "teal", "navy")
+#: Walls: a mid grey, hatched, that neither ``magma_r`` nor ``viridis`` (the heat maps) contains.
+WALL_COLOUR = "#9a9a9a"
+_METHOD_NAMES = {"sarsa": "SARSA", "tde": "TDE", "im": "IM", "cm": "CM", "cpm": "CPM",
+                 "qlearning": "Q-learning", "expected-sarsa": "Expected SARSA",
+                 "count": "count bonus"}
 
 
-def mean_ci(x: np.ndarray, axis: int = 0, z: float = 1.96):
-    """Mean and half-width of the normal 95% confidence interval of the mean along ``axis``."""
-    x = np.asarray(x, dtype=np.float64)
-    n = x.shape[axis]
-    mean = x.mean(axis=axis)
-    if n < 2:
-        return mean, np.zeros_like(mean)
-    return mean, z * x.std(axis=axis, ddof=1) / np.sqrt(n)
+def method_colour(key: str, others: list | None = None) -> str:
+    """The colour of method ``key`` (the same in every figure); a key that is not a method gets
+    the next colour of a palette no method uses (``others``: keys already given one)."""
+    if key in METHOD_COLOURS:
+        return METHOD_COLOURS[key]
+    others = [] if others is None else others
+    if key not in others:
+        others.append(key)
+    return _OTHER_COLOURS[others.index(key) % len(_OTHER_COLOURS)]
+
+
+def method_label(key: str) -> str:
+    """``SARSA``, ``TDE``, ...; a key that is not a method as it is."""
+    return _METHOD_NAMES.get(key, key)
 
 
 def _save(fig, path):
@@ -41,98 +60,206 @@ def _save(fig, path):
     return fig
 
 
-def _band(ax, y, label, colour=None, floor=None):
+def _band(ax, y, label, colour, log=False, ls="-"):
+    """Mean over runs with its Student-t 95% band, both in ``colour``; on a log axis the band's
+    lower edge is kept above 0 (at the smallest value of the data)."""
+    y = np.asarray(y, np.float64)
     mean, half = mean_ci(y, axis=0)
+    half = np.nan_to_num(half)  # one run: no band
     ep = np.arange(mean.shape[0])
-    ax.plot(ep, mean, label=label, color=colour, lw=1.3)
-    low = mean - half if floor is None else np.maximum(mean - half, floor)  # log axes
-    ax.fill_between(ep, low, mean + half, color=colour, alpha=0.2, lw=0)
+    line, = ax.plot(ep, mean, label=label, color=colour, lw=1.3, ls=ls)
+    low = mean - half
+    if log:
+        low = np.maximum(low, max(float(y.min()), 1e-9))
+    ax.fill_between(ep, low, mean + half, color=line.get_color(), alpha=0.2, lw=0)
+    return line
 
 
-def comparison(curves: dict, title: str, path: str | None = None):
+def identical_to(curves: dict) -> dict:
+    """``{key: earlier key}`` for every curve whose arrays equal an earlier curve's exactly."""
+    keys = list(curves)
+    same = {}
+    for i, k in enumerate(keys):
+        for j in keys[:i]:
+            if j not in same and all(np.array_equal(a, b) for a, b in zip(curves[k], curves[j])):
+                same[k] = j
+                break
+    return same
+
+
+def comparison(curves: dict, title: str, path: str | None = None, labels: dict | None = None):
     """Fig 4.2-4.5: external reward and steps per episode for each method, mean over runs with a
-    95% confidence band. ``curves``: method -> (returns [runs, E], steps [runs, E])."""
+    Student-t 95% band. ``curves``: method -> (returns [runs, E], steps [runs, E]); ``labels``:
+    method -> legend text (default the method's name). A curve identical to an earlier one is
+    drawn dashed and its label says so."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.2))
+    same = identical_to(curves)
+    labels = labels or {}
+    others: list = []
     for m, (ret, steps) in curves.items():
-        colour = _METHOD_COLOURS.get(m)
-        _band(a, ret, m.upper() if m in _METHOD_COLOURS else m, colour)
-        _band(b, steps, m, colour, floor=1.0)
-    n = next(iter(curves.values()))[0].shape[0]
-    a.set(xlabel="episode", ylabel="external reward per episode", title=f"reward ({n} runs, 95% CI)")
-    b.set(xlabel="episode", ylabel="steps to terminate", title="steps per episode", yscale="log")
-    a.legend(fontsize=8)
-    fig.suptitle(title)
-    return _save(fig, path)
-
-
-def parameter_study(returns: np.ndarray, steps: np.ndarray, axes: dict, title: str,
-                    path: str | None = None):
-    """Fig A.1: for each parameter, reward and steps per episode for each of its values,
-    averaged over the other parameters and the seeds. ``returns``, ``steps``: [*axes, E] with
-    ``axes`` an ordered dict of axis name -> values, its last axis ``seed``."""
-    names = [n for n in axes if n != "seed" and len(axes[n]) > 1]
-    if not names:
-        names = [n for n in axes if n != "seed"][:1]
-    fig, grid = plt.subplots(len(names), 2, figsize=(12, 3.2 * len(names)), squeeze=False)
-    all_axes = list(axes)
-    for row, name in enumerate(names):
-        k = all_axes.index(name)
-        others = tuple(i for i in range(len(all_axes)) if i != k)
-        cmap = plt.get_cmap("viridis", len(axes[name]))
-        for j, v in enumerate(axes[name]):
-            r = np.take(returns, j, axis=k).mean(axis=tuple(range(len(others))))
-            s = np.take(steps, j, axis=k).mean(axis=tuple(range(len(others))))
-            grid[row, 0].plot(r, color=cmap(j), label=f"{name} = {v:g}", lw=1.1)
-            grid[row, 1].plot(s, color=cmap(j), lw=1.1)
-        grid[row, 0].set(xlabel="episode", ylabel="reward per episode", title=f"{name}")
-        grid[row, 1].set(xlabel="episode", ylabel="steps", yscale="log", title=f"{name}: steps")
-        grid[row, 0].legend(fontsize=7, ncol=2)
+        colour = method_colour(m, others)
+        label = labels.get(m, method_label(m))
+        if m in same:
+            label += f" (identical to {method_label(same[m])})"
+        ls = "--" if m in same else "-"
+        _band(a, ret, label, colour, ls=ls)
+        _band(b, steps, label, colour, log=True, ls=ls)
+    n = {r.shape[0] for r, _ in curves.values()}
+    n_text = ", ".join(str(v) for v in sorted(n))
+    a.set(xlabel="episode", ylabel="external return per episode",
+          title=f"return (mean of n = {n_text} runs, 95% t-interval)")
+    b.set(xlabel="episode", ylabel="steps per episode (log scale)", yscale="log",
+          title=f"steps to terminate (mean of n = {n_text} runs, 95% t-interval)")
+    for ax in (a, b):
+        ax.legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
 
 
+def _fmt_setting(setting: dict) -> str:
+    sym = {"epsilon": "ε", "alpha": "α", "gamma": "γ"}
+    return ", ".join(f"{sym.get(k, k)}={v:g}" for k, v in setting.items())
+
+
+def _score_panel(ax, scores, axes, chosen, score_name):
+    """Criterion scores of the cells over the two longest parameter axes (the others at the
+    chosen values), the chosen cell ringed."""
+    names = [n for n in axes if n != "seed"]
+    show = sorted(names, key=lambda n: -len(axes[n]))[:2]
+    index = tuple(slice(None) if n in show else axes[n].index(chosen[n]) for n in names)
+    s = np.asarray(scores, float)[index]
+    if s.ndim == 1:  # one parameter only
+        s = s[None, :]
+    kept = [n for n in names if n in show]
+    row, col = kept if len(kept) == 2 else (None, kept[0])
+    im = ax.imshow(s, cmap="cividis", aspect="auto", origin="lower")
+    ax.figure.colorbar(im, ax=ax, label=score_name, fraction=0.04)
+    if row is not None:
+        ax.set_yticks(range(len(axes[row])), [f"{v:g}" for v in axes[row]])
+    ax.set_xticks(range(len(axes[col])), [f"{v:g}" for v in axes[col]])
+    ax.set(ylabel=row or "", xlabel=col)
+    r = axes[row].index(chosen[row]) if row is not None else 0
+    c = axes[col].index(chosen[col])
+    ax.plot(c, r, "o", ms=14, mfc="none", mec="red", mew=2, label="chosen cell")
+    for i in range(s.shape[0]):
+        for j in range(s.shape[1]):
+            ax.text(j, i, f"{s[i, j]:.3g}", ha="center", va="center", fontsize=6, color="white"
+                    if s[i, j] < np.nanmean(s) else "black")
+    fixed = [n for n in names if n not in show]
+    ax.set_title(f"{score_name} per cell" + (f" at {_fmt_setting({n: chosen[n] for n in fixed})}"
+                                             if fixed else ""), fontsize=9)
+    ax.legend(fontsize=7, loc="upper right")
+
+
+def parameter_study(returns: np.ndarray, steps: np.ndarray, axes: dict, title: str,
+                    path: str | None = None, chosen: dict | None = None,
+                    scores: np.ndarray | None = None, score_name: str = "score",
+                    ranking: list | None = None):
+    """Fig A.1: for each parameter, reward and steps per episode for each of its values,
+    averaged over the other parameters and the seeds. ``returns``, ``steps``: [*axes, E] with
+    ``axes`` an ordered dict of axis name -> values, its last axis ``seed``. ``chosen``: the
+    selected cell (its values' curves drawn thick and labelled); ``scores`` ``[*axes without
+    seed]``: the criterion's cell scores, drawn as a last panel with the chosen cell ringed,
+    beside ``ranking`` (lines of text, e.g. the top 5). A curve identical to another value's is
+    dashed and labelled so."""
+    names = [n for n in axes if n != "seed" and len(axes[n]) > 1]
+    if not names:
+        names = [n for n in axes if n != "seed"][:1]
+    extra = scores is not None and chosen is not None
+    fig, grid = plt.subplots(len(names) + extra, 2, figsize=(12, 3.2 * (len(names) + extra)),
+                             squeeze=False)
+    all_axes = list(axes)
+    n_seeds = len(axes["seed"]) if "seed" in axes else 1
+    for row, name in enumerate(names):
+        k = all_axes.index(name)
+        cmap = plt.get_cmap("viridis", len(axes[name]))
+        n_avg = int(np.prod([len(axes[o]) for o in all_axes if o != name]))
+        keep = tuple(range(returns.ndim - 2))
+        curves = {j: (np.take(returns, j, axis=k).mean(axis=keep),
+                      np.take(steps, j, axis=k).mean(axis=keep)) for j in range(len(axes[name]))}
+        same = identical_to(curves)
+        for j, v in enumerate(axes[name]):
+            r, s = curves[j]
+            pick = chosen is not None and np.isclose(v, chosen.get(name, np.nan))
+            label = (f"{name} = {v:g}" + (" (chosen)" if pick else "")
+                     + (f" (identical to {axes[name][same[j]]:g})" if j in same else ""))
+            kw = dict(color=cmap(j), lw=2.6 if pick else 1.0, zorder=3 if pick else 2,
+                      ls="--" if j in same else "-")
+            grid[row, 0].plot(r, label=label, **kw)
+            grid[row, 1].plot(s, label=label, **kw)
+        grid[row, 0].set(xlabel="episode", ylabel="external return per episode",
+                         title=f"{name}: return, mean of {n_avg} runs per value "
+                               f"({n_seeds} seeds x the other parameters)")
+        grid[row, 1].set(xlabel="episode", ylabel="steps per episode (log scale)", yscale="log",
+                         title=f"{name}: steps")
+        grid[row, 0].legend(fontsize=7, ncol=2)
+        grid[row, 1].legend(fontsize=7, ncol=2)
+    if extra:
+        _score_panel(grid[-1, 0], scores, axes, chosen, score_name)
+        grid[-1, 1].axis("off")
+        text = "\n".join([f"chosen: {_fmt_setting(chosen)}"] + list(ranking or []))
+        grid[-1, 1].text(0, 0.5, text, fontsize=9, va="center", family="monospace")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+#: Fill colours of the lettered cells, by character.
+_CELL_FILL = {"T": "green", "t": "seagreen", "S": "gold", "A": "lightblue", "O": "lightblue",
+              "B": "lightblue", "a": "plum", "o": "plum", "b": "plum"}
+_CELL_TEXT = {"T": "T0", "t": "T1", "a": "AM", "o": "OM", "b": "BM"}
+
+
 def _draw_layout(ax, layout: Layout, shade=True):
-    """Walls black, traps hatched, targets, fruits and merchants lettered, S marked."""
+    """Walls grey and hatched, traps hatched red, targets, fruits and merchants lettered, S."""
     h, w = layout.shape
     if shade:
-        ax.imshow(np.where(layout.walls, 1.0, np.nan), cmap=ListedColormap(["black"]),
+        ax.imshow(np.where(layout.walls, 1.0, np.nan), cmap=ListedColormap([WALL_COLOUR]),
                   vmin=0, vmax=1, extent=(-0.5, w - 0.5, h - 0.5, -0.5))
     rows = layout.rows
     for x in range(h):
         for y in range(w):
             ch = rows[x][y]
-            if ch == "^":
+            if layout.walls[x, y] and shade:
+                ax.add_patch(plt.Rectangle((y - 0.5, x - 0.5), 1, 1, fill=False, hatch="///",
+                                           edgecolor="white", lw=0))
+            elif ch == "^":
                 ax.add_patch(plt.Rectangle((y - 0.5, x - 0.5), 1, 1, fill=False, hatch="xx",
                                            edgecolor="darkred", lw=0))
-            elif ch in "STtAOBaob":
-                label = {"T": "T0", "t": "T1", "a": "AM", "o": "OM", "b": "BM"}.get(ch, ch)
-                ax.text(y, x, label, ha="center", va="center", fontsize=7, weight="bold",
-                        color="white" if ch in "Tt" else "black",
-                        bbox=dict(boxstyle="round,pad=0.1", fc={"T": "green", "t": "seagreen",
-                                                                 "S": "gold"}.get(ch, "lightblue"),
-                                  alpha=0.8, lw=0))
+            elif ch in _CELL_FILL:
+                ax.text(y, x, _CELL_TEXT.get(ch, ch), ha="center", va="center", fontsize=7,
+                        weight="bold", color="white" if ch in "Tt" else "black",
+                        bbox=dict(boxstyle="round,pad=0.1", fc=_CELL_FILL[ch], alpha=0.8, lw=0))
     ax.set_xticks(range(w))
     ax.set_yticks(range(h))
     ax.tick_params(labelsize=6)
     ax.set_xlim(-0.5, w - 0.5)
     ax.set_ylim(h - 0.5, -0.5)
-    ax.set_xlabel("y (east)")
-    ax.set_ylabel("x")
+    ax.set_xlabel("y (column, east →)")
+    ax.set_ylabel("x (row, south ↓)")
 
 
-_LEGEND = [Patch(fc="black", label="wall"), Patch(fc="white", ec="darkred", hatch="xx",
-                                                  label="trap"),
-           Patch(fc="green", label="target"), Patch(fc="gold", label="start S"),
-           Patch(fc="lightblue", label="fruit / merchant")]
+def layout_legend(layout_: Layout) -> list:
+    """Legend handles for the cell kinds this world has (and only those)."""
+    text = layout_.text
+    kinds = [(layout_.walls.any(), Patch(fc=WALL_COLOUR, ec="white", hatch="///", label="wall")),
+             ("^" in text, Patch(fc="white", ec="darkred", hatch="xx", label="trap (-1)")),
+             ("T" in text, Patch(fc="green", label="target T0")),
+             ("t" in text, Patch(fc="seagreen", label="target T1")),
+             ("S" in text, Patch(fc="gold", label="start S")),
+             (any(c in text for c in "AOB"), Patch(fc="lightblue", label="fruit A/O/B")),
+             (any(c in text for c in "aob"), Patch(fc="plum", label="merchant AM/OM/BM"))]
+    return [p for has, p in kinds if has]
 
 
 def layout(layout_: Layout, title: str = "", path: str | None = None):
     """The world drawn with its legend."""
-    fig, ax = plt.subplots(figsize=(8, 2.6))
+    fig, ax = plt.subplots(figsize=(8, 2.8))
     _draw_layout(ax, layout_)
-    ax.legend(handles=_LEGEND, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.25),
-              ncol=5)
+    handles = layout_legend(layout_)
+    ax.legend(handles=handles, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.3),
+              ncol=len(handles))
     ax.set_title(title)
     return _save(fig, path)
 
@@ -140,26 +267,33 @@ def layout(layout_: Layout, title: str = "", path: str | None = None):
 def heatmaps(layout_: Layout, last_visit: np.ndarray, visits: np.ndarray, episodes: int,
              title: str, path: str | None = None):
     """Fig 3.3 top / A.2 bottom: the last episode each cell was visited (one run) and the visit
-    counts (mean over runs), over the drawn layout. ``last_visit``: [cells] of one run;
-    ``visits``: [runs, cells]."""
+    counts (mean over runs, log scale), over the drawn layout. ``last_visit``: [cells] of one
+    run; ``visits``: [runs, cells]. Walls are drawn grey, never coloured by the data."""
     h, w = layout_.shape
-    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 5.2))
+    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 5.6))
     lv = np.where(last_visit < 0, np.nan, last_visit).reshape(h, w).astype(float)
-    im = a.imshow(np.where(layout_.walls, np.nan, lv), cmap="magma_r", vmin=0, vmax=episodes - 1)
+    late = ListedColormap(plt.get_cmap("magma_r")(np.linspace(0.15, 1.0, 256)))  # 0 not white
+    im = a.imshow(np.where(layout_.walls, np.nan, lv), cmap=late, vmin=0, vmax=episodes - 1)
     fig.colorbar(im, ax=a, label="last episode visited", fraction=0.025)
     _draw_layout(a, layout_)
-    a.set_title("last visit (one run; darker = later)")
+    a.set_title("last visit, run 0 (darker = later; blank = never visited)", fontsize=9)
     counts = np.asarray(visits, float).mean(axis=0).reshape(h, w)
+    n = np.shape(visits)[0]
     im2 = b.imshow(np.where(layout_.walls, np.nan, np.log10(1 + counts)), cmap="viridis")
-    fig.colorbar(im2, ax=b, label="log10(1 + visits), mean over runs", fraction=0.025)
+    fig.colorbar(im2, ax=b, label="log10(1 + visits)", fraction=0.025)
     _draw_layout(b, layout_)
-    b.set_title("visit counts")
+    b.set_title(f"visits per cell over {episodes} episodes, mean of n = {n} runs", fontsize=9)
     fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
 
 
+_CONFIDENT, _UNSURE = "red", "tab:blue"
+
+
 def _arrows(ax, layout_: Layout, q_cells: np.ndarray, threshold: float):
+    """One arrow per free cell from its centre towards the argmax-Q move (annotations, so
+    ``xy`` is the head and ``xyann`` the tail); a dot for wait or pick."""
     h, w = layout_.shape
     best = q_cells.argmax(axis=-1)
     top = q_cells.max(axis=-1)
@@ -169,13 +303,23 @@ def _arrows(ax, layout_: Layout, q_cells: np.ndarray, threshold: float):
                 continue
             i = x * w + y
             a = int(best[i])
-            colour = "red" if top[i] > threshold else "grey"
+            colour = _CONFIDENT if top[i] > threshold else _UNSURE
             if a >= len(MOVES) or a == 0:  # pick or wait: a dot
                 ax.plot(y, x, "o", ms=3, color=colour)
                 continue
             dx, dy = MOVES[a]
-            ax.arrow(y - 0.3 * dy, x - 0.3 * dx, 0.5 * dy, 0.5 * dx, head_width=0.18,
-                     head_length=0.15, length_includes_head=True, color=colour, lw=0.8)
+            ax.annotate("", xy=(y + 0.3 * dy, x + 0.3 * dx), xytext=(y - 0.3 * dy, x - 0.3 * dx),
+                        arrowprops=dict(arrowstyle="-|>", color=colour, lw=0.9,
+                                        mutation_scale=7, shrinkA=0, shrinkB=0))
+
+
+def _policy_legend(threshold):
+    return [Line2D([], [], color=_CONFIDENT, marker=r"$\rightarrow$", ls="", ms=9,
+                   label=f"argmax Q, max Q > {threshold:g}"),
+            Line2D([], [], color=_UNSURE, marker=r"$\rightarrow$", ls="", ms=9,
+                   label=f"argmax Q, max Q ≤ {threshold:g}"),
+            Line2D([], [], color="grey", marker="o", ls="", ms=3,
+                   label="dot: argmax is wait / pick (coloured as arrows)")]
 
 
 def policy(layout_: Layout, q: np.ndarray, title: str, path: str | None = None,
@@ -187,12 +331,14 @@ def policy(layout_: Layout, q: np.ndarray, title: str, path: str | None = None,
     n_cells = h * w
     combos = q.shape[0] // n_cells
     if combos == 1:
-        fig, ax = plt.subplots(figsize=(8, 2.8))
+        fig, ax = plt.subplots(figsize=(8, 3.2))
         _draw_layout(ax, layout_)
         _arrows(ax, layout_, q, threshold)
-        ax.set_title(title + f"  (red: max Q > {threshold:g}; dot: wait/pick)")
+        ax.set_title(title, fontsize=9)
+        ax.legend(handles=_policy_legend(threshold) + layout_legend(layout_), fontsize=7,
+                  loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=4)
         return _save(fig, path)
-    fig, axes = plt.subplots(4, 2, figsize=(14, 10))
+    fig, axes = plt.subplots(4, 2, figsize=(14, 10.5))
     q5 = q.reshape(n_cells, combos, -1)
     for bits in range(combos):
         ax = axes.flat[bits]
@@ -200,18 +346,27 @@ def policy(layout_: Layout, q: np.ndarray, title: str, path: str | None = None,
         _arrows(ax, layout_, q5[:, bits], threshold)
         held = [f for i, f in enumerate(FRUITS) if bits & (1 << i)] or ["nothing"]
         ax.set_title("holding " + ", ".join(held), fontsize=9)
-    fig.suptitle(title + f"  (red: max Q > {threshold:g}; dot: wait/pick)")
-    fig.tight_layout()
+    fig.suptitle(title)
+    fig.legend(handles=_policy_legend(threshold) + layout_legend(layout_), fontsize=8,
+               loc="lower center", ncol=5)
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
     return _save(fig, path)
 
 
 def relocations(per_method: dict, title: str, path: str | None = None, optimum: int | None = None):
-    """Scenario 3: target relocations per run, one box per method."""
+    """Scenario 3: target relocations per run, one box per method in the method's colour."""
     fig, ax = plt.subplots(figsize=(7, 3.5))
     names = list(per_method)
-    ax.boxplot([per_method[m] for m in names], tick_labels=names)
+    box = ax.boxplot([per_method[m] for m in names], tick_labels=[method_label(m) for m in names],
+                     patch_artist=True)
+    others: list = []
+    for patch, m in zip(box["boxes"], names):
+        patch.set(facecolor=method_colour(m, others), alpha=0.5)
     if optimum is not None:
-        ax.axhline(optimum, color="green", ls="--", lw=1, label=f"optimum {optimum}")
-        ax.legend(fontsize=8)
-    ax.set(ylabel="relocations per run", title=title)
+        ax.axhline(optimum, color="green", ls="--", lw=1,
+                   label=f"most possible: {optimum}")
+    n = ", ".join(str(v) for v in sorted({len(per_method[m]) for m in names}))
+    ax.plot([], [], "s", color="grey", alpha=0.5, label=f"runs per box: n = {n}")
+    ax.legend(fontsize=8)
+    ax.set(ylabel="target relocations per run (count)", xlabel="method", title=title)
     return _save(fig, path)

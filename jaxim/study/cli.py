@@ -65,6 +65,7 @@ def _pos_int(text: str):
 
 def build_parser():
     from ..engine import METHODS
+    from .select import CRITERIA, DEFAULT_CRITERION
 
     THESIS_METHODS = thesis.THESIS_METHODS
 
@@ -90,6 +91,10 @@ def build_parser():
     p.add_argument("--params", choices=("study", "thesis"), default="study",
                    help="compare with the best settings the study found (default) or with the "
                         "thesis's published ones (then the parameter study is skipped)")
+    p.add_argument("--select", choices=tuple(CRITERIA), default=DEFAULT_CRITERION,
+                   help="how the parameter study picks each method's setting (default "
+                        f"{DEFAULT_CRITERION}: "
+                        + CRITERIA[DEFAULT_CRITERION].formula.replace("%", "%%") + ")")
     p.add_argument("--grid", type=_grid, default=None,
                    help="override the study grid, e.g. 'epsilon=0.01,0.1;alpha=0.5,1;gamma=1'")
     p.add_argument("--c", type=float, default=-100.0, help="intrinsic constant c (§3.4, -100)")

@@ -11,7 +11,7 @@ import numpy as np
 from .. import io, thesis
 from .cli import QUICK, remove_own_outputs
 from .outputs import curves_csv, format_table, json_default, versions, write_figures
-from .select import best_setting, final_performance
+from .select import criterion, final_performance, rank_settings
 
 
 class Progress:
@@ -107,16 +107,20 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
                                beta=args.beta, max_batch=max_batch, cache_dir=chunks,
                                progress=on_chunk(f"study {m}"), return_q=False, **common)
             secs = time.perf_counter() - t0
-            best, best_ret, best_steps = best_setting(g)
-            study[m] = {"best": best, "best_mean_return": best_ret, "best_mean_steps": best_steps,
-                        "seconds": secs, "agent_steps": g.agent_steps,
+            top = rank_settings(g, env, args.select, top=5)
+            best = top[0]["setting"]
+            study[m] = {"best": best, "best_score": top[0]["score"],
+                        "best_steps": top[0]["steps"], "top5": top, "seconds": secs, "agent_steps": g.agent_steps,
                         "useful_fraction": g.useful_fraction,
                         "grid": {k: v for k, v in g.axes.items() if k != "seed"}}
             arrays[f"study_{m}_returns"] = g.returns.astype(np.float32)
             arrays[f"study_{m}_steps"] = g.steps.astype(np.int32)
             arrays[f"study_{m}_terminal"] = g.terminal.astype(np.int8)
-            progress.stage(f"    best {m}: " + ", ".join(f"{k}={v:g}" for k, v in best.items())
-                           + f" (mean return {best_ret:.2f}, mean steps {best_steps:.1f})")
+            for rank, t in enumerate(top, 1):
+                progress.stage(f"    {'best' if rank == 1 else f'#{rank}  '} {m}: "
+                               + ", ".join(f"{k}={v:g}" for k, v in t["setting"].items())
+                               + f" ({criterion(args.select).name} {t['score']:.3f} ± "
+                               f"{t['score_ci95']:.3f}, n = {t['runs']}; steps {t['steps']:.1f})")
             study[m]["_grid_result"] = g
 
     # (b) the settings to compare
@@ -158,8 +162,8 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
                   "horizon": horizon, "grid": grid, "max_batch": max_batch},
         "seeds": {"study_base_seed": args.seed, "comparison_base_seed": args.seed + 1,
                   "agent_seed_rule": "base * 1000003 + index (mod 2**32), see jaxim.sweep"},
-        "best_setting_criterion": "highest mean external return over all episodes and seeds; "
-                                  "ties to fewer mean steps",
+        "selection": {"criterion": criterion(args.select).name,
+                      "formula": criterion(args.select).formula},
         "parameter_study": {m: {k: v for k, v in d.items() if not k.startswith("_")}
                             for m, d in study.items()},
         "chosen_settings": chosen,

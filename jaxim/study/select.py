@@ -1,48 +1,190 @@
-"""Stage (b): which setting of a parameter study is best, and the final-performance row."""
+"""Stage (b): which setting of a parameter study is best, and the final-performance row.
+
+A *criterion* scores every run of a grid cell; a cell's score is the mean over its seeds, the
+best cell has the highest score, and ties (scores equal to 1e-9) go to fewer mean steps, then to
+the first cell in grid order. The default, ``efficient-return``, values what the thesis values
+when it picks settings by where "convergence is reached best" (captions of Figs A.1-A.40): a
+high return at the end of learning, reached in few steps, on every seed (a seed that never
+learns scores near 0 and pulls the mean down). ``mean-return`` is the old rule (all episodes),
+which prefers a random walker that now and then stumbles onto a far, rich terminal
+(Fig A.31's warning: small gamma gives "a bit higher mean reward, but also much more
+time-steps").
+"""
 
 from __future__ import annotations
 
+from typing import Callable, NamedTuple
+
 import numpy as np
 
-from .. import thesis
+from .. import stats, thesis
+
+#: The convergence test (issue 11's acceptance): in the final window, at least
+#: ``CONVERGED_SEEDS`` of the seeds end at least ``CONVERGED_EPISODES`` of their episodes at one
+#: terminal, with median steps (of those episodes) at most ``CONVERGED_SLACK`` x its optimum.
+CONVERGED_SEEDS = 0.8
+CONVERGED_EPISODES = 0.8
+CONVERGED_SLACK = 3.0
+
+
+def reference_steps(env) -> np.ndarray:
+    """``p*_g`` per terminal index (§3.4's BFS optimum from S); in the relocating world the
+    initial target's, for every episode (the engine does not record where the target was)."""
+    return np.asarray(list(env.optimal_steps_by_name().values()), np.float64)
+
+
+def final_slice(episodes: int) -> slice:
+    """The final window: the last 20% of the episodes (``thesis.final_window``)."""
+    return slice(episodes - thesis.final_window(episodes), episodes)
+
+
+def efficient_returns(returns, steps, terminal, optimal) -> np.ndarray:
+    """Per episode ``G * min(1, p*_g / T)``: the external return ``G`` weighted by how close the
+    episode's ``T`` steps came to the optimum ``p*_g`` of the terminal ``g`` it reached; a
+    time-out scores 0. Shapes ``[..., E]``; ``optimal`` ``[terminals]``."""
+    terminal = np.asarray(terminal)
+    p = np.asarray(optimal, np.float64)[np.maximum(terminal, 0)]
+    weight = np.minimum(1.0, p / np.maximum(np.asarray(steps, np.float64), 1.0))
+    return np.where(terminal >= 0, np.asarray(returns, np.float64) * weight, 0.0)
+
+
+def _efficient(returns, steps, terminal, optimal):
+    last = final_slice(returns.shape[-1])
+    score = efficient_returns(returns[..., last], steps[..., last], terminal[..., last], optimal)
+    return score.mean(axis=-1), np.asarray(steps[..., last], np.float64).mean(axis=-1)
+
+
+def _final_return(returns, steps, terminal, optimal):
+    last = final_slice(returns.shape[-1])
+    return (np.asarray(returns[..., last], np.float64).mean(axis=-1),
+            np.asarray(steps[..., last], np.float64).mean(axis=-1))
+
+
+def _mean_return(returns, steps, terminal, optimal):
+    return (np.asarray(returns, np.float64).mean(axis=-1),
+            np.asarray(steps, np.float64).mean(axis=-1))
+
+
+class Criterion(NamedTuple):
+    """A selection rule: ``per_run(returns, steps, terminal, optimal)`` maps ``[..., E]`` arrays
+    to per-run ``(score, steps)`` ``[...]``; ``needs_world``: whether it uses ``optimal``."""
+
+    name: str
+    formula: str
+    per_run: Callable
+    needs_world: bool
+
+
+CRITERIA = {c.name: c for c in (
+    Criterion("efficient-return",
+              "mean over seeds of the mean over the last 20% of episodes of "
+              "G * min(1, p*_g / T) (G external return, T steps, p*_g the BFS optimum of the "
+              "terminal reached; time-outs score 0); ties to fewer mean final steps",
+              _efficient, True),
+    Criterion("final-return",
+              "mean over seeds of the mean external return over the last 20% of episodes; "
+              "ties to fewer mean final steps", _final_return, False),
+    Criterion("mean-return",
+              "mean external return over all episodes and seeds; ties to fewer mean steps",
+              _mean_return, False),
+)}
+DEFAULT_CRITERION = "efficient-return"
+
+
+def criterion(name: str | None) -> Criterion:
+    """The criterion called ``name`` (``None``: the default)."""
+    name = DEFAULT_CRITERION if name is None else name
+    if name not in CRITERIA:
+        raise ValueError(f"unknown selection criterion {name!r}; allowed: {', '.join(CRITERIA)}")
+    return CRITERIA[name]
+
+
+def cell_scores(grid_result, env=None, criterion_name: str | None = None):
+    """Per-run criterion ``(score, steps)``, each ``[*grid axes]`` (the last axis the seeds)."""
+    crit = criterion(criterion_name)
+    if crit.needs_world and env is None:
+        raise ValueError(f"criterion {crit.name!r} needs the world (env=...) for p*_g; "
+                         f"criteria that do not: "
+                         + ", ".join(n for n, c in CRITERIA.items() if not c.needs_world))
+    axes = list(grid_result.axes)
+    if axes[-1] != "seed":
+        raise ValueError(f"the grid's last axis must be 'seed', got axes {axes}")
+    optimal = reference_steps(env) if env is not None else None
+    return crit.per_run(grid_result.returns, grid_result.steps, grid_result.terminal, optimal)
+
+
+def rank_settings(grid_result, env=None, criterion_name: str | None = None, top: int = 5):
+    """The ``top`` best cells of a parameter study, best first: dicts with the cell's
+    ``setting``, its ``score`` (mean over seeds) with the Student-t ``score_ci95`` and its
+    ``runs``, and its mean ``steps`` (over the criterion's episodes and the seeds)."""
+    score, steps = cell_scores(grid_result, env, criterion_name)
+    n = score.shape[-1]
+    mean, half = stats.mean_ci(score.reshape(-1, n), axis=1)
+    cell_steps = steps.reshape(-1, n).mean(axis=1)
+    order = np.lexsort((cell_steps, -np.round(mean, 9)))  # stable: then the first cell
+    settings = grid_result.settings()
+    return [{"setting": settings[i], "score": float(mean[i]), "score_ci95": float(half[i]),
+             "runs": int(n), "steps": float(cell_steps[i])} for i in order[:top]]
+
+
+def best_setting(grid_result, env=None, criterion_name: str | None = None):
+    """Stage (b): ``(setting, score, steps)`` of the best cell under the criterion (default
+    ``efficient-return``; see :data:`CRITERIA` and the module docstring)."""
+    best = rank_settings(grid_result, env, criterion_name, top=1)[0]
+    return best["setting"], best["score"], best["steps"]
+
+
+def converged_runs(steps, terminal, optimal) -> np.ndarray:
+    """Per run ``[runs]``: whether, in the final window, at least ``CONVERGED_EPISODES`` of its
+    episodes end at one terminal with median steps (of those) at most ``CONVERGED_SLACK`` x that
+    terminal's optimum. ``steps``, ``terminal``: ``[runs, E]``."""
+    last = final_slice(np.shape(terminal)[-1])
+    t = np.asarray(terminal)[:, last]
+    s = np.asarray(steps)[:, last]
+    optimal = np.asarray(optimal, np.float64)
+    out = np.zeros(t.shape[0], bool)
+    for r in range(t.shape[0]):
+        hit = t[r][t[r] >= 0]
+        if hit.size == 0:
+            continue
+        g = int(np.bincount(hit).argmax())
+        at = t[r] == g
+        out[r] = (at.mean() >= CONVERGED_EPISODES
+                  and np.median(s[r][at]) <= CONVERGED_SLACK * optimal[g])
+    return out
+
+
+def convergence(res, env) -> dict:
+    """The convergence test of one method's runs: the fraction of converged seeds with its
+    Wilson interval and ``n``, and whether it reaches ``CONVERGED_SEEDS``."""
+    ok = converged_runs(res.steps, res.terminal, reference_steps(env))
+    iv = stats.fraction_interval(ok)
+    return {"converged_fraction": iv.value, "converged_ci95": [iv.low, iv.high], "runs": iv.n,
+            "converges": bool(iv.value >= CONVERGED_SEEDS)}
+
 
 def _fraction_table(terminal, names):
-    """Fraction of episodes ending at each terminal, and at the horizon."""
+    """Fraction of final-window episodes (all runs pooled) ending at each terminal and at the
+    horizon (a description, not an estimate: episodes of one run are not independent)."""
     out = {n: float((terminal == i).mean()) for i, n in enumerate(names)}
     out["time-out"] = float((terminal < 0).mean())
     return out
 
 
 def final_performance(res, env, episodes):
-    """Final-performance row of one method: last 20% of episodes."""
-    from ..plots import mean_ci
-
-    k = thesis.final_window(episodes)
-    last = slice(episodes - k, episodes)
-    per_run = res.returns[:, last].mean(axis=1)
-    m, half = mean_ci(per_run)
-    steps_run = res.steps[:, last].mean(axis=1)
-    sm, shalf = mean_ci(steps_run)
+    """Final-performance row of one method: per-run means over the last 20% of episodes, then
+    the mean over runs with its Student-t 95% half-width (``runs`` is its n)."""
+    last = final_slice(episodes)
+    m, half = stats.mean_ci(res.returns[:, last].mean(axis=1))
+    sm, shalf = stats.mean_ci(res.steps[:, last].mean(axis=1))
     row = {"final_return_mean": float(m), "final_return_ci95": float(half),
            "final_steps_mean": float(sm), "final_steps_ci95": float(shalf),
-           "last_episodes": k, "runs": int(res.returns.shape[0]),
+           "last_episodes": thesis.final_window(episodes), "runs": int(res.returns.shape[0]),
            "terminal_fractions": _fraction_table(res.terminal[:, last], env.terminal_names),
            "mean_return_all_episodes": float(res.returns.mean()),
            "mean_steps_all_episodes": float(res.steps.mean())}
+    row.update(convergence(res, env))
     if env.relocate_every:
-        rel = res.relocations.sum(axis=1)
-        rm, rhalf = mean_ci(rel)
+        rm, rhalf = stats.mean_ci(res.relocations.sum(axis=1))
         row.update(relocations_mean=float(rm), relocations_ci95=float(rhalf))
     return row
-
-
-def best_setting(grid_result):
-    """Stage (b): the grid cell with the highest mean external return over all episodes and
-    seeds; ties (within 1e-9) go to fewer mean steps."""
-    ret = grid_result.returns.mean(axis=(-2, -1)).ravel()
-    steps = grid_result.steps.mean(axis=(-2, -1)).ravel()
-    order = np.lexsort((steps, -np.round(ret, 9)))
-    i = int(order[0])
-    settings = grid_result.settings()
-    return settings[i], float(ret[i]), float(steps[i])
-

@@ -1,0 +1,162 @@
+"""Figure content, read back from the figures' own objects: curve values against the arrays,
+colours per method, arrows against the Q argmax, heat maps against visit counts, the chosen
+cell, the layout legend (issue 16 item 3, issue 11 item 5)."""
+
+import matplotlib.colors as mcolors
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+from matplotlib.text import Annotation
+
+import jaxim
+from jaxim import plots, stats
+from jaxim.envs.layouts import MOVES
+
+RNG = np.random.default_rng(3)
+
+
+def _rgb(c):
+    return np.asarray(mcolors.to_rgb(c))
+
+
+def _lines(ax):
+    return {ln.get_label(): ln for ln in ax.get_lines()}
+
+
+def test_comparison_curves_bands_and_colours():
+    ret = {m: RNG.normal(size=(4, 12)) for m in ("sarsa", "cm", "mine")}
+    steps = {m: RNG.integers(1, 300, size=(4, 12)) for m in ret}
+    fig = plots.comparison({m: (ret[m], steps[m]) for m in ret}, "t",
+                           labels={"cm": "CM custom", "mine": "my variant"})
+    a, b = fig.axes[:2]
+    for ax, data in ((a, ret), (b, steps)):
+        lines = _lines(ax)
+        assert set(lines) == {"SARSA", "CM custom", "my variant"}
+        assert ax.get_legend() is not None
+        for m, label in (("sarsa", "SARSA"), ("cm", "CM custom"), ("mine", "my variant")):
+            np.testing.assert_allclose(lines[label].get_ydata(), np.mean(data[m], axis=0))
+        assert np.allclose(_rgb(lines["SARSA"].get_color()), _rgb("tab:blue"))
+        assert np.allclose(_rgb(lines["CM custom"].get_color()), _rgb("tab:red"))
+        # each band has its line's colour
+        bands = ax.collections
+        assert len(bands) == 3
+        for band, label in zip(bands, ("SARSA", "CM custom", "my variant")):
+            assert np.allclose(band.get_facecolor()[0][:3], _rgb(lines[label].get_color()))
+    # the band is the Student-t interval; on the log axis it stays positive
+    m, h = stats.mean_ci(ret["sarsa"])
+    top = a.collections[0].get_paths()[0].vertices[:, 1]
+    assert np.isclose(top.max(), (m + h).max())
+    assert b.get_yscale() == "log"
+    low = b.collections[0].get_paths()[0].vertices[:, 1]
+    assert low.min() > 0
+    plt.close(fig)
+
+
+def test_identical_curves_are_labelled_so():
+    r, s = RNG.normal(size=(3, 5)), RNG.integers(1, 9, size=(3, 5))
+    fig = plots.comparison({"sarsa": (r, s), "cm": (r.copy(), s.copy()),
+                            "tde": (r + 1, s)}, "t")
+    labels = set(_lines(fig.axes[0]))
+    assert labels == {"SARSA", "CM (identical to SARSA)", "TDE"}
+    assert _lines(fig.axes[0])["CM (identical to SARSA)"].get_linestyle() == "--"
+    plt.close(fig)
+
+
+def test_policy_arrows_point_along_the_q_argmax():
+    env = jaxim.make("gridworld")
+    lay = env.layout
+    h, w = lay.shape
+    q = RNG.uniform(0, 1, size=(h * w, env.num_actions))
+    q[:, 0] = -1.0  # never wait: every free cell gets an arrow
+    q[::7] *= 0.001  # some cells below the threshold
+    fig = plots.policy(lay, q, "t", threshold=0.01)
+    arrows = [t for t in fig.axes[0].texts if isinstance(t, Annotation)]
+    assert len(arrows) == int((~lay.walls).sum())
+    for arr in arrows:
+        (hy, hx), (ty, tx) = arr.xy, arr.xyann
+        y, x = int(round((hy + ty) / 2)), int(round((hx + tx) / 2))
+        dx, dy = MOVES[int(q[x * w + y].argmax())]
+        assert np.sign(hx - tx) == dx and np.sign(hy - ty) == dy, (x, y)
+        colour = "red" if q[x * w + y].max() > 0.01 else "tab:blue"
+        assert np.allclose(_rgb(arr.arrow_patch.get_edgecolor()), _rgb(colour))
+    plt.close(fig)
+
+
+def test_heatmaps_show_the_visit_counts_and_last_visits():
+    env = jaxim.make("two-goals")
+    lay = env.layout
+    cells = lay.walls.size
+    visits = RNG.integers(0, 50, size=(3, cells))
+    last = RNG.integers(-1, 10, size=cells)
+    fig = plots.heatmaps(lay, last, visits, 10, "t")
+    top, bottom = fig.axes[:2]  # then the two colour bars
+    lv = top.images[0].get_array()
+    want = np.where(last < 0, np.nan, last).reshape(lay.shape).astype(float)
+    want[lay.walls] = np.nan
+    np.testing.assert_array_equal(np.ma.filled(lv, np.nan), want)
+    counts = np.ma.filled(bottom.images[0].get_array(), np.nan)
+    want = np.log10(1 + visits.mean(axis=0)).reshape(lay.shape)
+    want[lay.walls] = np.nan
+    np.testing.assert_allclose(counts, want)
+    plt.close(fig)
+
+
+def test_walls_use_a_colour_no_heat_map_uses():
+    wall = _rgb(plots.WALL_COLOUR)
+    for name in ("magma_r", "viridis", "cividis"):
+        cmap = plt.get_cmap(name)(np.linspace(0, 1, 256))[:, :3]
+        assert np.min(np.linalg.norm(cmap - wall, axis=1)) > 0.08, name
+
+
+@pytest.mark.parametrize("scenario, kinds", [
+    ("gridworld", {"wall", "target T0", "start S"}),
+    ("two-goals", {"wall", "target T0", "target T1", "start S"}),
+    ("traps", {"wall", "trap (-1)", "target T0", "start S"}),
+    ("market", {"wall", "start S", "fruit A/O/B", "merchant AM/OM/BM"})])
+def test_layout_legend_lists_only_the_kinds_the_world_has(scenario, kinds):
+    lay = jaxim.make(scenario).layout
+    fig = plots.layout(lay, scenario)
+    got = {t.get_text() for t in fig.axes[0].get_legend().get_texts()}
+    assert got == kinds
+    plt.close(fig)
+
+
+def test_parameter_study_curves_chosen_value_and_cell():
+    axes = {"epsilon": [0.01, 0.1], "alpha": [0.25, 0.5, 1.0], "gamma": [0.5], "seed": [0, 1]}
+    ret = RNG.normal(size=(2, 3, 1, 2, 6))
+    steps = RNG.integers(1, 99, size=(2, 3, 1, 2, 6))
+    scores = RNG.normal(size=(2, 3, 1))
+    chosen = {"epsilon": 0.1, "alpha": 0.5, "gamma": 0.5}
+    fig = plots.parameter_study(ret, steps, axes, "t", chosen=chosen, scores=scores,
+                                score_name="s", ranking=["#1 x"])
+    eps_ret, _, alpha_ret = fig.axes[:3]
+    lines = _lines(eps_ret)
+    np.testing.assert_allclose(lines["epsilon = 0.01"].get_ydata(), ret[0].mean(axis=(0, 1, 2)))
+    np.testing.assert_allclose(lines["epsilon = 0.1 (chosen)"].get_ydata(),
+                               ret[1].mean(axis=(0, 1, 2)))
+    np.testing.assert_allclose(_lines(alpha_ret)["alpha = 1"].get_ydata(),
+                               ret[:, 2].mean(axis=(0, 1, 2)))
+    assert lines["epsilon = 0.1 (chosen)"].get_linewidth() > lines["epsilon = 0.01"].get_linewidth()
+    score_ax = fig.axes[4]
+    np.testing.assert_allclose(np.asarray(score_ax.images[0].get_array()), scores[:, :, 0])
+    ring = _lines(score_ax)["chosen cell"]
+    assert (ring.get_xdata()[0], ring.get_ydata()[0]) == (1, 1)  # alpha index 1, epsilon 1
+    plt.close(fig)
+
+
+def test_parameter_study_says_when_two_values_give_identical_curves():
+    axes = {"epsilon": [0.1], "alpha": [0.0, 0.5], "gamma": [0.5, 1.0], "seed": [0]}
+    ret = RNG.normal(size=(1, 2, 2, 1, 4))
+    ret[:, :, 1] = ret[:, :, 0]
+    fig = plots.parameter_study(ret, np.ones_like(ret), axes, "t")
+    labels = set(_lines(fig.axes[2]))
+    assert labels == {"gamma = 0.5", "gamma = 1 (identical to 0.5)"}
+    plt.close(fig)
+
+
+def test_relocation_boxes_take_the_method_colours():
+    fig = plots.relocations({"sarsa": [1, 2, 3], "cpm": [4, 5, 6]}, "t", optimum=20)
+    boxes = fig.axes[0].patches
+    assert np.allclose(boxes[0].get_facecolor()[:3], _rgb("tab:blue"))
+    assert np.allclose(boxes[1].get_facecolor()[:3], _rgb("tab:purple"))
+    plt.close(fig)

@@ -1,0 +1,151 @@
+"""Stage (b) of the study: the selection criteria, their tie rule, the final window, the
+convergence test and the final-performance row, against values computed here by hand."""
+
+import numpy as np
+import pytest
+
+import jaxim
+from jaxim import engine, thesis
+from jaxim.study import select
+from jaxim.sweep import GridResult
+
+
+def _results(returns, steps, terminal):
+    """Synthetic engine results ``[agents, E]`` (what the selection reads, the rest zeros)."""
+    returns = np.asarray(returns, np.float32)
+    n, e = returns.shape
+    z = np.zeros((n, e), np.float32)
+    return engine.Results(returns=returns, intrinsic=z, steps=np.asarray(steps, np.int32),
+                          terminal=np.asarray(terminal, np.int32), epsilon=z,
+                          relocations=np.zeros((n, e), np.int32), visits=np.zeros((n, 4)),
+                          last_visit=np.zeros((n, 4)), q=None)
+
+
+def _grid(cells, seeds=2, episodes=10):
+    """A GridResult over ``epsilon x alpha`` (gamma one value) whose cell ``(i, j)`` has the
+    per-episode (return, steps, terminal) of ``cells[i][j](seed, episode)``."""
+    eps, alp = len(cells), len(cells[0])
+    shape = (eps, alp, 1, seeds, episodes)
+    r, s, t = (np.zeros(shape) for _ in range(3))
+    for idx in np.ndindex(*shape):
+        r[idx], s[idx], t[idx] = cells[idx[0]][idx[1]](idx[3], idx[4])
+    axes = {"epsilon": [0.01 * (i + 1) for i in range(eps)],
+            "alpha": [0.25 * (j + 1) for j in range(alp)], "gamma": [0.5],
+            "seed": list(range(seeds))}
+    res = _results(r.reshape(-1, episodes), s.reshape(-1, episodes), t.reshape(-1, episodes))
+    return GridResult(axes=axes, results=res, method="sarsa")
+
+
+class _World:
+    """What the criteria read of a world: the terminals' optimal steps."""
+
+    def __init__(self, optimal):
+        self.optimal = dict(optimal)
+        self.terminal_names = tuple(self.optimal)
+        self.relocate_every = 0
+
+    def optimal_steps_by_name(self):
+        return self.optimal
+
+
+WORLD = _World({"near": 5, "far": 20})  # terminal 0 at 5 steps, terminal 1 at 20
+
+
+def test_efficient_returns_by_hand():
+    ret = np.array([[10.0, 10.0, 100.0, 100.0, -7.0]])
+    steps = np.array([[5, 10, 20, 80, 5000]])
+    term = np.array([[0, 0, 1, 1, -1]])
+    got = select.efficient_returns(ret, steps, term, [5, 20])
+    np.testing.assert_allclose(got, [[10.0, 5.0, 100.0, 25.0, 0.0]])
+
+
+def test_efficient_return_prefers_learning_to_a_lucky_random_walk():
+    """The market's trap: a walker that sometimes stumbles onto the far, rich terminal has the
+    higher mean return; the agent that learned the near route is the efficient choice."""
+    walker = lambda s, e: (100.0, 400, 1) if (s + e) % 3 == 0 else (0.0, 400, -1)  # noqa: E731
+    learner = lambda s, e: (10.0, 5, 0)  # noqa: E731
+    g = _grid([[walker, learner]])
+    assert select.best_setting(g, criterion_name="mean-return")[0]["alpha"] == 0.25
+    best, score, steps = select.best_setting(g, WORLD)
+    assert best == {"epsilon": 0.01, "alpha": 0.5, "gamma": 0.5}
+    assert score == pytest.approx(10.0) and steps == pytest.approx(5.0)
+
+
+def test_the_final_window_is_the_last_20_percent():
+    """Cell A learns late (good only in the last 20%), cell B is good only in the first 20%."""
+    k = thesis.final_window(10)
+    late = lambda s, e: (10.0, 5, 0) if e >= 10 - k else (0.0, 50, -1)  # noqa: E731
+    early = lambda s, e: (10.0, 5, 0) if e < k else (0.0, 50, -1)  # noqa: E731
+    g = _grid([[early, late]])
+    for name in ("efficient-return", "final-return"):
+        best, score, _ = select.best_setting(g, WORLD, name)
+        assert best["alpha"] == 0.5, name
+        assert score == pytest.approx(10.0)
+    res = g.sel(alpha=0.5, epsilon=0.01, gamma=0.5).results
+    row = select.final_performance(res, jaxim.make("gridworld"), 10)
+    assert row["final_return_mean"] == pytest.approx(10.0)
+    assert row["final_steps_mean"] == pytest.approx(5.0)
+    assert row["last_episodes"] == k
+
+
+def test_ties_go_to_fewer_steps_then_to_the_first_cell():
+    slow = lambda s, e: (10.0, 12, 0)  # noqa: E731  (same final return, more steps)
+    fast = lambda s, e: (10.0, 8, 0)  # noqa: E731
+    g = _grid([[slow, fast], [fast, slow]])
+    for name in ("final-return", "mean-return"):
+        best, _, steps = select.best_setting(g, WORLD, name)
+        assert (best["epsilon"], best["alpha"]) == (0.01, 0.5), name  # first of the fast cells
+        assert steps == 8.0
+    ranked = select.rank_settings(g, WORLD, "final-return", top=4)
+    assert [(t["setting"]["epsilon"], t["setting"]["alpha"]) for t in ranked] == [
+        (0.01, 0.5), (0.02, 0.25), (0.01, 0.25), (0.02, 0.5)]
+
+
+def test_rank_settings_scores_and_intervals_by_hand():
+    vals = {0: [1.0, 3.0], 1: [6.0, 6.0]}
+    cell = lambda j: (lambda s, e: (vals[j][s], 5, 0))  # noqa: E731
+    g = _grid([[cell(0), cell(1)]])
+    top = select.rank_settings(g, WORLD, "final-return")
+    assert [t["score"] for t in top] == [6.0, 2.0]
+    assert top[0]["score_ci95"] == 0.0 and top[0]["runs"] == 2
+    # Student-t with 1 degree of freedom: t_0.975 = 12.706; sd = sqrt(2), n = 2
+    assert top[1]["score_ci95"] == pytest.approx(12.7062047 * np.sqrt(2) / np.sqrt(2), rel=1e-6)
+
+
+def test_bad_criterion_names_the_value_and_the_allowed():
+    g = _grid([[lambda s, e: (1.0, 5, 0)]])
+    with pytest.raises(ValueError, match="'best'.*efficient-return, final-return, mean-return"):
+        select.best_setting(g, WORLD, "best")
+    with pytest.raises(ValueError, match="needs the world"):
+        select.best_setting(g)
+
+
+@pytest.mark.parametrize("case, expected", [
+    ("converged", True), ("too few at one terminal", False), ("too slow", False),
+    ("time-outs", False), ("split between terminals", False)])
+def test_converged_runs_by_hand(case, expected):
+    e = 20  # final window: the last 4 episodes
+    steps = np.full((1, e), 100)
+    term = np.full((1, e), -1)
+    if case == "converged":  # 4 of 4 at the near terminal, median 15 = 3 x 5
+        term[0, -4:], steps[0, -4:] = 0, [5, 15, 15, 40]
+    elif case == "too few at one terminal":  # 3 of 4 (75% < 80%)
+        term[0, -4:], steps[0, -4:] = [0, 0, 0, -1], 5
+    elif case == "too slow":  # median 16 > 15
+        term[0, -4:], steps[0, -4:] = 0, [16, 16, 16, 5]
+    elif case == "split between terminals":
+        term[0, -4:], steps[0, -4:] = [0, 0, 1, 1], [5, 5, 20, 20]
+    assert select.converged_runs(steps, term, [5, 20]).tolist() == [expected]
+
+
+def test_convergence_row_has_a_wilson_interval_with_its_n():
+    e = 10
+    term = np.zeros((5, e), int)
+    term[:2] = -1  # 3 of 5 runs converge
+    res = _results(np.zeros((5, e)), np.full((5, e), 5), term)
+    row = select.convergence(res, WORLD)
+    assert row["converged_fraction"] == pytest.approx(0.6) and row["runs"] == 5
+    assert row["converges"] is False
+    lo, hi = row["converged_ci95"]
+    assert 0 < lo < 0.6 < hi < 1  # Wilson 95% for 3/5: [0.231, 0.882]
+    assert (lo, hi) == pytest.approx((0.2307, 0.8824), abs=1e-3)
