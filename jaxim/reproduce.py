@@ -553,7 +553,7 @@ def choose_settings(runner, args, sizes):
             g = runner.grid(scen, m, grid["epsilon"], grid["alpha"], grid["gamma"],
                             sizes["study_seeds"], seed=0, horizon=sizes["study_horizon"],
                             label="parameter study")
-            best, ret, steps = best_setting(g)
+            best, ret, steps = best_setting(g, runner.env(scen))
             settings[scen]["study"][m] = (best["epsilon"], best["alpha"], best["gamma"],
                                           f"parameter study here (mean return {ret:.2f}, "
                                           f"steps {steps:.0f})")
