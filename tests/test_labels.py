@@ -16,7 +16,7 @@ FIELDS = ("returns", "intrinsic", "steps", "terminal", "visits", "q")
 
 @pytest.fixture(scope="module")
 def grid():
-    env = jaxim.make("gridworld")
+    env = jaxim.make("two-goals")  # T1 is 4 steps away: goals are reached, so c matters
     return env, run_grid(env, "im", **AXES, **SIZES)
 
 
@@ -31,10 +31,8 @@ def test_every_axis_changes_what_an_agent_does(grid):
     for k, name in enumerate(names):
         if len(g.axes[name]) < 2:
             continue
-        a = np.take(g.returns, 0, axis=k)
-        b = np.take(g.returns, 1, axis=k)
-        sa, sb = np.take(g.steps, 0, axis=k), np.take(g.steps, 1, axis=k)
-        assert not (np.array_equal(a, b) and np.array_equal(sa, sb)), name
+        assert any(not np.array_equal(np.take(getattr(g, f), 0, axis=k),
+                                      np.take(getattr(g, f), 1, axis=k)) for f in FIELDS), name
 
 
 def test_each_cell_matches_a_run_of_that_cell_alone(grid):

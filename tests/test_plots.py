@@ -59,6 +59,9 @@ def test_identical_curves_are_labelled_so():
     labels = set(_lines(fig.axes[0]))
     assert labels == {"SARSA", "CM (identical to SARSA)", "TDE"}
     assert _lines(fig.axes[0])["CM (identical to SARSA)"].get_linestyle() == "--"
+    # per panel: TDE's steps equal SARSA's, its returns do not
+    assert set(_lines(fig.axes[1])) == {"SARSA", "CM (identical to SARSA)",
+                                        "TDE (identical to SARSA)"}
     plt.close(fig)
 
 

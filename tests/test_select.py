@@ -149,3 +149,44 @@ def test_convergence_row_has_a_wilson_interval_with_its_n():
     lo, hi = row["converged_ci95"]
     assert 0 < lo < 0.6 < hi < 1  # Wilson 95% for 3/5: [0.231, 0.882]
     assert (lo, hi) == pytest.approx((0.2307, 0.8824), abs=1e-3)
+
+
+def _reduced_study(tmp_path, scenario, select_name, episodes):
+    """A reduced study (a 2 x 2 x 3 grid around the default study's trap, 3 seeds) of SARSA,
+    TDE and CM; returns the summary and the comparison's saved arrays."""
+    import json
+
+    from jaxim import study
+
+    out = tmp_path / f"{scenario}-{select_name}"
+    args = study.build_parser().parse_args([
+        "--scenario", scenario, "--methods", "sarsa,tde,cm", "--seeds", "3",
+        "--eval-seeds", "5", "--episodes", str(episodes), "--horizon", "1000",
+        "--grid", "epsilon=0.0001,0.01;alpha=0.25,0.5;gamma=0,0.25,0.5",
+        "--select", select_name, "--no-figures", "--out", str(out)])
+    study.run(args, study.Progress(quiet=True))
+    with open(out / "summary.json") as f:
+        summary = json.load(f)
+    with np.load(out / "arrays.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    return summary, arrays
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario, episodes", [("market", 300), ("two-goals", 200)])
+def test_chosen_settings_converge_on_a_reduced_study(tmp_path, scenario, episodes):
+    """Issue 11's acceptance on a reduced study: the agents chosen by the default criterion
+    converge (the convergence test recomputed from the saved arrays); in the market the old
+    mean-return criterion picks agents that do not (so this test can fail)."""
+    env = jaxim.make(scenario)
+    opt = select.reference_steps(env)
+    summary, z = _reduced_study(tmp_path, scenario, "efficient-return", episodes)
+    assert summary["selection"]["criterion"] == "efficient-return"
+    for m in ("sarsa", "tde", "cm"):
+        ok = select.converged_runs(z[f"compare_{m}_steps"], z[f"compare_{m}_terminal"], opt)
+        assert ok.mean() >= select.CONVERGED_SEEDS, (m, summary["chosen_settings"][m])
+        assert summary["final_performance"][m]["converges"]
+    if scenario == "market":
+        summary, z = _reduced_study(tmp_path, scenario, "mean-return", episodes)
+        ok = select.converged_runs(z["compare_sarsa_steps"], z["compare_sarsa_terminal"], opt)
+        assert ok.mean() < select.CONVERGED_SEEDS

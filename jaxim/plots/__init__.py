@@ -90,20 +90,19 @@ def identical_to(curves: dict) -> dict:
 def comparison(curves: dict, title: str, path: str | None = None, labels: dict | None = None):
     """Fig 4.2-4.5: external reward and steps per episode for each method, mean over runs with a
     Student-t 95% band. ``curves``: method -> (returns [runs, E], steps [runs, E]); ``labels``:
-    method -> legend text (default the method's name). A curve identical to an earlier one is
-    drawn dashed and its label says so."""
+    method -> legend text (default the method's name). A curve identical to an earlier one in
+    its panel is drawn dashed and its label says so."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.2))
-    same = identical_to(curves)
     labels = labels or {}
     others: list = []
-    for m, (ret, steps) in curves.items():
-        colour = method_colour(m, others)
-        label = labels.get(m, method_label(m))
-        if m in same:
-            label += f" (identical to {method_label(same[m])})"
-        ls = "--" if m in same else "-"
-        _band(a, ret, label, colour, ls=ls)
-        _band(b, steps, label, colour, log=True, ls=ls)
+    for k, (ax, log) in enumerate(((a, False), (b, True))):
+        same = identical_to({m: (c[k],) for m, c in curves.items()})  # per panel
+        for m, c in curves.items():
+            label = labels.get(m, method_label(m))
+            if m in same:
+                label += f" (identical to {method_label(same[m])})"
+            _band(ax, c[k], label, method_colour(m, others), log=log,
+                  ls="--" if m in same else "-")
     n = {r.shape[0] for r, _ in curves.values()}
     n_text = ", ".join(str(v) for v in sorted(n))
     a.set(xlabel="episode", ylabel="external return per episode",
