@@ -35,6 +35,7 @@ def test_every_axis_changes_what_an_agent_does(grid):
                                       np.take(getattr(g, f), 1, axis=k)) for f in FIELDS), name
 
 
+@pytest.mark.slow
 def test_each_cell_matches_a_run_of_that_cell_alone(grid):
     env, g = grid
     for i, e in enumerate(AXES["epsilon"]):

@@ -56,7 +56,9 @@ def test_efficient_returns_by_hand():
     steps = np.array([[5, 10, 20, 80, 5000]])
     term = np.array([[0, 0, 1, 1, -1]])
     got = select.efficient_returns(ret, steps, term, [5, 20])
-    np.testing.assert_allclose(got, [[10.0, 5.0, 100.0, 25.0, 0.0]])
+    np.testing.assert_allclose(got, [[10.0, 5.0, 100.0, 25.0, -7.0]])
+    # a negative return is not shrunk by a long episode
+    np.testing.assert_allclose(select.efficient_returns([[-30.0]], [[300]], [[0]], [5]), [[-30.0]])
 
 
 def test_efficient_return_prefers_learning_to_a_lucky_random_walk():

@@ -73,14 +73,15 @@ def test_quick_summary_makes_sense(quick_runs, scenario):
         assert ret.shape == (s["sizes"]["eval_seeds"], s["sizes"]["episodes"])
         assert np.isfinite(z["compare_cpm_intrinsic"]).all()
     # the chosen setting is the best of the saved study arrays, the criterion recomputed here by
-    # hand: G * min(1, p*/T) over the last 20% of episodes, time-outs 0, mean over seeds
+    # hand: G * min(1, p*/T) over the last 20% of episodes (G itself where G < 0 or the episode
+    # timed out), mean over seeds
     opt = list(s["optimal_steps"].values())
     with np.load(os.path.join(out, "arrays.npz")) as z:
         r, st, te = (z[f"study_sarsa_{k}"] for k in ("returns", "steps", "terminal"))
     k = thesis.final_window(r.shape[-1])
     score = np.zeros(r.shape[:-2])
     for idx in np.ndindex(*score.shape):
-        per_seed = [np.mean([0.0 if te[idx][i, e] < 0 else
+        per_seed = [np.mean([r[idx][i, e] if te[idx][i, e] < 0 or r[idx][i, e] < 0 else
                              r[idx][i, e] * min(1.0, opt[te[idx][i, e]] / st[idx][i, e])
                              for e in range(r.shape[-1] - k, r.shape[-1])])
                     for i in range(r.shape[-2])]

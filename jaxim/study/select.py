@@ -40,12 +40,16 @@ def final_slice(episodes: int) -> slice:
 
 def efficient_returns(returns, steps, terminal, optimal) -> np.ndarray:
     """Per episode ``G * min(1, p*_g / T)``: the external return ``G`` weighted by how close the
-    episode's ``T`` steps came to the optimum ``p*_g`` of the terminal ``g`` it reached; a
-    time-out scores 0. Shapes ``[..., E]``; ``optimal`` ``[terminals]``."""
+    episode's ``T`` steps came to the optimum ``p*_g`` of the terminal ``g`` it reached. A
+    negative ``G`` (and a time-out, whose ``G`` is its wall and trap costs, <= 0) is kept as it
+    is: weighting must not make a bad episode look better by being longer (with the weight, an
+    agent that bumps for 1000 steps in the relocating world scored near 0 and was chosen).
+    Shapes ``[..., E]``; ``optimal`` ``[terminals]``."""
     terminal = np.asarray(terminal)
     p = np.asarray(optimal, np.float64)[np.maximum(terminal, 0)]
     weight = np.minimum(1.0, p / np.maximum(np.asarray(steps, np.float64), 1.0))
-    return np.where(terminal >= 0, np.asarray(returns, np.float64) * weight, 0.0)
+    g = np.asarray(returns, np.float64)
+    return np.where((terminal >= 0) & (g >= 0), g * weight, g)
 
 
 def _efficient(returns, steps, terminal, optimal):
@@ -79,7 +83,8 @@ CRITERIA = {c.name: c for c in (
     Criterion("efficient-return",
               "mean over seeds of the mean over the last 20% of episodes of "
               "G * min(1, p*_g / T) (G external return, T steps, p*_g the BFS optimum of the "
-              "terminal reached; time-outs score 0); ties to fewer mean final steps",
+              "terminal reached; a negative G or a time-out scores its G); ties to fewer mean "
+              "final steps",
               _efficient, True),
     Criterion("final-return",
               "mean over seeds of the mean external return over the last 20% of episodes; "
