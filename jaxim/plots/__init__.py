@@ -367,5 +367,7 @@ def relocations(per_method: dict, title: str, path: str | None = None, optimum: 
     n = ", ".join(str(v) for v in sorted({len(per_method[m]) for m in names}))
     ax.plot([], [], "s", color="grey", alpha=0.5, label=f"runs per box: n = {n}")
     ax.legend(fontsize=8)
+    top = max([float(np.max(per_method[m])) for m in names] + [float(optimum or 0), 1.0])
+    ax.set_ylim(-0.05 * top - 0.5, 1.08 * top + 0.5)  # all-zero data: no offset axis
     ax.set(ylabel="target relocations per run (count)", xlabel="method", title=title)
     return _save(fig, path)
