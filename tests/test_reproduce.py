@@ -202,7 +202,7 @@ def test_study_settings_come_from_best_setting_of_a_study_at_the_given_sizes():
         scen, m, eps, alpha, gamma, c, seeds, seed, horizon = key[:9]
         assert (seeds, horizon) == (3, 123)
         assert list(eps) == ([thesis.TDE_EPSILON0] if m == "tde" else sizes["grid"]["epsilon"])
-        best, _, _ = best_setting(fake.memo[key])
+        best, _, _ = best_setting(fake.memo[key], fake.env(scen))
         assert settings[scen]["study"][m][:3] == (best["epsilon"], best["alpha"], best["gamma"])
     assert settings["market"]["same"]["cm"][:3] == thesis.published_setting("market", "sarsa")[:3]
     assert traps[1]["epsilon"] == sizes["grid"]["epsilon"]

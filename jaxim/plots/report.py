@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..stats import mean_ci
-from . import _METHOD_COLOURS, _save, plt
+from . import METHOD_COLOURS, plt, save_figure
 
 
 _STYLES = ("-", "--", ":", "-.")
@@ -20,7 +20,7 @@ _STYLES = ("-", "--", ":", "-.")
 
 def _colour(label: str):
     """A method's colour where the label starts with a method name (``"IM c=-200"``)."""
-    return _METHOD_COLOURS.get(label.split()[0].lower()) if label else None
+    return METHOD_COLOURS.get(label.split()[0].lower()) if label else None
 
 
 def _labels(series: dict) -> list:
@@ -68,7 +68,7 @@ def mean_curves(panels, title: str, path: str | None = None, smoothing: str = ""
                   loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)  # never over the data
     fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fraction_curves(panels, title: str, path: str | None = None, smoothing: str = ""):
@@ -87,7 +87,7 @@ def relocation_boxes(panels, title: str, path: str | None = None, optimum: int |
         box = ax.boxplot([per_method[m][0] for m in names], positions=pos, widths=0.5,
                          patch_artist=True, medianprops=dict(color="black"))
         for patch, m in zip(box["boxes"], names):
-            patch.set(facecolor=_METHOD_COLOURS.get(m, "lightgrey"), alpha=0.5)
+            patch.set(facecolor=METHOD_COLOURS.get(m, "lightgrey"), alpha=0.5)
         ax.plot(pos + 0.33, [np.mean(per_method[m][1]) for m in names], "kx", ms=6,
                 label="all moves (mean)")
         if optimum is not None:
@@ -99,4 +99,4 @@ def relocation_boxes(panels, title: str, path: str | None = None, optimum: int |
         ax.legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)

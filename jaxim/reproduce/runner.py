@@ -153,7 +153,7 @@ def choose_settings(runner, args, sizes):
     """``settings[scenario][source][method] = (epsilon, alpha, gamma, note)`` for every source of
     :data:`SOURCES`, and the traps SARSA study's ``(returns, axes)`` (for F3c). The
     "study" settings are :func:`jaxim.study.best_setting` of a study at ``sizes["study_*"]``."""
-    from ..study import best_setting
+    from ..study.select import best_setting, criterion
 
     settings, traps_study = {}, None
     for scen in thesis.SCENARIOS:
@@ -170,10 +170,10 @@ def choose_settings(runner, args, sizes):
                     f"{size.get('horizon', '?')})")
                 continue
             g = _study_run(runner, sizes, scen, m)
-            best, ret, steps = best_setting(g)
+            best, score, steps = best_setting(g, runner.env(scen))
             settings[scen]["study"][m] = (best["epsilon"], best["alpha"], best["gamma"],
-                                          f"parameter study here (mean return {ret:.2f}, "
-                                          f"steps {steps:.0f})")
+                                          f"parameter study here ({criterion(None).name} "
+                                          f"{score:.2f}, final steps {steps:.0f})")
             if scen == "traps" and m == "sarsa":
                 traps_study = (g.returns, dict(g.axes))
         if scen == "traps" and traps_study is None:

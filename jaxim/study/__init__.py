@@ -4,13 +4,16 @@ Stages (thesis §3 and appendix), one module each:
 
 (a) the parameter study: for each method, epsilon x alpha x gamma x seeds (TDE: alpha x gamma),
     each method's grid one compiled call (split by ``--max-batch``);
-(b) the best setting per method: highest mean external return over all episodes and seeds,
-    ties to fewer mean steps (or ``--params thesis``: the thesis's published settings);
+(b) the best setting per method by a criterion that rewards learning (default
+    ``efficient-return``, ``--select NAME``; :mod:`jaxim.study.select`), or ``--params thesis``:
+    the thesis's published settings;
 (c) the comparison: every method with its setting over ``--eval-seeds`` fresh seeds.
 
 Writes to ``--out`` (default ``results/<scenario>/``): ``summary.json``, ``curves.csv``,
-``arrays.npz`` and PNG figures, every file atomically. Finished chunks are kept under
-``chunks/`` so ``--resume`` continues an interrupted study without redoing them.
+``episodes.csv``, ``arrays.npz`` and PNG figures, every file atomically, while holding a lock on
+the folder. Finished chunks are kept under ``chunks/`` so ``--resume`` continues an interrupted
+study without redoing them; each is verified before it is used (``--strict``: stop on one that
+does not).
 """
 
 from .cli import QUICK, SCENARIOS, StudyError, build_parser, check_args, main
