@@ -118,3 +118,38 @@ def test_version(capsys):
         study.main(["--version"])
     assert e.value.code == 0
     assert capsys.readouterr().out.strip() == f"jaxim {jaxim.__version__}"
+
+
+def test_a_registered_figure_is_one_entry_and_a_study_file(tmp_path, monkeypatch):
+    from jaxim import plots
+    from jaxim.study import outputs
+
+    monkeypatch.setattr(outputs, "FIGURES", dict(outputs.FIGURES))
+    drawn = {}
+
+    def final_steps(ctx, path):
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots()
+        for m, r in ctx.compare.items():
+            ax.plot(r.steps.mean(axis=0), label=m)
+            drawn[m] = r.steps.mean(axis=0)
+        ax.legend()
+        plots.save_figure(fig, path("final_steps.png"))
+
+    outputs.register_figure("final-steps", final_steps)
+    with pytest.raises(ValueError, match="exists already"):
+        outputs.register_figure("final-steps", final_steps)
+    out = tmp_path / "res"
+    args = ["--scenario", "two-goals", "--quick", "--methods", "sarsa", "--out", str(out)]
+    assert study.main(args) == 0
+    with open(out / "summary.json") as f:
+        s = json.load(f)
+    assert "final_steps.png" in s["figures"] and (out / "final_steps.png").stat().st_size > 0
+    with np.load(out / "arrays.npz") as z:
+        np.testing.assert_allclose(drawn["sarsa"], z["compare_sarsa_steps"].mean(axis=0))
+    # the file is the study's own: --force replaces it, with the built-in figures
+    monkeypatch.setattr(outputs, "FIGURES", {k: v for k, v in outputs.FIGURES.items()
+                                             if k != "final-steps"})
+    assert study.main(args + ["--force"]) == 0
+    assert not (out / "final_steps.png").exists() and (out / "layout.png").exists()

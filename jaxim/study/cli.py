@@ -345,10 +345,24 @@ def check_force_target(out: str) -> None:
                          "own files: choose another --out")
 
 
+def _recorded_figures(out: str) -> set:
+    """The figure files an earlier study in ``out`` recorded in its summary.json (registered
+    figures have names of their own)."""
+    import json
+
+    try:
+        with open(os.path.join(out, "summary.json")) as f:
+            figures = json.load(f).get("figures") or []
+    except (OSError, ValueError, AttributeError):
+        return set()
+    return {n for n in figures if isinstance(n, str) and os.path.basename(n) == n}
+
+
 def remove_own_outputs(out: str) -> None:
     """Delete what a study writes (its result files, figures and ``chunks/``), nothing else."""
+    recorded = _recorded_figures(out)
     for name in os.listdir(out):
-        if not _own_entry(name):
+        if not (_own_entry(name) or name in recorded):
             continue
         path = os.path.join(out, name)
         if os.path.isdir(path) and not os.path.islink(path):

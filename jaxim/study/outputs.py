@@ -6,6 +6,7 @@ import csv
 import io
 import os
 import platform
+from typing import NamedTuple
 
 import numpy as np
 
@@ -84,53 +85,114 @@ def setting_text(s: dict) -> str:
     return f"ε={s['epsilon']:g}, α={s['alpha']:g}, γ={s['gamma']:g}"
 
 
-def write_figures(env, args, compare, study, chosen, episodes, out):
-    """Every figure of a study into ``out``; returns the file names. Titles name the world, the
-    method and its setting; the parameter-study figure rings the chosen cell."""
+class FigureContext(NamedTuple):
+    """What a figure of the study may draw from: the world, its name, the parsed arguments, the
+    comparison's results per method, the parameter study per method (``best``, ``top5``,
+    ``_grid_result``), the chosen settings, and the episodes per run."""
+
+    env: object
+    world: str
+    args: object
+    compare: dict
+    study: dict
+    chosen: dict
+    episodes: int
+
+
+def _layout_figure(ctx, path):
     from .. import plots
-    from .select import cell_scores, criterion
 
-    files = []
-
-    def path(name):
-        files.append(name)
-        return os.path.join(out, name)
-
-    lay = env.layout
-    world = args.scenario
+    env = ctx.env
     opt = ", ".join(f"{k} {v}" for k, v in env.optimal_steps_by_name().items())
-    plots.layout(lay, f"{world}: {env.height}x{env.width} grid; terminals "
+    plots.layout(env.layout, f"{ctx.world}: {env.height}x{env.width} grid; terminals "
                  + ", ".join(f"{n} (reward {r:g})" for n, r in
                              zip(env.terminal_names, env.terminal_rewards.tolist()))
                  + f"\noptimal steps from S: {opt}", path("layout.png"))
-    labels = {m: f"{plots.method_label(m)} ({setting_text(chosen[m])})" for m in compare}
-    plots.comparison({m: (r.returns, r.steps) for m, r in compare.items()},
-                     f"{world}: method comparison, each at its {chosen_source(chosen)}",
+
+
+def _comparison_figure(ctx, path):
+    from .. import plots
+
+    labels = {m: f"{plots.method_label(m)} ({setting_text(ctx.chosen[m])})" for m in ctx.compare}
+    plots.comparison({m: (r.returns, r.steps) for m, r in ctx.compare.items()},
+                     f"{ctx.world}: method comparison, each at its {chosen_source(ctx.chosen)}",
                      path("comparison.png"), labels=labels)
-    crit = criterion(args.select)
-    for m, d in study.items():
+
+
+def _study_figures(ctx, path):
+    from .. import plots
+    from .select import cell_scores, criterion
+
+    crit = criterion(ctx.args.select)
+    for m, d in ctx.study.items():
         g = d["_grid_result"]
-        score, _ = cell_scores(g, env, crit.name)
+        score, _ = cell_scores(g, ctx.env, crit.name)
         plots.parameter_study(g.returns, g.steps, dict(g.axes),
-                              f"{world}: parameter study of {plots.method_label(m)} "
+                              f"{ctx.world}: parameter study of {plots.method_label(m)} "
                               f"(chosen by {crit.name}: {setting_text(d['best'])})",
                               path(f"study_{m}.png"), chosen=d["best"],
                               scores=score.mean(axis=-1), score_name=crit.name,
                               ranking=[f"#{i} {setting_text(t['setting'])}: {t['score']:.3g} ± "
                                        f"{t['score_ci95']:.2g} (n = {t['runs']})"
                                        for i, t in enumerate(d["top5"], 1)])
-    fs = env.num_fruit_states
-    for m, r in compare.items():
+
+
+def _visit_figures(ctx, path):
+    from .. import plots
+
+    lay, fs = ctx.env.layout, ctx.env.num_fruit_states
+    for m, r in ctx.compare.items():
         cells_last = r.last_visit[0].reshape(-1, fs).max(axis=1)
         cells_visits = r.visits.reshape(r.visits.shape[0], -1, fs).sum(axis=2)
-        label = f"{world}: {plots.method_label(m)} ({setting_text(chosen[m])})"
-        plots.heatmaps(lay, cells_last, cells_visits, episodes, label, path(f"heatmap_{m}.png"))
+        label = f"{ctx.world}: {plots.method_label(m)} ({setting_text(ctx.chosen[m])})"
+        plots.heatmaps(lay, cells_last, cells_visits, ctx.episodes, label,
+                       path(f"heatmap_{m}.png"))
         plots.policy(lay, r.q[0], label + ", greedy policy of run 0 after "
-                     f"{episodes} episodes", path(f"policy_{m}.png"))
-    if env.relocate_every:
-        plots.relocations({m: r.relocations.sum(axis=1) for m, r in compare.items()},
-                          f"{world}: target relocations per run over {episodes} episodes",
-                          path("relocations.png"), optimum=episodes // env.relocate_every)
+                     f"{ctx.episodes} episodes", path(f"policy_{m}.png"))
+
+
+def _relocation_figure(ctx, path):
+    from .. import plots
+
+    if ctx.env.relocate_every:
+        plots.relocations({m: r.relocations.sum(axis=1) for m, r in ctx.compare.items()},
+                          f"{ctx.world}: target relocations per run over {ctx.episodes} "
+                          "episodes", path("relocations.png"),
+                          optimum=ctx.episodes // ctx.env.relocate_every)
+
+
+#: The study's figures, in drawing order: ``draw(ctx, path)`` gets a :class:`FigureContext` and
+#: ``path(file_name) -> full path`` (which also records the file in ``summary.json``).
+FIGURES = {"layout": _layout_figure, "comparison": _comparison_figure,
+           "parameter-study": _study_figures, "visits-and-policy": _visit_figures,
+           "relocations": _relocation_figure}
+
+
+def register_figure(name: str, draw) -> None:
+    """Add a figure to every study: the one place a new figure is added. ``draw(ctx, path)``
+    draws from the :class:`FigureContext` and saves through ``path("my_figure.png")``; the
+    files it writes are the study's own (listed in ``summary.json``, replaced by ``--force``)."""
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"a figure needs a non-empty name, got {name!r}")
+    if name in FIGURES:
+        raise ValueError(f"a figure named {name!r} exists already: {', '.join(FIGURES)}")
+    if not callable(draw):
+        raise TypeError(f"draw must be a callable (ctx, path) -> None, got {draw!r}")
+    FIGURES[name] = draw
+
+
+def write_figures(env, args, compare, study, chosen, episodes, out):
+    """Every figure of :data:`FIGURES` into ``out``; returns the file names. Titles name the
+    world, the method and its setting; the parameter-study figure rings the chosen cell."""
+    files = []
+
+    def path(name):
+        files.append(name)
+        return os.path.join(out, name)
+
+    ctx = FigureContext(env, args.scenario, args, compare, study, chosen, episodes)
+    for draw in FIGURES.values():
+        draw(ctx, path)
     return files
 
 
