@@ -30,7 +30,7 @@ def expected_sarsa_greedy_target(r_t, discount_t, q_t, epsilon_t):
     ``sum_a pi(a | s_t) Q(s_t, a) = epsilon * mean_a Q(s_t, a) + (1 - epsilon) * max_a Q(s_t, a)``
     (every maximiser has the value max Q, so the tie rule does not matter). The same expectation
     as :func:`expected_sarsa_target` with ``policy_probs``, without building the probabilities
-    (measured on the traps world: 3.2x -> 1.3x SARSA's per-step cost, benchmarks/ABLATIONS.md);
+    (measured on the traps world: 3.2x -> 1.3x SARSA's per-step cost, benchmarks/RESULTS.md, engine ablations);
     it rounds differently in the last bits."""
     n_actions = q_t.shape[-1]
     mean = col_sum(q_t) / n_actions
