@@ -57,24 +57,22 @@ def _grid(text: str):
     return out
 
 
-def _pos_int(text: str):
+def _int_in(text: str, low: int, high: int | None, allowed: str) -> int:
     try:
         v = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+        raise argparse.ArgumentTypeError(f"expected {allowed}, got {text!r}")
+    if v < low or (high is not None and v > high):
+        raise argparse.ArgumentTypeError(f"expected {allowed}, got {v}")
     return v
+
+
+def _pos_int(text: str):
+    return _int_in(text, 1, None, "a positive integer")
 
 
 def _seed(text: str):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer in [0, 2**32 - 1], got {text!r}")
-    if not 0 <= v < 2**32:
-        raise argparse.ArgumentTypeError(f"expected an integer in [0, 2**32 - 1], got {v}")
-    return v
+    return _int_in(text, 0, 2**32 - 1, "an integer in [0, 2**32 - 1]")
 
 
 def _number(text: str):
