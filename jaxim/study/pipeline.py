@@ -11,7 +11,8 @@ import warnings
 import numpy as np
 
 from .. import budget, io, thesis
-from .cli import StudyError, remove_own_outputs, resolve_sizes
+from .cli import resolve_sizes
+from .folder import StudyError, remove_own_outputs
 from .outputs import (curves_csv, format_table, json_default, provenance, versions,
                       write_figures)
 from .select import criterion, final_performance, rank_settings
@@ -155,25 +156,110 @@ def _locked(out: str, main: bool):
             lock.__exit__(None, None, None)
 
 
-def _study(args, env, sizes, max_batch, progress, after_chunk) -> dict:
+def _parameter_study(args, env, sizes, run_kw, progress, on_chunk, arrays) -> dict:
+    """Stage (a): every method's grid, ranked by the criterion; the arrays kept for the file."""
+    from .. import engine, sweep
+
+    study = {}
+    for m in args.methods:
+        mgrid = dict(sizes["grid"])
+        if engine.METHODS[m].schedule == "tde":
+            mgrid["epsilon"] = [thesis.TDE_EPSILON0]
+        progress.stage(f"(a) parameter study {m}: {len(mgrid['epsilon'])} epsilon x "
+                       f"{len(mgrid['alpha'])} alpha x {len(mgrid['gamma'])} gamma x "
+                       f"{sizes['seeds']} seeds")
+        t0 = time.perf_counter()
+        g = sweep.run_grid(env, m, **mgrid, seeds=sizes["seeds"], seed=args.seed, c=None,
+                           progress=on_chunk(f"study {m}"), return_q=False, **run_kw)
+        secs = time.perf_counter() - t0
+        top = rank_settings(g, env, args.select, top=5)
+        study[m] = {"best": top[0]["setting"], "best_score": top[0]["score"],
+                    "best_steps": top[0]["steps"], "top5": top, "seconds": secs,
+                    "agent_steps": g.agent_steps, "useful_fraction": g.useful_fraction,
+                    "grid": {k: v for k, v in g.axes.items() if k != "seed"}}
+        arrays[f"study_{m}_returns"] = g.returns.astype(np.float32)
+        arrays[f"study_{m}_steps"] = g.steps.astype(np.int32)
+        arrays[f"study_{m}_terminal"] = g.terminal.astype(np.int8)
+        for rank, t in enumerate(top, 1):
+            progress.stage(f"    {'best' if rank == 1 else f'#{rank}  '} {m}: "
+                           + ", ".join(f"{k}={v:g}" for k, v in t["setting"].items())
+                           + f" ({criterion(args.select).name} {t['score']:.3f} ± "
+                           f"{t['score_ci95']:.3f}, n = {t['runs']}; steps {t['steps']:.1f})")
+        study[m]["_grid_result"] = g
+    return study
+
+
+def _chosen_settings(args, study) -> dict:
+    """Stage (b): the setting each method is compared at (the study's best, or the thesis's)."""
+    chosen = {}
+    for m in args.methods:
+        if args.params == "study":
+            b = study[m]["best"]
+            chosen[m] = {"epsilon": b["epsilon"], "alpha": b["alpha"], "gamma": b["gamma"],
+                         "source": "parameter study"}
+        else:
+            e, a, gm, note = thesis.published_setting(args.scenario, m)
+            chosen[m] = {"epsilon": e, "alpha": a, "gamma": gm, "source": note}
+    return chosen
+
+
+def _comparison(args, env, sizes, chosen, run_kw, progress, on_chunk, arrays) -> dict:
+    """Stage (c): every method at its setting over fresh seeds (base seed + 1)."""
+    from .. import sweep
+
+    compare = {}
+    for m in args.methods:
+        s = chosen[m]
+        progress.stage(f"(c) comparison {m}: epsilon={s['epsilon']:g}, alpha={s['alpha']:g}, "
+                       f"gamma={s['gamma']:g} x {sizes['eval_seeds']} seeds")
+        g = sweep.run_grid(env, m, epsilon=[s["epsilon"]], alpha=[s["alpha"]],
+                           gamma=[s["gamma"]], c=[args.c], seeds=sizes["eval_seeds"],
+                           seed=args.seed + 1, progress=on_chunk(f"compare {m}"),
+                           return_q=True, **run_kw)
+        r = compare[m] = g.results
+        for name in ("returns", "intrinsic", "steps", "terminal", "relocations", "visits",
+                     "last_visit", "q"):
+            arrays[f"compare_{m}_{name}"] = getattr(r, name)
+    return compare
+
+
+def _write_outputs(args, env, summary, arrays, study, compare, chosen, t_start) -> None:
+    """The files, process 0 only: arrays, CSVs, figures, and summary.json last (its presence
+    marks a finished study)."""
     import json
 
-    from .. import distributed, engine, sweep
+    from .outputs import arrays_schema, episodes_csv
 
-    main = io.is_main_process()  # only process 0 writes files
-    t_start = time.perf_counter()
-    seeds, eval_seeds = sizes["seeds"], sizes["eval_seeds"]
-    episodes, horizon, grid = sizes["episodes"], sizes["horizon"], sizes["grid"]
     out = args.out
-    chunks = os.path.join(out, "chunks")
+
+    def write_npz(tmp):
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, **arrays, __schema__=np.array(arrays_schema(
+                arrays, env, {m: d["_grid_result"].axes for m, d in study.items()})))
+
+    io.atomic_write(os.path.join(out, "arrays.npz"), write_npz)
+    io.atomic_text(os.path.join(out, "curves.csv"), curves_csv(compare))
+    io.atomic_text(os.path.join(out, "episodes.csv"),
+                   episodes_csv(compare, chosen, env.terminal_names))
+    if not args.no_figures:
+        summary["figures"] = write_figures(env, args, compare, study, chosen,
+                                           summary["sizes"]["episodes"], out)
+    summary["seconds"] = time.perf_counter() - t_start
+    io.atomic_text(os.path.join(out, "summary.json"),
+                   json.dumps(summary, indent=2, default=json_default))
+
+
+def _study(args, env, sizes, max_batch, progress, after_chunk) -> dict:
+    from .. import distributed, engine
+
+    t_start = time.perf_counter()
+    episodes, horizon = sizes["episodes"], sizes["horizon"]
     devices = engine.default_devices()
     progress.stage(f"{args.scenario}: {env!r}; {distributed.describe()}; methods "
                    f"{','.join(args.methods)}; {episodes} episodes, horizon {horizon}")
-
-    common = dict(episodes=episodes, horizon=horizon, theta=args.theta, tau=args.tau,
-                  band=args.band, random_ties=args.ties == "random")
-    arrays = {}
-    study = {}
+    run_kw = dict(episodes=episodes, horizon=horizon, theta=args.theta, tau=args.tau,
+                  band=args.band, random_ties=args.ties == "random", beta=args.beta,
+                  max_batch=max_batch, cache_dir=os.path.join(args.out, "chunks"))
     chunks_done = [0]
 
     def on_chunk(label):
@@ -184,73 +270,18 @@ def _study(args, env, sizes, max_batch, progress, after_chunk) -> dict:
                 after_chunk(chunks_done[0])
         return cb
 
-    # (a) the parameter study
-    if args.params == "study":
-        for m in args.methods:
-            mgrid = dict(grid)
-            if engine.METHODS[m].schedule == "tde":
-                mgrid["epsilon"] = [engine.Config().epsilon0]
-            progress.stage(f"(a) parameter study {m}: {len(mgrid['epsilon'])} epsilon x "
-                           f"{len(mgrid['alpha'])} alpha x {len(mgrid['gamma'])} gamma x "
-                           f"{seeds} seeds")
-            t0 = time.perf_counter()
-            g = sweep.run_grid(env, m, **mgrid, seeds=seeds, seed=args.seed, c=None,
-                               beta=args.beta, max_batch=max_batch, cache_dir=chunks,
-                               progress=on_chunk(f"study {m}"), return_q=False, **common)
-            secs = time.perf_counter() - t0
-            top = rank_settings(g, env, args.select, top=5)
-            best = top[0]["setting"]
-            study[m] = {"best": best, "best_score": top[0]["score"],
-                        "best_steps": top[0]["steps"], "top5": top, "seconds": secs, "agent_steps": g.agent_steps,
-                        "useful_fraction": g.useful_fraction,
-                        "grid": {k: v for k, v in g.axes.items() if k != "seed"}}
-            arrays[f"study_{m}_returns"] = g.returns.astype(np.float32)
-            arrays[f"study_{m}_steps"] = g.steps.astype(np.int32)
-            arrays[f"study_{m}_terminal"] = g.terminal.astype(np.int8)
-            for rank, t in enumerate(top, 1):
-                progress.stage(f"    {'best' if rank == 1 else f'#{rank}  '} {m}: "
-                               + ", ".join(f"{k}={v:g}" for k, v in t["setting"].items())
-                               + f" ({criterion(args.select).name} {t['score']:.3f} ± "
-                               f"{t['score_ci95']:.3f}, n = {t['runs']}; steps {t['steps']:.1f})")
-            study[m]["_grid_result"] = g
-
-    # (b) the settings to compare
-    chosen = {}
-    for m in args.methods:
-        if args.params == "study":
-            b = study[m]["best"]
-            chosen[m] = {"epsilon": b["epsilon"], "alpha": b["alpha"], "gamma": b["gamma"],
-                         "source": "parameter study"}
-        else:
-            e, a, gm, note = thesis.published_setting(args.scenario, m)
-            chosen[m] = {"epsilon": e, "alpha": a, "gamma": gm, "source": note}
-
-    # (c) the comparison
-    compare = {}
-    for m in args.methods:
-        s = chosen[m]
-        progress.stage(f"(c) comparison {m}: epsilon={s['epsilon']:g}, alpha={s['alpha']:g}, "
-                       f"gamma={s['gamma']:g} x {eval_seeds} seeds")
-        g = sweep.run_grid(env, m, epsilon=[s["epsilon"]], alpha=[s["alpha"]],
-                           gamma=[s["gamma"]], c=[args.c], seeds=eval_seeds,
-                           seed=args.seed + 1, beta=args.beta, max_batch=max_batch,
-                           cache_dir=chunks, progress=on_chunk(f"compare {m}"), return_q=True,
-                           **common)
-        compare[m] = g.results
-        r = g.results
-        for name in ("returns", "intrinsic", "steps", "terminal", "relocations"):
-            arrays[f"compare_{m}_{name}"] = getattr(r, name)
-        arrays[f"compare_{m}_visits"] = r.visits
-        arrays[f"compare_{m}_last_visit"] = r.last_visit
-        arrays[f"compare_{m}_q"] = r.q
-
-    table = {m: final_performance(compare[m], env, episodes) for m in args.methods}
+    arrays = {}
+    study = (_parameter_study(args, env, sizes, run_kw, progress, on_chunk, arrays)
+             if args.params == "study" else {})
+    chosen = _chosen_settings(args, study)
+    compare = _comparison(args, env, sizes, chosen, run_kw, progress, on_chunk, arrays)
     summary = {
         "scenario": args.scenario, "world": repr(env),
         "optimal_steps": env.optimal_steps_by_name(),
         "arguments": {k: v for k, v in vars(args).items() if k != "argv"},
-        "sizes": {"seeds": seeds, "eval_seeds": eval_seeds, "episodes": episodes,
-                  "horizon": horizon, "grid": grid, "max_batch": max_batch},
+        "sizes": {"seeds": sizes["seeds"], "eval_seeds": sizes["eval_seeds"],
+                  "episodes": episodes, "horizon": horizon, "grid": sizes["grid"],
+                  "max_batch": max_batch},
         "seeds": {"study_base_seed": args.seed, "comparison_base_seed": args.seed + 1,
                   "agent_seed_rule": "base * 1000003 + index (mod 2**32), see jaxim.sweep"},
         "selection": {"criterion": criterion(args.select).name,
@@ -258,36 +289,18 @@ def _study(args, env, sizes, max_batch, progress, after_chunk) -> dict:
         "parameter_study": {m: {k: v for k, v in d.items() if not k.startswith("_")}
                             for m, d in study.items()},
         "chosen_settings": chosen,
-        "final_performance": table,
+        "final_performance": {m: final_performance(compare[m], env, episodes)
+                              for m in args.methods},
         "versions": versions(),
         "provenance": provenance(getattr(args, "argv", None)),
         "devices": len(devices),
         "processes": distributed.process_count(),
         "seconds": None,
     }
-
-    # files: arrays, curves, figures, summary last (its presence marks a finished study)
-    from .outputs import arrays_schema, episodes_csv
-
-    def write_npz(tmp):
-        with open(tmp, "wb") as f:
-            np.savez_compressed(f, **arrays, __schema__=np.array(arrays_schema(
-                arrays, env, {m: d["_grid_result"].axes for m, d in study.items()})))
-
-    if not main:
+    if not io.is_main_process():
         progress.stage("done; process 0 writes the results")
         return summary
-    io.atomic_write(os.path.join(out, "arrays.npz"), write_npz)
-    io.atomic_text(os.path.join(out, "curves.csv"), curves_csv(compare))
-    io.atomic_text(os.path.join(out, "episodes.csv"),
-                   episodes_csv(compare, chosen, env.terminal_names))
-    if not args.no_figures:
-        figures = write_figures(env, args, compare, study, chosen, episodes, out)
-        summary["figures"] = figures
-    summary["seconds"] = time.perf_counter() - t_start
-    io.atomic_text(os.path.join(out, "summary.json"),
-                   json.dumps(summary, indent=2, default=json_default))
+    _write_outputs(args, env, summary, arrays, study, compare, chosen, t_start)
     if not getattr(args, "quiet", False):
         print(format_table(summary))
     return summary
-
