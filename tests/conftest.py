@@ -19,11 +19,53 @@ SLOW_TESTS = {
     "test_learning_curves_agree_with_reference_statistically",
     "test_quick_benchmark_writes_a_sane_report",
     "test_unreachable_coordinator_fails_fast_and_clearly",
+    # each 2.5-14 s on 2 cores; the fast subset keeps a cheaper test of the same module
+    "test_agent_alone_equals_agent_in_a_batch_of_1000_others",
+    "test_a_registered_figure_is_one_entry_and_a_study_file",
+    "test_step_auto_resets_into_the_same_world_under_jit_and_vmap",
+    "test_unjitted_vmap_matches_jitted",
+    "test_lane_refilling_keeps_lanes_busy",
+    "test_loops_agree_exactly_on_a_deterministic_agent",
+    "test_cpm_window_theta_3",
+    "test_market_equals_reference",
+    "test_params_vmap_over_relocation_period_matches_worlds_built_with_it",
+    "test_registered_world_is_made_and_learned",
+    "test_params_thesis_skips_the_study",
+    "test_ranged_misachievement_band",
+    "test_config_replays_a_study_bit_for_bit_and_quiet_prints_nothing",
+    "test_learned_order_puts_the_long_agents_first_and_changes_no_result",
+    "test_first_index_greedy_is_deterministic_and_equals_reference",
+    "test_per_agent_state_of_a_registered_reward_is_kept_across_episodes_and_lanes",
+    "test_use_study_results_reads_the_chosen_settings_and_the_traps_study",
+    "test_importing_jaxim_does_not_import_gymnasium",
+    "test_market_bfs_on_a_small_market",
+    "test_custom_market_end_to_end",
+    "test_a_chunk_of_another_world_is_not_used",
+}
+#: Parametrised families whose first case stays in the fast subset and the rest are slow: the
+#: first case exercises the same code path, the others widen it (methods, worlds, sizes).
+FIRST_CASE_ONLY = {
+    "test_engine_equals_reference_with_the_same_random_stream",
+    "test_relocating_world_equals_reference",
+    "test_lane_count_does_not_change_results",
+    "test_reference_bfs_is_the_worlds_optimum",
+    "test_trajectory_equals_direct_jax_steps",
+    "test_step_is_pure",
+    "test_relocation_is_uniform_over_valid_cells",
+    "test_step_env_matches_gridworld_step_on_every_state_action",
+    "test_params_vmap_over_rewards_matches_worlds_built_with_them",
+    "test_doc_example_runs",
+    "test_closed_form_expected_sarsa_equals_the_policy_expectation",
+    "test_tables_match_reference_exhaustively",
 }
 
 
 def pytest_collection_modifyitems(config, items):
+    seen = set()
     for item in items:
         name = getattr(item, "originalname", None) or item.name.split("[")[0]
-        if name in SLOW_TESTS or SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
+        later_case = name in FIRST_CASE_ONLY and name in seen
+        seen.add(name)
+        if name in SLOW_TESTS or later_case \
+                or SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
