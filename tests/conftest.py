@@ -41,6 +41,10 @@ SLOW_TESTS = {
     "test_market_bfs_on_a_small_market",
     "test_custom_market_end_to_end",
     "test_a_chunk_of_another_world_is_not_used",
+    "test_no_nan_or_inf_anywhere",
+    "test_engine_runs_with_jax_enable_x64",
+    "test_max_batch_chunking_does_not_change_results",
+    "test_tde_epsilon_per_episode",
 }
 #: Parametrised families whose first case stays in the fast subset and the rest are slow: the
 #: first case exercises the same code path, the others widen it (methods, worlds, sizes).
@@ -57,6 +61,8 @@ FIRST_CASE_ONLY = {
     "test_doc_example_runs",
     "test_closed_form_expected_sarsa_equals_the_policy_expectation",
     "test_tables_match_reference_exhaustively",
+    "test_relocations_every_kth_visit",
+    "test_intrinsic_per_episode_is_the_hand_formula",
 }
 
 
