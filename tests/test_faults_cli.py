@@ -111,15 +111,7 @@ def test_a_study_too_big_for_memory_exits_2_before_any_work(tmp_path, capsys):
     assert not out.exists()
 
 
-class _Killed(Exception):
-    pass
-
-
-def _kill_after(n):
-    def after_chunk(done):
-        if done >= n:
-            raise _Killed(done)
-    return after_chunk
+from test_study import _Killed, _kill_after  # noqa: E402  (one kill simulation for both files)
 
 
 ARGS = QUICK + ["--max-batch", "3"]
