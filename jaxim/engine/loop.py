@@ -133,6 +133,24 @@ def _next_lanes(v: dict, finished, ended, truncated, real, start: int, target0: 
         tvisits=jnp.where(finished, 0, v["tvisits"]))
 
 
+def _intrinsic_reward(rule, cfg: Config, n: int, pstar, istate, agent_params, goal, terminated,
+                      real, steps, earlier_visits):
+    """``(r_i, state)`` of one iteration: the registered rule on the lanes it counts (every real
+    step, or a step into a terminal, §3.4), zero elsewhere and when the method has none."""
+    if rule.reward is None:
+        return jnp.zeros(real.shape, jnp.float32), istate
+    aid = agent_params["agent"]
+    counts = real if rule.every_step else terminated
+    g = jnp.maximum(goal, 0)
+    step = Step(agent=aid, write=jnp.where(counts, aid, n), goal=goal, terminated=terminated,
+                real=real, steps=steps,
+                misachievement=intrinsic.misachievement(pstar[g], steps, cfg.band),
+                optimal=pstar[g], c=agent_params["c"], beta=agent_params["beta"],
+                visits=earlier_visits)
+    ri, istate = rule.reward(step, istate, cfg)
+    return jnp.where(counts, ri, 0.0), istate
+
+
 def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
     """The per-device learning loop over ``n`` agent slots: ``(params, queue) -> outputs``.
     ``cpu``: apply the XLA:CPU workarounds of :mod:`jaxim.engine.lanes`."""
@@ -192,17 +210,8 @@ def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
             earlier = visits[vidx] - real.astype(jnp.int32)
 
             # --- the intrinsic reward r_i (§3.4), added to r
-            istate, ri = cs.istate, jnp.zeros((W,), jnp.float32)
-            if rule.reward is not None:
-                counts = real if rule.every_step else terminated
-                g = jnp.maximum(goal, 0)
-                step = Step(agent=aid, write=jnp.where(counts, aid, n), goal=goal,
-                            terminated=terminated, real=real, steps=t1,
-                            misachievement=intrinsic.misachievement(pstar[g], t1, cfg.band),
-                            optimal=pstar[g], c=P_["c"], beta=P_["beta"],
-                            visits=earlier)
-                ri, istate = rule.reward(step, istate, cfg)
-                ri = jnp.where(counts, ri, 0.0)
+            ri, istate = _intrinsic_reward(rule, cfg, n, pstar, cs.istate, P_, goal,
+                                           terminated, real, t1, earlier)
 
             # --- choose a' from s' by the epsilon-greedy policy (Alg. 3); at S after a terminal
             s_sel = jnp.where(terminated, start, s2)
