@@ -30,6 +30,9 @@ from .results import GridResult  # noqa: F401  (its home is jaxim.results; kept 
 def agent_seeds(base_seed: int, n: int) -> np.ndarray:
     """RNG seeds of seed indices ``0..n-1`` under ``base_seed``. The same index gets the same
     stream in every grid cell (common random numbers across settings)."""
+    if isinstance(base_seed, bool) or not isinstance(base_seed, (int, np.integer)) \
+            or not 0 <= int(base_seed) < 2**32:
+        raise ValueError(f"the base seed must be an integer in [0, 2**32 - 1], got {base_seed!r}")
     base = int(base_seed)
     return ((np.uint64(base) * np.uint64(1_000_003) + np.arange(n, dtype=np.uint64))
             % np.uint64(2**32)).astype(np.uint32)

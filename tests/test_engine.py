@@ -506,16 +506,9 @@ def _devices_job(path):
 
 
 def test_engine_runs_with_jax_enable_x64():
-    """KNOWN BUG while this test fails (found by this suite; docs/design.md §5 asks for a test job
-    with JAX_ENABLE_X64=1): jaxim/engine/loop.py, ``local_loop`` -> ``run`` -> ``body``: the loop
-    carry's ``ptr`` (and, in the committed version, ``useful``) is int32, but the body returns
-    ``cs.ptr + jnp.sum(finished.astype(jnp.int32))``, and with 64-bit mode on ``jnp.sum`` of
-    int32 returns int64, so ``lax.while_loop`` raises "TypeError: while_loop body function carry
-    input and carry output must have equal types ... cs.ptr has type int32[] but the
-    corresponding output carry component has type int64[]". Every ``learn`` call fails under
-    JAX_ENABLE_X64=1. Fix: ``jnp.sum(finished, dtype=jnp.int32)`` (same for ``useful``); with
-    that, this whole file passes under JAX_ENABLE_X64=1. Expected: the same numbers as in the
-    default 32-bit mode."""
+    """Under ``jax.enable_x64`` (docs/design.md §5: the engine must not depend on 64-bit mode)
+    every count the loop carries stays int32 (``jnp.sum(..., dtype=jnp.int32)``; an int64 sum
+    would make ``lax.while_loop`` refuse the carry), and the numbers equal the 32-bit run's."""
     import jax
 
     cfg = cfg_for("cpm")

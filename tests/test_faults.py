@@ -4,6 +4,7 @@ or a clear error naming the problem. The CLI half is ``test_faults_cli.py``."""
 
 import json
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -400,3 +401,29 @@ def test_written_files_get_the_umask_mode(tmp_path, mask, reference):
     for name in ("a.txt", "r.npz"):
         assert os.stat(tmp_path / name).st_mode & 0o777 == 0o666 & ~mask, name
     assert lock_mode == 0o666 & ~mask
+
+
+def test_engine_learn_checks_memory_before_compiling(monkeypatch):
+    monkeypatch.setattr(budget, "available_memory", lambda: 23 * 10**9)
+    params = jaxim.engine.make_params(10**6, seed=np.arange(10**6) % 2**32)
+    t0 = time.monotonic()
+    with pytest.raises(MemoryError, match=r"this learn call: 1,000,000 agents x 100 episodes "
+                                          r"would need about 204\.0 GB.*23\.0 GB is available"):
+        jaxim.engine.learn(jaxim.make("market"), jaxim.engine.Config(), params)
+    assert time.monotonic() - t0 < 10
+
+
+@pytest.mark.parametrize("seed", [-1, 2**32, 1.5, True, "3"])
+def test_a_bad_base_seed_is_named_before_any_work(seed):
+    with pytest.raises(ValueError, match=r"base seed must be an integer in \[0, 2\*\*32 - 1\], "
+                                         rf"got {re.escape(repr(seed))}"):
+        sweep.run_grid(jaxim.make("gridworld"), "sarsa", seeds=2, episodes=2, seed=seed)
+
+
+def test_make_params_names_the_bad_value_as_a_plain_number():
+    with pytest.raises(ValueError, match=r"alpha must be in \[0, 1\], got 1\.5$"):
+        jaxim.engine.make_params(3, alpha=[0.5, 1.5, 0.2])
+    with pytest.raises(ValueError, match=r"beta must be finite, got inf$"):
+        jaxim.engine.make_params(2, beta=[0.1, float("inf")])
+    with pytest.raises(ValueError, match=r"seed must be integers in \[0, 2\*\*32\), got -4$"):
+        jaxim.engine.make_params(3, seed=[1, -4, 2])

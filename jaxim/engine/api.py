@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from .. import budget
 from ..envs.grid import GridWorld
 from .order import pilot_order
 from .results import Results
@@ -17,11 +18,13 @@ def learn(env: GridWorld, config: Config, params: Params, devices=None,
     :func:`jaxim.engine.pilot_order` learns), dealt round-robin over ``devices`` (default all
     of ``jax.devices()``), and split into calls of at most ``max_batch`` agents (one compile:
     every call has the same shape). ``progress(done, total)`` is called after each call. The
-    order changes speed only, never results.
+    order changes speed only, never results. A batch that would not fit in the memory available
+    is refused before anything compiles (:func:`jaxim.budget.check_fits`).
     """
     validate_config(config)
     if not isinstance(params, Params):
         raise TypeError("params must be a jaxim.engine.Params (see make_params)")
+    budget.check_fits(env, config, len(params.seed), max_batch, what="this learn call")
     devices = tuple(devices or default_devices())
     if order is None:
         order = pilot_order(env, config, params, devices)

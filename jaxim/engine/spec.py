@@ -154,14 +154,16 @@ def make_params(n: int | None = None, *, epsilon=0.1, alpha=0.5, gamma=0.5, c=-1
         v = out[k].astype(np.float64)
         bad = ~((v >= 0) & (v <= 1))
         if bad.any():
-            raise ValueError(f"{k} must be in [0, 1], got {v[bad][0]!r}")
+            raise ValueError(f"{k} must be in [0, 1], got {v[bad][0].item()!r}")
     for k in ("c", "beta"):
         v = out[k].astype(np.float64)
         if not np.isfinite(v).all():
-            raise ValueError(f"{k} must be finite, got {v[~np.isfinite(v)][0]!r}")
+            raise ValueError(f"{k} must be finite, got {v[~np.isfinite(v)][0].item()!r}")
     seeds = out["seed"]
     if not np.issubdtype(seeds.dtype, np.integer) or (seeds < 0).any() or (seeds >= 2**32).any():
-        raise ValueError(f"seed must be integers in [0, 2**32), got {seeds[:3]!r}...")
+        bad = seeds if not np.issubdtype(seeds.dtype, np.integer) else seeds[(seeds < 0)
+                                                                             | (seeds >= 2**32)]
+        raise ValueError(f"seed must be integers in [0, 2**32), got {bad.ravel()[0].item()!r}")
     return Params(epsilon=out["epsilon"].astype(np.float32), alpha=out["alpha"].astype(np.float32),
                   gamma=out["gamma"].astype(np.float32), c=out["c"].astype(np.float32),
                   beta=out["beta"].astype(np.float32), seed=out["seed"].astype(np.uint32))
