@@ -6,7 +6,34 @@ written before the marker existed are named here, so the fast subset stays under
 still touching every module.
 """
 
+import os
+import shutil
+import sys
+import tempfile
+
 import pytest
+
+# One XLA compilation cache for the session, so that the many fresh interpreters the tests start
+# (the benchmark's workers, distributed processes, killed and resumed studies, the notebook)
+# compile each program once, not once per process. It starts empty (a clean run compiles
+# everything once) and is removed at the end; a user's own cache setting is left as it is.
+_XLA_CACHE = None
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _XLA_CACHE = tempfile.mkdtemp(prefix="jaxim-tests-xla-cache-")
+    os.environ.update(JAX_COMPILATION_CACHE_DIR=_XLA_CACHE,
+                      JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+                      JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
+    if "jax" in sys.modules:  # imported before this file (a plugin): tell it directly
+        import jax
+
+        jax.config.update("jax_compilation_cache_dir", _XLA_CACHE)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if _XLA_CACHE is not None:
+        shutil.rmtree(_XLA_CACHE, ignore_errors=True)
 
 #: Fixtures that run whole quick studies or the quick report (tens of seconds each).
 SLOW_FIXTURES = {"quick_runs", "quick_report"}

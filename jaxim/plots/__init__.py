@@ -21,6 +21,7 @@ from matplotlib.patches import Patch  # noqa: E402
 
 from ..envs.layouts import FRUITS, MOVES, Layout  # noqa: E402
 from ..stats import mean_ci  # noqa: E402
+from .parallel import batch, deferrable  # noqa: E402,F401  (plots.batch(): figures on every core)
 
 METHOD_COLOURS = {"sarsa": "tab:blue", "tde": "tab:orange", "im": "tab:green", "cm": "tab:red",
                   "cpm": "tab:purple", "qlearning": "tab:brown", "expected-sarsa": "tab:pink",
@@ -88,6 +89,7 @@ def identical_to(curves: dict) -> dict:
     return same
 
 
+@deferrable
 def comparison(curves: dict, title: str, path: str | None = None, labels: dict | None = None):
     """Fig 4.2-4.5: external reward and steps per episode for each method, mean over runs with a
     Student-t 95% band. ``curves``: method -> (returns [runs, E], steps [runs, E]); ``labels``:
@@ -152,6 +154,7 @@ def _score_panel(ax, scores, axes, chosen, score_name):
     ax.legend(fontsize=7, loc="upper right")
 
 
+@deferrable
 def parameter_study(returns: np.ndarray, steps: np.ndarray, axes: dict, title: str,
                     path: str | None = None, chosen: dict | None = None,
                     scores: np.ndarray | None = None, score_name: str = "score",
@@ -253,6 +256,7 @@ def layout_legend(layout_: Layout) -> list:
     return [p for has, p in kinds if has]
 
 
+@deferrable
 def layout(layout_: Layout, title: str = "", path: str | None = None):
     """The world drawn with its legend."""
     fig, ax = plt.subplots(figsize=(8, 2.8))
@@ -264,6 +268,7 @@ def layout(layout_: Layout, title: str = "", path: str | None = None):
     return save_figure(fig, path)
 
 
+@deferrable
 def heatmaps(layout_: Layout, last_visit: np.ndarray, visits: np.ndarray, episodes: int,
              title: str, path: str | None = None):
     """Fig 3.3 top / A.2 bottom: the last episode each cell was visited (one run) and the visit
@@ -322,6 +327,7 @@ def _policy_legend(threshold):
                    label="dot: argmax is wait / pick (coloured as arrows)")]
 
 
+@deferrable
 def policy(layout_: Layout, q: np.ndarray, title: str, path: str | None = None,
            threshold: float = 0.01):
     """Fig 3.3 bottom: argmax-Q arrows per cell, red where max Q exceeds ``threshold``.
@@ -353,6 +359,7 @@ def policy(layout_: Layout, q: np.ndarray, title: str, path: str | None = None,
     return save_figure(fig, path)
 
 
+@deferrable
 def relocations(per_method: dict, title: str, path: str | None = None, optimum: int | None = None):
     """Scenario 3: target relocations per run, one box per method in the method's colour."""
     fig, ax = plt.subplots(figsize=(7, 3.5))

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..stats import mean_ci
 from . import METHOD_COLOURS, plt, save_figure
+from .parallel import deferrable
 
 
 _STYLES = ("-", "--", ":", "-.")
@@ -34,6 +35,7 @@ def _labels(series: dict) -> list:
     return labels
 
 
+@deferrable
 def mean_curves(panels, title: str, path: str | None = None, smoothing: str = "",
                 limits: tuple | None = None, colours: str = "method"):
     """One panel per ``(subtitle, ylabel, {label: [runs, E]})``: the mean over runs with its 95%
@@ -71,11 +73,13 @@ def mean_curves(panels, title: str, path: str | None = None, smoothing: str = ""
     return save_figure(fig, path)
 
 
+@deferrable
 def fraction_curves(panels, title: str, path: str | None = None, smoothing: str = ""):
     """:func:`mean_curves` of 0/1 or fraction arrays, on [0, 1]."""
     return mean_curves(panels, title, path, smoothing, limits=(0.0, 1.0))
 
 
+@deferrable
 def relocation_boxes(panels, title: str, path: str | None = None, optimum: int | None = None):
     """One panel per ``(subtitle, {method: (exploited [runs], all moves [runs])})``: a box per
     method of the relocations the thesis counts (every move but the final episode's), with the

@@ -89,9 +89,12 @@ def main(argv=None) -> int:
     runner = Runner(sizes, cache_dir=args.cache_dir, quiet=args.quiet)
     runner.log(f"reproduce: {'QUICK ' if args.quick else ''}sizes {sizes}")
     settings, traps_study = choose_settings(runner, args, sizes)
-    findings = run_findings(runner, settings, traps_study, sizes, fig)
-    sens = run_sensitivity(runner, settings, sizes, fig)
-    future = run_future(runner, settings, sizes, fig)
+    from .. import plots
+
+    with plots.batch():  # the figures are drawn at the block's end, on every core
+        findings = run_findings(runner, settings, traps_study, sizes, fig)
+        sens = run_sensitivity(runner, settings, sizes, fig)
+        future = run_future(runner, settings, sizes, fig)
     seconds = time.perf_counter() - t0
     path = os.path.join(args.out, "reproduction.md")
     write_report(path, args, argv, sizes, settings, findings, sens, future, runner, seconds)

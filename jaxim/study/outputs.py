@@ -190,9 +190,12 @@ def write_figures(env, args, compare, study, chosen, episodes, out):
         files.append(name)
         return os.path.join(out, name)
 
+    from .. import plots
+
     ctx = FigureContext(env, args.scenario, args, compare, study, chosen, episodes)
-    for draw in FIGURES.values():
-        draw(ctx, path)
+    with plots.batch():  # drawn at the block's end, on every usable core
+        for draw in FIGURES.values():
+            draw(ctx, path)
     return files
 
 
