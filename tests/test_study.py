@@ -17,12 +17,19 @@ def _files(out):
 
 @pytest.fixture(scope="module")
 def quick_runs(tmp_path_factory):
+    """A quick study of every world. The figures are drawn where their code differs: the traps
+    (hatched cells), the relocating world (the relocation figure) and the market (a policy
+    panel per fruit-bit combination); the first grid world and two goals draw nothing new."""
     outs = {}
     for sc in SCENARIOS:
         out = str(tmp_path_factory.mktemp(sc) / "res")
-        assert study.main(["--scenario", sc, "--quick", "--out", out]) == 0
+        extra = [] if sc in FIGURE_WORLDS else ["--no-figures"]
+        assert study.main(["--scenario", sc, "--quick", "--out", out, *extra]) == 0
         outs[sc] = out
     return outs
+
+
+FIGURE_WORLDS = ("traps", "relocating", "market")
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
@@ -30,11 +37,17 @@ def test_quick_study_writes_every_file(quick_runs, scenario):
     out = quick_runs[scenario]
     files = _files(out)
     methods = ["sarsa", "tde", "im", "cm", "cpm"]
-    expected = {"summary.json", "curves.csv", "arrays.npz", "comparison.png", "layout.png"}
-    expected |= {f"study_{m}.png" for m in methods}
-    expected |= {f"heatmap_{m}.png" for m in methods} | {f"policy_{m}.png" for m in methods}
+    expected = {"summary.json", "curves.csv", "arrays.npz"}
+    figures = {"comparison.png", "layout.png"} | {f"study_{m}.png" for m in methods}
+    figures |= {f"heatmap_{m}.png" for m in methods} | {f"policy_{m}.png" for m in methods}
     if scenario == "relocating":
-        expected.add("relocations.png")
+        figures.add("relocations.png")
+    if scenario in FIGURE_WORLDS:
+        expected |= figures
+        with open(os.path.join(out, "summary.json")) as f:
+            assert set(json.load(f)["figures"]) == figures
+    else:
+        assert not [f for f in files if f.endswith(".png")]
     assert expected <= files, expected - files
     assert not [f for f in files if f.startswith(".tmp-")]
     for f in expected:
