@@ -141,6 +141,12 @@ class GridWorld:
         free = ~layout.walls
         free[self.start] = False
         self.relocation_cells = np.argwhere(free).astype(np.int32)
+        #: each cell's index in ``relocation_cells`` (0 for cells that are none): the current
+        #: target's index in O(1) (:meth:`visit_target`)
+        self.relocation_index = np.zeros(self.num_cells, np.int32)
+        self.relocation_index[self.relocation_cells[:, 0] * self.width
+                              + self.relocation_cells[:, 1]] = np.arange(
+                                  len(self.relocation_cells), dtype=np.int32)
         if self.relocate_every and len(self.relocation_cells) < 2:
             raise ValueError("a relocating world needs at least two free cells besides S for the "
                              f"target to move between; this layout has {len(self.relocation_cells)}")
@@ -219,7 +225,9 @@ class GridWorld:
         relocated = visits >= self.relocate_every
         cells = jnp.asarray(self.relocation_cells)
         n = cells.shape[0]
-        current = jnp.argmax(jnp.all(cells == target, axis=1))  # target is always a candidate
+        # the target's index among the candidates, by one gather from its flat cell (O(1), not a
+        # search over every candidate); the target is always a candidate
+        current = jnp.asarray(self.relocation_index)[target[0] * self.width + target[1]]
         k = jnp.minimum((u * (n - 1)).astype(jnp.int32), n - 2)
         k = k + (k >= current)
         target = jnp.where(relocated, cells[k], target)
