@@ -63,9 +63,10 @@ def world_table(env: GridWorld) -> np.ndarray:
                     axis=-1).reshape(n_states * n_actions, 3).astype(np.int32)
 
 
-def world_step(env: GridWorld, envtab, L, real, u_reloc):
+def world_step(env: GridWorld, envtab, L, real, key):
     """Alg. 2's "take action a, observe r, s'" from the world table; in the relocating world
     (§3.3.3) the moving target, carried per lane, through :meth:`GridWorld.visit_target`.
+    ``key``: the lanes' stream keys (the relocation draw is the stream's third uniform).
     Returns ``(s2, r, terminal, goal, tvisits, target, relocated)``."""
     n_actions = env.num_actions
     step = envtab[L["s"] * n_actions + L["a"]]
@@ -79,7 +80,18 @@ def world_step(env: GridWorld, envtab, L, real, u_reloc):
         tid = jnp.where(hit, 0, -1)
         goal = jnp.where(hit, tcell, -1)
         r = r + jnp.where(hit, float(env.terminal_rewards[0]), 0.0)
-        tvisits, target, relocated = jax.vmap(env.visit_target)(tvisits, target, hit, u_reloc)
+        # A target moves once per relocate_every visits: the relocation (its draw included)
+        # runs only in the iterations where some lane's does (docs/design.md §4); the others
+        # only count the visit. Same numbers either way.
+        counted = tvisits + hit.astype(jnp.int32)
+        moved = counted >= env.relocate_every
+
+        def relocate(_):
+            u = rng.uniforms(key, L["ctr"], 3)[:, 2]
+            return jax.vmap(env.visit_target)(tvisits, target, hit, u)
+
+        tvisits, target, relocated = lax.cond(jnp.any(moved), relocate,
+                                              lambda _: (counted, target, moved), None)
     return s2, r, tid, goal, tvisits, target, relocated
 
 
@@ -186,13 +198,13 @@ def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
             live = aid < n
             real = live & (L["t"] >= 0)  # lanes that take an environment step
             # u[:, 0]: explore?; u[:, 1]: which random action or which tied maximiser (only one
-            # is used in a step); u[:, 2]: the relocation draw.
-            u = rng.uniforms(P_["key"], L["ctr"], 3 if reloc else 2)
+            # is used in a step); the relocation draw (the third) is made by world_step.
+            u = rng.uniforms(P_["key"], L["ctr"], 2)
 
             # --- take action a, observe r, s' (Alg. 2)
             s, a, qsa_old = L["s"], L["a"], L["qsa"]
             s2, r, tid, goal, tvisits, target, relocated = world_step(
-                env, envtab, L, real, u[:, 2] if reloc else None)
+                env, envtab, L, real, P_["key"])
             s2 = jnp.where(real, s2, start)
             r = jnp.where(real, r, 0.0)
             terminated = real & (tid >= 0)
