@@ -1,0 +1,43 @@
+"""The engine's speed changes keep every number (issue 12 items 3 and 6).
+
+``GridWorld.visit_target`` finds the current target's candidate index by a gather from
+``relocation_index`` instead of a search over every relocation cell; the engine runs the
+relocation under ``lax.cond`` only in iterations where some lane's target moves (docs/design.md
+§4). Both must give the draws and cells of the search they replace."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxim
+
+
+def _search_visit_target(env, visits, target, hit, u):
+    """The rule of §3.3.3 as it was written before: a search for the current target."""
+    visits = visits + int(hit)
+    relocated = visits >= env.relocate_every
+    cells = env.relocation_cells
+    n = len(cells)
+    current = int(np.argmax(np.all(cells == np.asarray(target), axis=1)))
+    k = min(int(np.float32(u) * np.float32(n - 1)), n - 2)
+    k = k + (k >= current)
+    return (0 if relocated else visits), (cells[k] if relocated else np.asarray(target)), relocated
+
+
+@pytest.mark.parametrize("layout", ["relocating", "small"])
+def test_relocation_index_is_the_search(layout):
+    env = (jaxim.make("relocating") if layout == "relocating"
+           else jaxim.make_from_layout("S...\n.#..\n...T", relocate_every=2))
+    cells = env.relocation_cells
+    flat = cells[:, 0] * env.width + cells[:, 1]
+    assert np.array_equal(env.relocation_index[flat], np.arange(len(cells)))
+    step = jax.jit(env.visit_target)
+    us = np.float32([0.0, 0.3, 0.5, 0.999, np.nextafter(np.float32(1), np.float32(0))])
+    for target in cells:
+        for visits in range(env.relocate_every):
+            for u in us:
+                got = step(jnp.int32(visits), jnp.asarray(target), jnp.bool_(True), jnp.float32(u))
+                want = _search_visit_target(env, visits, target, True, u)
+                assert int(got[0]) == want[0] and bool(got[2]) == want[2]
+                assert np.array_equal(np.asarray(got[1]), want[1])
