@@ -41,3 +41,25 @@ def test_relocation_index_is_the_search(layout):
                 want = _search_visit_target(env, visits, target, True, u)
                 assert int(got[0]) == want[0] and bool(got[2]) == want[2]
                 assert np.array_equal(np.asarray(got[1]), want[1])
+
+
+def test_lane_pool_simulation_is_the_engine():
+    """benchmarks.ablations' lane-pool simulation (the widths table) gives the engine's own
+    lane_steps from the agents' lengths, in two queue orders."""
+    from benchmarks import ablations
+    from jaxim import engine
+    from jaxim.engine import lanes
+
+    env = jaxim.make("two-goals")
+    n = 48
+    params = engine.make_params(n, epsilon=np.repeat([0.01, 0.3], n // 2), alpha=0.5, gamma=0.9,
+                                seed=np.arange(n))
+    cfg = engine.Config(episodes=8, horizon=60, lanes=32, return_q=False)
+    devices = engine.default_devices()
+    for order in (np.arange(n), np.random.default_rng(1).permutation(n)):
+        res = engine.run_chunk(env, cfg, params, order, devices, -(-n // len(devices)))
+        per_dev = min(cfg.lanes, -(-n // len(devices)))
+        it = ablations.agent_iterations(res.steps, res.terminal)[order]
+        sim = sum(ablations.pool_lane_steps(it[d::len(devices)], lanes.phase_widths(per_dev))
+                  for d in range(len(devices)))
+        assert sim == res.lane_steps
