@@ -29,27 +29,7 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
                       JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
 
 
-_LANE = None
-
-
-def pytest_collection_finish(session):
-    """Start the background runs (tests/background.py) the selected tests read."""
-    global _LANE
-    from background import RUNS, Lane
-
-    used = set().union(*(getattr(item, "fixturenames", ()) for item in session.items))
-    _LANE = Lane({name for name, (fixture, _) in RUNS.items() if fixture in used})
-
-
-@pytest.fixture(scope="session")
-def background():
-    """The lane of background runs: ``background.wait(name) -> (folder, log)``."""
-    return _LANE
-
-
 def pytest_sessionfinish(session, exitstatus):
-    if _LANE is not None:
-        _LANE.close()
     if _XLA_CACHE is not None:
         shutil.rmtree(_XLA_CACHE, ignore_errors=True)
 
@@ -120,11 +100,3 @@ def pytest_collection_modifyitems(config, items):
         if name in SLOW_TESTS or later_case \
                 or SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
-    # The modules that read the background runs go last, in the lane's order, so that the rest
-    # of the suite overlaps the runs instead of waiting for them (stable: nothing else moves).
-    items.sort(key=lambda it: LAST_MODULES.index(it.path.name) if it.path.name in LAST_MODULES
-               else -1)
-
-
-#: Modules whose tests read background runs (tests/background.py), in the lane's order.
-LAST_MODULES = ("test_benchmarks.py", "test_reproduce.py", "test_study.py")

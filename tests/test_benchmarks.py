@@ -8,8 +8,8 @@ a table whose every row is there and whose ratios and verdicts follow from its o
   standard errors off, so the benchmark compares equal work (SARSA, and SARSA + IM).
 * The all-core numba loops (``prange``, one process per core) give exactly the serial loop's
   numbers, random draws included; with no random number involved all loops equal the engine.
-* ``python -m benchmarks.throughput --quick`` runs in the background from the session's start
-  (tests/background.py, so it overlaps the other tests): its printed table has every comparison row, each printed ratio is the
+* ``python -m benchmarks.throughput --quick`` runs in a subprocess (started first, so it overlaps
+  the other tests): its printed table has every comparison row, each printed ratio is the
   quotient of the printed rates, every verdict follows from its figure and bound.
 """
 
@@ -18,14 +18,12 @@ from __future__ import annotations
 import json
 import math
 import os
-import pathlib
 import re
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from background import BENCHMARK_ARGS
 
 import jaxim
 from jaxim import engine, thesis
@@ -43,22 +41,39 @@ S..#....
 ...#..T.
 ........
 """
+QUICK_ARGS = ["--quick", "--quiet", "--methods-rows", "--worlds", "gridworld,market",
+              "--methods", "sarsa,im", "--numpy"]
 
 
-@pytest.fixture(scope="module")
-def quick_run(background):
-    """The --quick benchmark, run in the background from the session's start
-    (tests/background.py); the report tests collect it."""
+@pytest.fixture(scope="module", autouse=True)
+def quick_run(request, tmp_path_factory):
+    """Start the --quick benchmark at once (when a selected test uses it), so that it overlaps
+    the other tests; the report tests collect it."""
+    if not any("quick_run" in getattr(item, "fixturenames", ()) for item in
+               request.session.items if item.module is request.module):
+        yield None
+        return
+    out = tmp_path_factory.mktemp("bench") / "quick.json"
+    proc = subprocess.Popen([sys.executable, "-m", "benchmarks.throughput", *QUICK_ARGS,
+                             "--out", str(out)], cwd=ROOT, env=harness.worker_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     state = {}
 
     def collect():
         if not state:
-            folder, log = background.wait("benchmark")
-            path = pathlib.Path(folder) / "quick.json"
-            state.update(log=log, report=json.loads(path.read_text()), path=path)
+            try:
+                log, _ = proc.communicate(timeout=300)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                raise
+            assert proc.returncode == 0, log[-3000:]
+            state.update(log=log, report=json.loads(out.read_text()), path=out)
         return state
 
-    return collect
+    yield collect
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
 
 
 def _blocks(x, b=5):

@@ -3,7 +3,6 @@ records every request and returns distinct random arrays); the compared settings
 study at the comparisons' sizes; the --quick report has every section, verdict and figure."""
 
 import os
-import pathlib
 import re
 
 import numpy as np
@@ -225,11 +224,9 @@ def test_bad_sizes_are_refused_before_anything_runs(capsys):
 
 # ----------------------------------------------------------------------------- the report
 @pytest.fixture(scope="module")
-def quick_report(background):
-    """``python -m jaxim.reproduce --quick``, run in the background from the session's start
-    (tests/background.py)."""
-    folder, _ = background.wait("report")
-    out = pathlib.Path(folder)
+def quick_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro")
+    assert rp.main(["--quick", "--out", str(out), "--quiet"]) == 0
     with open(out / "reproduction.md") as f:
         return out, f.read()
 

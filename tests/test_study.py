@@ -5,7 +5,6 @@ import os
 
 import numpy as np
 import pytest
-from background import FIGURE_WORLDS
 
 from jaxim import study, thesis
 
@@ -17,14 +16,20 @@ def _files(out):
 
 
 @pytest.fixture(scope="module")
-def quick_runs(background):
-    """``python -m jaxim.study --scenario S --quick`` for every world, run in the background from
-    the session's start (tests/background.py). The figures are drawn where their code differs:
-    the traps (hatched cells), the relocating world (the relocation figure) and the market (a
-    policy panel per fruit-bit combination); the first grid world and two goals run with
-    ``--no-figures``."""
-    folder, _ = background.wait("studies")
-    return {sc: os.path.join(folder, sc) for sc in SCENARIOS}
+def quick_runs(tmp_path_factory):
+    """A quick study of every world. The figures are drawn where their code differs: the traps
+    (hatched cells), the relocating world (the relocation figure) and the market (a policy
+    panel per fruit-bit combination); the first grid world and two goals draw nothing new."""
+    outs = {}
+    for sc in SCENARIOS:
+        out = str(tmp_path_factory.mktemp(sc) / "res")
+        extra = [] if sc in FIGURE_WORLDS else ["--no-figures"]
+        assert study.main(["--scenario", sc, "--quick", "--out", out, *extra]) == 0
+        outs[sc] = out
+    return outs
+
+
+FIGURE_WORLDS = ("traps", "relocating", "market")
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
