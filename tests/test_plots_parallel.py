@@ -30,6 +30,7 @@ def _leftovers():
     return {n for n in os.listdir(tempfile.gettempdir()) if n.startswith("jaxim-figures-")}
 
 
+@pytest.mark.slow
 def test_a_batch_on_two_processes_writes_the_files_a_direct_call_writes(tmp_path):
     """Under the caller's rcParams (which the workers must get), four figures drawn in a batch
     equal byte for byte the direct calls' files; the rcParams do change the files."""
