@@ -109,7 +109,7 @@ def draw_all(jobs: list, workers: int) -> None:
 
         rc = {k: v for k, v in matplotlib.rcParams.items() if k != "backend"}
         with open(os.path.join(folder, "jobs.pkl"), "wb") as f:
-            pickle.dump((rc, sys.path, shared), f)
+            pickle.dump((rc, sys.path, [p for p in payloads if p is not None]), f)
         procs = [subprocess.Popen([sys.executable, "-c", _WORKER, folder],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
                  for _ in range(workers - 1)]
@@ -155,7 +155,7 @@ def _worker(folder: str) -> None:
 
     matplotlib.use("Agg")
     with open(os.path.join(folder, "jobs.pkl"), "rb") as f:
-        rc, path, jobs = pickle.load(f)
+        rc, path, payloads = pickle.load(f)  # each job pickled once, by _portable
     sys.path[:0] = [p for p in path if p not in sys.path]  # the figure functions' modules
     matplotlib.rcParams.update(rc)
-    _take_jobs(folder, jobs)
+    _take_jobs(folder, [pickle.loads(p) for p in payloads])
