@@ -28,11 +28,25 @@ def seed_key(seed):
     return mix32(mix32(s ^ jnp.uint32(0x5BD1E995)) + jnp.uint32(_GOLDEN))
 
 
+def _mixed(key, counter):
+    """The counter's hash under ``key``: every uniform of this counter derives from it."""
+    return mix32(key ^ mix32(jnp.asarray(counter).astype(jnp.uint32) * jnp.uint32(_GOLDEN)
+                             + jnp.uint32(0x27D4EB2F)))
+
+
+def _uniform(h, j: int):
+    """Uniform number ``j`` in [0, 1) (float32) of the counter whose hash is ``h``."""
+    w = mix32(h + jnp.uint32((j + 1) * 0x632BE5AB & 0xFFFFFFFF))
+    return (w >> 8).astype(jnp.float32) * jnp.float32(2.0 ** -24)
+
+
 def uniforms(key, counter, n: int):
     """``n`` independent uniforms in [0, 1) (float32, stacked on a new last axis) for this
     ``counter`` of the stream ``key``."""
-    h = mix32(key ^ mix32(jnp.asarray(counter).astype(jnp.uint32) * jnp.uint32(_GOLDEN)
-                          + jnp.uint32(0x27D4EB2F)))
-    words = [mix32(h + jnp.uint32((j + 1) * 0x632BE5AB & 0xFFFFFFFF)) for j in range(n)]
-    return jnp.stack([(w >> 8).astype(jnp.float32) * jnp.float32(2.0 ** -24) for w in words],
-                     axis=-1)
+    h = _mixed(key, counter)
+    return jnp.stack([_uniform(h, j) for j in range(n)], axis=-1)
+
+
+def uniform(key, counter, j: int):
+    """``uniforms(key, counter, n)[..., j]`` for any ``n > j``, computing that one alone."""
+    return _uniform(_mixed(key, counter), j)

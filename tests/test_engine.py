@@ -177,6 +177,9 @@ def test_reference_rng_is_jaxims_rng():
         got = np.asarray(rng.uniforms(jnp.uint32(key), jnp.asarray(ctrs), 3))
         want = np.array([np_sarsa.counter_uniforms(key, int(c), 3) for c in ctrs], np.float32)
         np.testing.assert_array_equal(got, want)
+        for j in range(3):  # one uniform alone (the relocation draw) is the same number
+            one = np.asarray(rng.uniform(jnp.uint32(key), jnp.asarray(ctrs), j))
+            np.testing.assert_array_equal(one, want[:, j])
     u = np.array([np_sarsa.counter_uniforms(np_sarsa.stream_key(5), c, 3) for c in range(2000)])
     assert 0.0 <= u.min() and u.max() < 1.0 and abs(u.mean() - 0.5) < 0.02
 

@@ -87,7 +87,7 @@ def world_step(env: GridWorld, envtab, L, real, key):
         moved = counted >= env.relocate_every
 
         def relocate(_):
-            u = rng.uniforms(key, L["ctr"], 3)[:, 2]
+            u = rng.uniform(key, L["ctr"], 2)  # the third uniform, alone
             return jax.vmap(env.visit_target)(tvisits, target, hit, u)
 
         tvisits, target, relocated = lax.cond(jnp.any(moved), relocate,
