@@ -6,7 +6,8 @@ import matplotlib.colors as mcolors
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
-from matplotlib.text import Annotation
+from matplotlib.collections import PathCollection
+from matplotlib.quiver import Quiver
 
 import jaxim
 from jaxim import plots, stats
@@ -72,16 +73,24 @@ def test_policy_arrows_point_along_the_q_argmax():
     q = RNG.uniform(0, 1, size=(h * w, env.num_actions))
     q[:, 0] = -1.0  # never wait: every free cell gets an arrow
     q[::7] *= 0.001  # some cells below the threshold
+    q[3, :] = -1.0
+    q[3, 0] = 0.5  # one cell waits: a dot, not an arrow
     fig = plots.policy(lay, q, "t", threshold=0.01)
-    arrows = [t for t in fig.axes[0].texts if isinstance(t, Annotation)]
-    assert len(arrows) == int((~lay.walls).sum())
-    for arr in arrows:
-        (hy, hx), (ty, tx) = arr.xy, arr.xyann
-        y, x = int(round((hy + ty) / 2)), int(round((hx + tx) / 2))
+    ax = fig.axes[0]
+    (arrows,) = [c for c in ax.collections if isinstance(c, Quiver)]
+    (dots,) = [c for c in ax.collections if isinstance(c, PathCollection)]
+    free = {(int(x), int(y)) for x, y in zip(*np.nonzero(~lay.walls))}
+    tails = [(int(round(x)), int(round(y))) for y, x in arrows.get_offsets()]
+    assert set(tails) | {(0, 3)} == free and len(tails) == len(free) - 1
+    assert [tuple(p[::-1].round().astype(int)) for p in dots.get_offsets()] == [(0, 3)]
+    colours = arrows.get_facecolors()
+    for k, ((x, y), u, v) in enumerate(zip(tails, arrows.U, arrows.V)):
         dx, dy = MOVES[int(q[x * w + y].argmax())]
-        assert np.sign(hx - tx) == dx and np.sign(hy - ty) == dy, (x, y)
+        assert np.sign(v) == dx and np.sign(u) == dy and np.isclose(np.hypot(u, v),
+                                                                   0.6 * np.hypot(dx, dy))
         colour = "red" if q[x * w + y].max() > 0.01 else "tab:blue"
-        assert np.allclose(_rgb(arr.arrow_patch.get_edgecolor()), _rgb(colour))
+        assert np.allclose(colours[k][:3], _rgb(colour)), (x, y)
+    assert arrows.pivot == "middle" and arrows.angles == "xy"
     plt.close(fig)
 
 

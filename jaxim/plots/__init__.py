@@ -297,25 +297,23 @@ _CONFIDENT, _UNSURE = "red", "tab:blue"
 
 
 def _arrows(ax, layout_: Layout, q_cells: np.ndarray, threshold: float):
-    """One arrow per free cell from its centre towards the argmax-Q move (annotations, so
-    ``xy`` is the head and ``xyann`` the tail); a dot for wait or pick."""
+    """One arrow per free cell, centred on it and pointing along the argmax-Q move; a dot for
+    wait or pick. Drawn as one ``quiver`` and one set of dots per panel: a market policy has
+    about 700 cells, and an annotation per cell made each figure take 2.5 s to draw."""
     h, w = layout_.shape
     best = q_cells.argmax(axis=-1)
-    top = q_cells.max(axis=-1)
-    for x in range(h):
-        for y in range(w):
-            if layout_.walls[x, y]:
-                continue
-            i = x * w + y
-            a = int(best[i])
-            colour = _CONFIDENT if top[i] > threshold else _UNSURE
-            if a >= len(MOVES) or a == 0:  # pick or wait: a dot
-                ax.plot(y, x, "o", ms=3, color=colour)
-                continue
-            dx, dy = MOVES[a]
-            ax.annotate("", xy=(y + 0.3 * dy, x + 0.3 * dx), xytext=(y - 0.3 * dy, x - 0.3 * dx),
-                        arrowprops=dict(arrowstyle="-|>", color=colour, lw=0.9,
-                                        mutation_scale=7, shrinkA=0, shrinkB=0))
+    colours = np.where(q_cells.max(axis=-1) > threshold, _CONFIDENT, _UNSURE)
+    x, y = np.nonzero(~layout_.walls)
+    a = best[x * w + y]
+    moves = np.asarray(MOVES)
+    dot = (a == 0) | (a >= len(moves))  # wait or pick
+    step = moves[np.where(dot, 0, a)]  # [cells, (dx, dy)]
+    arrow = ~dot
+    ax.quiver(y[arrow], x[arrow], 0.6 * step[arrow, 1], 0.6 * step[arrow, 0],
+              color=colours[x * w + y][arrow], angles="xy", scale_units="xy", scale=1,
+              pivot="middle", units="xy", width=0.05, headwidth=4, headlength=4,
+              headaxislength=3.5, zorder=3)
+    ax.scatter(y[dot], x[dot], s=9, c=colours[x * w + y][dot], zorder=3)
 
 
 def _policy_legend(threshold):
