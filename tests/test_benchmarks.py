@@ -107,8 +107,10 @@ def jaxim_runs():
         env = make()
         p = engine.make_params(400, epsilon=eps, alpha=alpha, gamma=gamma,
                                seed=np.arange(400) + 10_000)
+        # 16 lanes: one compile of one phase, not five (the lane pool never changes an
+        # agent's numbers; test_engine checks that on the default pool)
         res = engine.learn(env, engine.Config(method=engine.METHODS[method], episodes=episodes,
-                                              horizon=horizon), p)
+                                              horizon=horizon, lanes=16), p)
         out[name] = (env, res)
     return out
 

@@ -7,6 +7,7 @@ another environment's Python (a fresh ``pip install -e ".[dev]"`` is enough, as 
 
 import json
 import os
+import re
 import sys
 import time
 import warnings
@@ -55,8 +56,25 @@ def _kernel_manager(tmp_path):
     return AsyncKernelManager(kernel_name="python3", kernel_spec_manager=ksm)
 
 
+#: Smaller values of the notebook's size knobs (its first code cell) for the test: every cell
+#: still runs, on about a tenth of the work (the notebook's defaults took 30 s of the suite).
+TEST_SIZES = {"EPSILON_SEEDS": 10, "EPSILON_EPISODES": 10, "EPSILON_HORIZON": 300, "SEEDS": 4,
+              "EPISODES": 20, "HORIZON": 300, "SWEEP_SEEDS": 2}
+
+
+def _with_test_sizes(nb):
+    """``nb`` with :data:`TEST_SIZES` assigned at the end of its size-knob cell, which must set
+    each of them (so a renamed knob fails here instead of leaving the notebook's size)."""
+    cell = next(c for c in nb.cells if c.cell_type == "code")
+    for name in TEST_SIZES:
+        assert re.search(rf"^{name} = ", cell.source, re.M), f"the first cell sets no {name}"
+    sizes = "\n".join(f"{k} = {v!r}" for k, v in TEST_SIZES.items())
+    cell.source += "\n# the test's sizes\n" + sizes
+    return nb
+
+
 def test_notebook_runs_top_to_bottom(tmp_path):
-    nb = _read()
+    nb = _with_test_sizes(_read())
     start = time.perf_counter()
     client = nbclient.NotebookClient(
         nb, km=_kernel_manager(tmp_path), kernel_name="python3", timeout=CELL_TIMEOUT_S,
