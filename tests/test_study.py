@@ -17,9 +17,10 @@ def _files(out):
 
 @pytest.fixture(scope="module")
 def quick_runs(tmp_path_factory):
-    """A quick study of every world. The figures are drawn where their code differs: the traps
-    (hatched cells), the relocating world (the relocation figure) and the market (a policy
-    panel per fruit-bit combination); the first grid world and two goals draw nothing new."""
+    """A quick study of every world. The figures are drawn where their code differs: the
+    relocating world (one-panel figures and the relocation figure) and the market (a policy
+    panel per fruit-bit combination). The other worlds' figures run the same code (the traps'
+    cells are drawn by test_plots); each costs 10 s of figures, so they run --no-figures."""
     outs = {}
     for sc in SCENARIOS:
         out = str(tmp_path_factory.mktemp(sc) / "res")
@@ -29,7 +30,7 @@ def quick_runs(tmp_path_factory):
     return outs
 
 
-FIGURE_WORLDS = ("traps", "relocating", "market")
+FIGURE_WORLDS = ("relocating", "market")
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
