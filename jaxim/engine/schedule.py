@@ -18,7 +18,10 @@ from .spec import Config, Params, positive_int
 _ENVS: dict = {}
 
 
-@functools.lru_cache(maxsize=32)
+#: Compiled loops kept per process: a small one holds about 8 MB (measured: 25 of them, every
+#: world x method at quick sizes, raised the peak RSS by 205 MB), and the quick study and quick
+#: report together use 31, which one process (the test suite, a notebook) should compile once.
+@functools.lru_cache(maxsize=64)
 def _compiled_for(env_key, cfg: Config, n: int, devices: tuple):
     env = _ENVS[env_key]
     mesh = Mesh(np.array(devices), ("agents",))

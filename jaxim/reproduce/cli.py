@@ -8,6 +8,7 @@ import sys
 import time
 
 from .. import thesis
+from ..study.cli import QUICK as STUDY_QUICK
 from .findings import run_findings
 from .runner import Runner, choose_settings
 from .sections import run_future, run_sensitivity
@@ -19,9 +20,12 @@ FULL = dict(seeds=thesis.EVAL_SEEDS["gridworld"], market_seeds=thesis.EVAL_SEEDS
             sens_seeds=thesis.STUDY_SEEDS, horizon=thesis.HORIZON, study_seeds=thesis.STUDY_SEEDS,
             study_horizon=thesis.HORIZON, episodes=dict(thesis.EPISODES), bands=(0.0, 2.0, 5.0),
             trim=False, grid=None)  # None: the appendix grid (jaxim.thesis.STUDY_*)
-#: ``--quick``: tiny sizes that only check that every section renders.
-QUICK = dict(seeds=3, market_seeds=3, sens_seeds=2, horizon=200, study_seeds=2,
-             study_horizon=200, episodes={s: 12 for s in thesis.SCENARIOS}, bands=(0.0, 5.0),
+#: ``--quick``: tiny sizes that only check that every section renders. Episodes and horizon are
+#: the quick study's (one home for the smoke sizes; in one process, such as the test suite, the
+#: quick report then reuses the quick study's compiled loops).
+QUICK = dict(seeds=3, market_seeds=3, sens_seeds=2, horizon=STUDY_QUICK["horizon"],
+             study_seeds=2, study_horizon=STUDY_QUICK["horizon"],
+             episodes={s: STUDY_QUICK["episodes"] for s in thesis.SCENARIOS}, bands=(0.0, 5.0),
              trim=True, grid=dict(epsilon=[0.01, 0.1], alpha=[0.5], gamma=[0.5, 1.0]))
 
 _SIZE_OPTIONS = ("study_seeds", "study_horizon", "seeds", "market_seeds", "sens_seeds")
