@@ -70,17 +70,22 @@ SLOW_TESTS = {
     "test_engine_runs_with_jax_enable_x64",
     "test_max_batch_chunking_does_not_change_results",
     "test_tde_epsilon_per_episode",
+    # 2.5-5 s each on the slowed machine of 2026-12-17 (fast subset 133 s); the modules keep
+    # faster tests of the same code (the relocation index, the relocate-every-3 step, the
+    # engine against the reference, the device probe)
+    "test_lane_pool_simulation_is_the_engine",
+    "test_relocating_world_equals_reference",
+    "test_relocation_is_uniform_over_valid_cells",
+    "test_two_devices_equal_one",
 }
 #: Parametrised families whose first case stays in the fast subset and the rest are slow: the
 #: first case exercises the same code path, the others widen it (methods, worlds, sizes).
 FIRST_CASE_ONLY = {
     "test_engine_equals_reference_with_the_same_random_stream",
-    "test_relocating_world_equals_reference",
     "test_lane_count_does_not_change_results",
     "test_reference_bfs_is_the_worlds_optimum",
     "test_trajectory_equals_direct_jax_steps",
     "test_step_is_pure",
-    "test_relocation_is_uniform_over_valid_cells",
     "test_step_env_matches_gridworld_step_on_every_state_action",
     "test_params_vmap_over_rewards_matches_worlds_built_with_them",
     "test_doc_example_runs",
