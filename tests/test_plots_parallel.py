@@ -26,6 +26,14 @@ def _draw_four(folder, env):
     plots.layout(env.layout, "layout", os.path.join(folder, "layout.png"))
 
 
+@pytest.fixture(autouse=True)
+def private_tempdir(tmp_path_factory, monkeypatch):
+    """plots.batch()'s claim folders go to a temp folder of this test's own: another process
+    drawing figures on the machine (a second test run, a study) made a shared folder's count
+    change under a test (seen with two suites at once)."""
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path_factory.mktemp("tempdir")))
+
+
 def _leftovers():
     return {n for n in os.listdir(tempfile.gettempdir()) if n.startswith("jaxim-figures-")}
 
