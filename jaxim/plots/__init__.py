@@ -299,21 +299,21 @@ _CONFIDENT, _UNSURE = "red", "tab:blue"
 def _arrows(ax, layout_: Layout, q_cells: np.ndarray, threshold: float):
     """One arrow per free cell, centred on it and pointing along the argmax-Q move; a dot for
     wait or pick. Drawn as one ``quiver`` and one set of dots per panel: a market policy has
-    about 700 cells, and an annotation per cell made each figure take 2.5 s to draw."""
+    about 700 cells, and an annotation per cell made it 3.3 s to draw instead of 2.4 s."""
     h, w = layout_.shape
     best = q_cells.argmax(axis=-1)
-    colours = np.where(q_cells.max(axis=-1) > threshold, _CONFIDENT, _UNSURE)
     x, y = np.nonzero(~layout_.walls)
     a = best[x * w + y]
+    colours = np.where(q_cells.max(axis=-1)[x * w + y] > threshold, _CONFIDENT, _UNSURE)
     moves = np.asarray(MOVES)
     dot = (a == 0) | (a >= len(moves))  # wait or pick
     step = moves[np.where(dot, 0, a)]  # [cells, (dx, dy)]
     arrow = ~dot
     ax.quiver(y[arrow], x[arrow], 0.6 * step[arrow, 1], 0.6 * step[arrow, 0],
-              color=colours[x * w + y][arrow], angles="xy", scale_units="xy", scale=1,
+              color=colours[arrow], angles="xy", scale_units="xy", scale=1,
               pivot="middle", units="xy", width=0.05, headwidth=4, headlength=4,
               headaxislength=3.5, zorder=3)
-    ax.scatter(y[dot], x[dot], s=9, c=colours[x * w + y][dot], zorder=3)
+    ax.scatter(y[dot], x[dot], s=9, c=colours[dot], zorder=3)
 
 
 def _policy_legend(threshold):
