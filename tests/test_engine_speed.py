@@ -56,18 +56,13 @@ def test_lane_pool_simulation_is_the_engine():
     params = engine.make_params(n, epsilon=np.repeat([0.01, 0.3], n // 2), alpha=0.5, gamma=0.9,
                                 seed=np.arange(n))
     cfg = engine.Config(episodes=8, horizon=60, lanes=32, return_q=False)
-    for order in (np.arange(n), np.random.default_rng(1).permutation(n)):
-        _check_simulation(ablations, engine, lanes, env, cfg, params, order,
-                          engine.default_devices())
-
-
-def _check_simulation(ablations, engine, lanes, env, cfg, params, order, devices):
-    n = len(order)
-    res = engine.run_chunk(env, cfg, params, order, devices, -(-n // len(devices)))
+    devices = engine.default_devices()
     per_dev = min(cfg.lanes, -(-n // len(devices)))
     assert per_dev < n / len(devices) and len(lanes.phase_widths(per_dev)) == 2
-    # run_chunk returns its rows in queue order (row r is agent order[r])
-    it = ablations.agent_iterations(res.steps, res.terminal)
-    sim = sum(ablations.pool_lane_steps(it[d::len(devices)], lanes.phase_widths(per_dev))
-              for d in range(len(devices)))
-    assert sim == res.lane_steps
+    for order in (np.arange(n), np.random.default_rng(1).permutation(n)):
+        res = engine.run_chunk(env, cfg, params, order, devices, -(-n // len(devices)))
+        # run_chunk returns its rows in queue order (row r is agent order[r])
+        it = ablations.agent_iterations(res.steps, res.terminal)
+        sim = sum(ablations.pool_lane_steps(it[d::len(devices)], lanes.phase_widths(per_dev))
+                  for d in range(len(devices)))
+        assert sim == res.lane_steps
