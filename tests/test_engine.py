@@ -257,6 +257,48 @@ def test_tde_epsilon_per_episode():
                                np.broadcast_to(PARAMS.epsilon[:, None], res.epsilon.shape))
 
 
+def test_episodes_and_horizon_are_values_of_one_compile():
+    """Runs that differ only in episodes (within one capacity) or horizon reuse one compiled loop,
+    and each equals the NumPy reference for its own sizes (TDE: E enters its schedule)."""
+    import jax.monitoring
+
+    compiled = []
+
+    def listen(event, duration, **kw):
+        if event == "/jax/core/compile/backend_compile_duration" and kw.get("fun_name") == "jit(run)":
+            compiled.append(duration)
+
+    first = cfg_for("tde")
+    run(TWO, first)  # compiled here, or shared with an earlier test
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        others = [cfg_for("tde", episodes=5, horizon=20), cfg_for("tde", episodes=13, horizon=45)]
+        results = [learn(TWO, cfg, PARAMS) for cfg in others]
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+    assert compiled == []
+    for cfg, res in zip(others, results):
+        assert res.returns.shape == (N, cfg.episodes)
+        ref = reference(TWO, cfg, PARAMS)
+        # TDE's epsilon to float32 rounding (XLA's exp against NumPy's, as in
+        # test_tde_epsilon_per_episode); every decision it drove, exactly
+        np.testing.assert_allclose(res.epsilon, ref["epsilon"], rtol=1e-6)
+        for f in [f for f in PER_EPISODE + PER_STATE if f != "epsilon"]:
+            np.testing.assert_array_equal(getattr(res, f), ref[f], err_msg=f)
+        np.testing.assert_allclose(res.q, ref["q"], **Q_TOL)
+    assert (results[1].terminal == -1).any() and (results[1].steps <= 45).all()
+
+
+def test_episode_capacity_holds_e_with_under_a_quarter_spare():
+    from jaxim.engine.spec import episode_capacity
+
+    caps = np.array([episode_capacity(e) for e in range(1, 20001)])
+    e = np.arange(1, 20001)
+    assert (caps >= e).all() and (caps[:16] == 16).all()
+    assert (caps[16:] < 1.25 * e[16:]).all() and (np.diff(caps) >= 0).all()
+    assert len(set(caps[:16].tolist() + [episode_capacity(8), episode_capacity(12)])) == 1
+
+
 @pytest.mark.parametrize("method", ["sarsa", "cpm"])
 def test_relocating_world_equals_reference(method):
     cfg = cfg_for(method, RELOC_CFG)

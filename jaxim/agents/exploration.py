@@ -52,15 +52,22 @@ def policy_probs(q, epsilon, random_ties: bool = True):
     return eps / n_actions + (1 - eps) * mask / n_ties[..., None]
 
 
-def tde_epsilon(episode, episodes, tau=0.1, epsilon0=0.5):
+def tde_epsilon(episode, episodes, tau=0.1, epsilon0=0.5, scale=None):
     """Time-decreasing epsilon (§3.3.5, Fig A.9), docs/design.md §3.7's reading.
 
     ``epsilon0`` for the first quarter of the ``episodes``, then
     ``epsilon0 * exp(-(episode - E/4) / (tau * E))``. The printed caption formula
     ``0.5 e^{-(t - 0.75E) / 0.5E}`` exceeds 1 at t = E/4; with ``tau = 0.5`` this keeps its
     denominator, ``tau = 0.1`` (default) ends near 3e-4.
+
+    ``episodes`` may be a traced value; ``scale``, where given, is ``tau * E`` already rounded
+    to float32 (the engine computes it on the host, so a traced E gives the numbers a Python E
+    gives).
     """
     episode = jnp.asarray(episode, jnp.float32)
+    if not isinstance(episodes, (int, float)):
+        episodes = jnp.asarray(episodes, jnp.float32)
     quarter = episodes / 4.0
-    decayed = epsilon0 * jnp.exp(-(episode - quarter) / (tau * episodes))
+    decayed = epsilon0 * jnp.exp(-(episode - quarter) / (tau * episodes if scale is None
+                                                         else scale))
     return jnp.where(episode < quarter, epsilon0, decayed).astype(jnp.float32)

@@ -42,12 +42,29 @@ from .rules import INTRINSIC_RULES, SCHEDULE_RULES, TD_TARGETS, Step, state_shap
 from .spec import Config, Params
 
 
+class Sizes(NamedTuple):
+    """A run's sizes, passed to the compiled loop as values (not compiled in), so runs that
+    differ only in them share one compile (docs/design.md §4): E, H, and TDE's denominator
+    ``tau * E`` (rounded to float32 on the host, as a Python constant would be)."""
+
+    episodes: jax.Array   # int32 []
+    horizon: jax.Array    # int32 []
+    tde_scale: jax.Array  # float32 []
+
+
+def sizes_of(cfg: Config) -> Sizes:
+    """The host values of :class:`Sizes` for ``cfg``."""
+    return Sizes(np.int32(cfg.episodes), np.int32(cfg.horizon),
+                 np.float32(cfg.tau * cfg.episodes))
+
+
 class Carry(NamedTuple):
     lanes: tuple       # packed lane fields
     agents: tuple      # packed agent fields
     ptr: jax.Array     # next queue position
     q: jax.Array       # f32 [(n + 1) * S, A]: every agent's Q table, row agent * S + state
-    stats: jax.Array   # f32 [n + 1, E + 1, NSTAT]: per-episode statistics (column E: scratch)
+    stats: jax.Array   # f32 [n + 1, C + 1, NSTAT]: per-episode statistics, C >= E the
+    #                    capacity (spec.episode_capacity); column C: scratch
     visits: jax.Array  # int32 [(n + 1) * S]
     last: jax.Array    # int32 [(n + 1) * S]
     istate: dict       # the intrinsic reward's per-agent state, each [n + 1, ...]
@@ -95,7 +112,7 @@ def world_step(env: GridWorld, envtab, L, real, key):
     return s2, r, tid, goal, tvisits, target, relocated
 
 
-def _initial_carry(env, cfg: Config, n: int, w0: int, lane_types, ishapes, ptab, queue):
+def _initial_carry(env, capacity: int, n: int, w0: int, lane_types, ishapes, ptab, queue):
     """Every lane holds the next agent of the queue, about to choose its first action at S."""
     n_states, n_actions = env.num_states, env.num_actions
     target = tuple(int(v) for v in env.initial_target)
@@ -105,20 +122,21 @@ def _initial_carry(env, cfg: Config, n: int, w0: int, lane_types, ishapes, ptab,
     return Carry(
         lanes=ln.pack(lanes, lane_types), agents=ln.load(ptab, queue[:w0].astype(jnp.int32)),
         ptr=jnp.int32(w0), q=jnp.zeros(((n + 1) * n_states, n_actions), jnp.float32),
-        stats=jnp.zeros((n + 1, cfg.episodes + 1, NSTAT), jnp.float32),
+        stats=jnp.zeros((n + 1, capacity + 1, NSTAT), jnp.float32),
         visits=jnp.zeros(((n + 1) * n_states,), jnp.int32),
         last=jnp.full(((n + 1) * n_states,), -1, jnp.int32),
         istate={k: jnp.zeros((n + 1,) + shape, dtype) for k, (shape, dtype) in ishapes.items()},
         iters=jnp.zeros((), jnp.int32))
 
 
-def _outputs(env, cfg: Config, n: int, out) -> dict:
-    """The host-bound arrays of the finished loop (the scratch rows dropped)."""
-    n_states, start, E = env.num_states, env.start_index, cfg.episodes
+def _outputs(env, cfg: Config, n: int, E, capacity: int, out) -> dict:
+    """The host-bound arrays of the finished loop (the scratch rows dropped; the statistics
+    keep their ``capacity`` columns, of which the host keeps the first E)."""
+    n_states, start = env.num_states, env.start_index
     # Every episode starts on S: count those occupations too.
     visits = out.visits.reshape(n + 1, n_states)[:n].at[:, start].add(E)
     last = out.last.reshape(n + 1, n_states)[:n].at[:, start].set(E - 1)
-    result = dict(stats=out.stats[:n, :E], visits=visits, last=last,
+    result = dict(stats=out.stats[:n, :capacity], visits=visits, last=last,
                   lane_steps=out.lane_steps[None])
     if cfg.return_q:
         result["q"] = out.q.reshape(n + 1, n_states, env.num_actions)[:n]
@@ -163,11 +181,13 @@ def _intrinsic_reward(rule, cfg: Config, n: int, pstar, istate, agent_params, go
     return jnp.where(counts, ri, 0.0), istate
 
 
-def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
-    """The per-device learning loop over ``n`` agent slots: ``(params, queue) -> outputs``.
-    ``cpu``: apply the XLA:CPU workarounds of :mod:`jaxim.engine.lanes`."""
+def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = True):
+    """The per-device learning loop over ``n`` agent slots: ``(params, queue, sizes) ->
+    outputs``, for any episode count up to ``capacity`` (``cfg``'s episodes and horizon are not
+    read: they come as :class:`Sizes`). ``cpu``: apply the XLA:CPU workarounds of
+    :mod:`jaxim.engine.lanes`."""
     n_states, n_actions = env.num_states, env.num_actions
-    E, H = cfg.episodes, cfg.horizon
+    C = capacity
     W0 = min(cfg.lanes, n)
     start = env.start_index
     reloc = env.relocate_every > 0
@@ -181,13 +201,14 @@ def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
     lane_consts = dict(iret=0.0, nreloc=0, target_r=init_target[0], target_c=init_target[1],
                        tvisits=0)
 
-    def run(params: Params, queue):
+    def run(params: Params, queue, sizes: Sizes):
+        E, H = sizes.episodes, sizes.horizon
         envtab = jnp.asarray(env_np)
         pstar = jnp.asarray(env.optimal_steps, jnp.float32)
         ptab = ln.agent_table(params, n)
         n_real = jnp.sum(queue < n, dtype=jnp.int32)
         one = ln.runtime_one(queue, n) if cpu else None
-        carry = _initial_carry(env, cfg, n, W0, lane_types, ishapes, ptab, queue)
+        carry = _initial_carry(env, C, n, W0, lane_types, ishapes, ptab, queue)
 
         def body(cs: Carry, W):
             L = ln.unpack(cs.lanes, lane_types)
@@ -227,7 +248,7 @@ def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
 
             # --- choose a' from s' by the epsilon-greedy policy (Alg. 3); at S after a terminal
             s_sel = jnp.where(terminated, start, s2)
-            eps_sel = schedule(P_["eps"], L["e"] + terminated, cfg)
+            eps_sel = schedule(P_["eps"], L["e"] + terminated, cfg, sizes)
             row = cs.q[srow + s_sel]  # [W, A]
             a2 = exploration.epsilon_greedy(row, eps_sel, u[:, 0], u[:, 1], u[:, 1],
                                             cfg.random_ties)
@@ -255,9 +276,10 @@ def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
             nreloc = L["nreloc"] + relocated.astype(jnp.int32)
             stat_row = jnp.stack([ret, iret, t1.astype(jnp.float32),
                                   jnp.where(terminated, tid, -1).astype(jnp.float32),
-                                  schedule(P_["eps"], L["e"], cfg) * jnp.ones((W,), jnp.float32),
+                                  schedule(P_["eps"], L["e"], cfg, sizes)
+                                  * jnp.ones((W,), jnp.float32),
                                   nreloc.astype(jnp.float32)], axis=-1)
-            stats = cs.stats.at[aid, jnp.where(ended, L["e"], E)].set(stat_row)
+            stats = cs.stats.at[aid, jnp.where(ended, L["e"], C)].set(stat_row)
 
             # --- advance the lanes; a lane whose agent is done loads the next from the queue
             e = L["e"] + ended.astype(jnp.int32)
@@ -272,7 +294,7 @@ def local_loop(env: GridWorld, cfg: Config, n: int, cpu: bool = True):
                          stats=stats, visits=visits, last=last, istate=istate,
                          iters=cs.iters + 1)
 
-        return _outputs(env, cfg, n, _run_phases(carry, body, n_real, W0, n))
+        return _outputs(env, cfg, n, E, C, _run_phases(carry, body, n_real, W0, n))
 
     return run
 

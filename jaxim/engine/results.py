@@ -56,9 +56,10 @@ class Results:
                           for k, v in fields.items()})
 
 
-def from_outputs(out: dict, sel: np.ndarray, return_q: bool) -> Results:
-    """:class:`Results` of the agents at rows ``sel`` of one compiled call's host outputs."""
-    stats = out["stats"][sel]
+def from_outputs(out: dict, sel: np.ndarray, return_q: bool, episodes: int) -> Results:
+    """:class:`Results` of the agents at rows ``sel`` of one compiled call's host outputs (their
+    first ``episodes`` columns of statistics: the loop holds a few spare ones)."""
+    stats = out["stats"][sel, :episodes]
     return Results(
         returns=stats[..., RET], intrinsic=stats[..., IRET],
         steps=stats[..., STEPS].astype(np.int32), terminal=stats[..., TERM].astype(np.int32),

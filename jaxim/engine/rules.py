@@ -30,11 +30,12 @@ TD_TARGETS: dict[str, Callable] = {
 }
 
 # --------------------------------------------------------------------------- epsilon schedules
-# ``schedule(epsilon_param, episode, config) -> epsilon`` of that episode.
+# ``schedule(epsilon_param, episode, config, sizes) -> epsilon`` of that episode; ``sizes``: the
+# run's :class:`jaxim.engine.loop.Sizes` (E and H are values of the run, not of the compile).
 SCHEDULE_RULES: dict[str, Callable] = {
-    "constant": lambda eps, episode, cfg: eps,
-    "tde": lambda eps, episode, cfg: exploration.tde_epsilon(episode, cfg.episodes, cfg.tau,
-                                                             cfg.epsilon0),
+    "constant": lambda eps, episode, cfg, sizes: eps,
+    "tde": lambda eps, episode, cfg, sizes: exploration.tde_epsilon(
+        episode, sizes.episodes, cfg.tau, cfg.epsilon0, scale=sizes.tde_scale),
 }
 
 

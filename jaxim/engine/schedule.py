@@ -11,9 +11,9 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from ..envs.grid import GridWorld
-from .loop import local_loop
+from .loop import local_loop, sizes_of
 from .results import Results, from_outputs, merge
-from .spec import Config, Params, positive_int
+from .spec import Config, Params, compile_key, positive_int
 
 _ENVS: dict = {}
 
@@ -22,22 +22,24 @@ _ENVS: dict = {}
 #: world x method at quick sizes, raised the peak RSS by 205 MB), and the quick study and quick
 #: report together use 31, which one process (the test suite, a notebook) should compile once.
 @functools.lru_cache(maxsize=64)
-def _compiled_for(env_key, cfg: Config, n: int, devices: tuple):
+def _compiled_for(env_key, static: Config, capacity: int, n: int, devices: tuple):
     env = _ENVS[env_key]
     mesh = Mesh(np.array(devices), ("agents",))
     cpu = devices[0].platform == "cpu"
-    run = jax.shard_map(local_loop(env, cfg, n, cpu=cpu), mesh=mesh,
-                        in_specs=(P("agents"), P("agents")), out_specs=P("agents"),
+    run = jax.shard_map(local_loop(env, static, n, capacity, cpu=cpu), mesh=mesh,
+                        in_specs=(P("agents"), P("agents"), P()), out_specs=P("agents"),
                         check_vma=False)
     return jax.jit(run), mesh
 
 
 def compiled(env: GridWorld, cfg: Config, n: int, devices: tuple):
-    """The jitted, sharded loop for ``n`` agent slots per device, cached by the world's content
-    (two equal worlds share one compile)."""
+    """The jitted, sharded loop for ``n`` agent slots per device, called as ``fn(params, queue,
+    sizes)``; cached by the world's content (two equal worlds share one compile) and by
+    :func:`~jaxim.engine.spec.compile_key` (runs that differ only in episodes or horizon share
+    one)."""
     key = env.content_key
     _ENVS.setdefault(key, env)
-    return _compiled_for(key, cfg, n, tuple(devices))
+    return _compiled_for(key, *compile_key(cfg), n, tuple(devices))
 
 
 def default_devices() -> tuple:
@@ -102,9 +104,13 @@ def run_chunk(env: GridWorld, config: Config, params: Params, idx: np.ndarray, d
     args = jax.tree.map(lambda x: jax.make_array_from_callback(x.shape, sharding,
                                                                lambda i, x=x: x[i]),
                         (local_params, queue))
-    out = fn(*args)
+    replicated = NamedSharding(mesh, P())
+    sizes = jax.tree.map(lambda x: jax.make_array_from_callback((), replicated,
+                                                                lambda i, x=x: x),
+                         sizes_of(config))
+    out = fn(*args, sizes)
     if jax.process_count() > 1:
         from jax.experimental import multihost_utils
 
         out = multihost_utils.process_allgather(out, tiled=True)
-    return from_outputs(jax.device_get(out), flat_pos, config.return_q)
+    return from_outputs(jax.device_get(out), flat_pos, config.return_q, config.episodes)

@@ -121,6 +121,21 @@ def positive_int(name, value) -> int:
     return int(value)
 
 
+def episode_capacity(episodes: int) -> int:
+    """The episode columns a compiled loop holds: at least 16, else E rounded up to a multiple
+    of a quarter of its highest power of two (under 25% spare), so that runs of nearby episode
+    counts share one compile (docs/design.md §4): 1-16 -> 16, 20 -> 20, 100 -> 112,
+    300 -> 320, 5000 -> 5120."""
+    shift = max(0, int(episodes).bit_length() - 3)
+    return max(16, -(-int(episodes) >> shift) << shift)
+
+
+def compile_key(cfg: Config) -> tuple[Config, int]:
+    """What a compiled loop depends on: ``cfg`` without its episodes and horizon (the loop
+    takes them as values, :class:`jaxim.engine.loop.Sizes`), and the episode capacity."""
+    return dataclasses.replace(cfg, episodes=0, horizon=0), episode_capacity(cfg.episodes)
+
+
 def validate_config(cfg: Config) -> Config:
     """Raise ``ValueError`` naming the field, its value and what is allowed."""
     resolve_method(cfg.method)
