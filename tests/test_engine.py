@@ -7,8 +7,8 @@ refused with a message naming the parameter, the value and the allowed range.
 Compiles are the cost here (about a second each): the engine caches compiled loops by (world
 content, Config, slots, devices), so the tests share a few module-level Configs and agent counts.
 Two jobs run in background subprocesses started at the top of the module, on the second core:
-the every-method x every-world NaN sweep, and the 2-host-device run (XLA_FLAGS must be set before
-jax is imported). ``python tests/test_engine.py nan|devices OUT.npz ...`` runs one of them.
+the NaN sweep (every method on the market, the world-dependent rewards on every world), and the
+2-host-device run (XLA_FLAGS must be set before jax is imported). ``python tests/test_engine.py nan|devices OUT.npz ...`` runs one of them.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 import jaxim
-from jaxim import engine
+from jaxim import engine, thesis
 from jaxim.engine import METHODS, Config, learn, make_params, resolve_method, validate_config
 
 import np_sarsa
@@ -122,7 +122,13 @@ def run(env, cfg, params=PARAMS, **kw):
 
 
 # ----------------------------------------------------------------------------- background jobs
-NAN_WORLDS = (("gridworld", "two-goals", "traps"), ("relocating", "market"))
+#: The NaN sweep's (world, method) pairs. The TD rules and the schedules see the world only
+#: through Q's shape and the rewards, so they run on the richest world (the market: several
+#: goals, traps, pick and fruit bits); the intrinsic rewards index goals (IM, CM, CPM) or states
+#: (count), so they run on every world: 24 compiles instead of the 40 of every pair.
+NAN_PAIRS = tuple(("market", m) for m in METHODS) + tuple(
+    (w, m) for w in ("gridworld", "two-goals", "traps", "relocating")
+    for m in METHODS if METHODS[m].intrinsic != "none")
 
 
 def _spawn(out, *args, env=None):
@@ -148,8 +154,7 @@ def background(request, tmp_path_factory):
         jobs["devices"] = _spawn(tmp / "devices.npz", "devices",
                                  env={"XLA_FLAGS": flags.strip()})
     if "test_no_nan_or_inf_anywhere" in selected:
-        for i, worlds in enumerate(NAN_WORLDS):
-            jobs[f"nan{i}"] = _spawn(tmp / f"nan{i}.npz", "nan", *worlds)
+        jobs["nan"] = _spawn(tmp / "nan.npz", "nan")
     yield jobs
     for proc, _ in jobs.values():
         if proc.poll() is None:
@@ -665,40 +670,35 @@ def _nan_params():
                        beta=[0.1, 1.0, 0.1, 0.5, 0.1, 0.1, 2.0, 10.0], seed=np.arange(8) + 77)
 
 
-def _nan_job(path, *worlds):
+def _nan_job(path):
     out = {}
-    for w in worlds:
-        env = jaxim.make(w)
-        for m in METHODS:
-            res = learn(env, cfg_for(m, Config(**NAN_CFG)), _nan_params())
-            for f in FIELDS:
-                out[f"{w}/{m}/{f}"] = np.asarray(getattr(res, f))
+    for w, m in NAN_PAIRS:
+        res = learn(jaxim.make(w), cfg_for(m, Config(**NAN_CFG)), _nan_params())
+        for f in FIELDS:
+            out[f"{w}/{m}/{f}"] = np.asarray(getattr(res, f))
     np.savez(path, **out)
 
 
 def test_no_nan_or_inf_anywhere(background):
-    """Every method of METHODS on every named world (8 agents x 5 episodes, horizon 300): every
-    output finite and in range."""
-    results = {}
-    for name, job in background.items():
-        if name.startswith("nan"):
-            results.update(finish(job))
+    """Every method of METHODS on the market and every intrinsic reward on every named world
+    (:data:`NAN_PAIRS`; 8 agents x 5 episodes, horizon 300): every output finite and in range."""
+    results = finish(background["nan"])
+    assert {w for w, _ in NAN_PAIRS} == set(thesis.SCENARIOS)
     H, E = NAN_CFG["horizon"], NAN_CFG["episodes"]
-    for w in sum(NAN_WORLDS, ()):
+    for w, m in NAN_PAIRS:
         env = jaxim.make(w)
-        for m in METHODS:
-            r = {f: results[f"{w}/{m}/{f}"] for f in FIELDS}
-            for f in ("returns", "intrinsic", "epsilon", "q"):
-                assert np.isfinite(r[f]).all(), (w, m, f)
-            assert ((r["steps"] >= 1) & (r["steps"] <= H)).all(), (w, m)
-            assert ((r["terminal"] >= -1) & (r["terminal"] < env.num_terminals)).all(), (w, m)
-            assert (r["terminal"][r["steps"] < H] >= 0).all(), (w, m)
-            assert r["q"].shape == (8, env.num_states, env.num_actions)
-            np.testing.assert_array_equal(r["visits"].sum(1), r["steps"].sum(1) + E)
-            if METHODS[m].intrinsic == "none":
-                assert (r["intrinsic"] == 0).all()
-            if w == "relocating":
-                assert (r["relocations"] == 0).all()  # 5 episodes < 10 visits
+        r = {f: results[f"{w}/{m}/{f}"] for f in FIELDS}
+        for f in ("returns", "intrinsic", "epsilon", "q"):
+            assert np.isfinite(r[f]).all(), (w, m, f)
+        assert ((r["steps"] >= 1) & (r["steps"] <= H)).all(), (w, m)
+        assert ((r["terminal"] >= -1) & (r["terminal"] < env.num_terminals)).all(), (w, m)
+        assert (r["terminal"][r["steps"] < H] >= 0).all(), (w, m)
+        assert r["q"].shape == (8, env.num_states, env.num_actions)
+        np.testing.assert_array_equal(r["visits"].sum(1), r["steps"].sum(1) + E)
+        if METHODS[m].intrinsic == "none":
+            assert (r["intrinsic"] == 0).all()
+        if w == "relocating":
+            assert (r["relocations"] == 0).all()  # 5 episodes < 10 visits
 
 
 if __name__ == "__main__":
