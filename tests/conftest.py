@@ -96,7 +96,21 @@ FIRST_CASE_ONLY = {
 }
 
 
+#: The modules that take longest (test time plus the subprocesses they start, CPU seconds on 2
+#: cores, 2026-12-18), run first: ``pytest -n`` (pytest-xdist, ``--dist loadfile``) hands whole
+#: modules to its workers in collection order, and longest-first keeps the last module from
+#: running alone at the end. A module not named keeps its place after these.
+LONGEST_FIRST = ("test_engine", "test_reproduce", "test_benchmarks", "test_study",
+                 "test_distributed", "test_select", "test_gymnax", "test_envs", "test_notebook")
+
+
+def _module_rank(item):
+    name = item.module.__name__.rpartition(".")[2] if getattr(item, "module", None) else ""
+    return LONGEST_FIRST.index(name) if name in LONGEST_FIRST else len(LONGEST_FIRST)
+
+
 def pytest_collection_modifyitems(config, items):
+    items.sort(key=_module_rank)  # stable: a module's tests keep their order
     seen = set()
     for item in items:
         name = getattr(item, "originalname", None) or item.name.split("[")[0]
