@@ -96,21 +96,32 @@ FIRST_CASE_ONLY = {
 }
 
 
-#: The modules that take longest (test time plus the subprocesses they start, CPU seconds on 2
-#: cores, 2026-12-18), run first: ``pytest -n`` (pytest-xdist, ``--dist loadfile``) hands whole
-#: modules to its workers in collection order, and longest-first keeps the last module from
-#: running alone at the end. A module not named keeps its place after these.
-LONGEST_FIRST = ("test_engine", "test_reproduce", "test_benchmarks", "test_study",
-                 "test_distributed", "test_select", "test_gymnax", "test_envs", "test_notebook")
+#: Modules that run the same compiled programs (the thesis's worlds and methods at quick sizes:
+#: the quick report, the quick studies, the docs' examples): ``pytest -n`` (pytest-xdist,
+#: ``--dist loadgroup``) gives them to one worker, which compiles each program once, as one
+#: process would. Every other module is a group of its own (its module fixtures run once).
+SHARED_PROGRAMS = ("test_reproduce", "test_study", "test_study_world", "test_docs", "test_faults")
+#: Then the longest modules (CPU seconds with the subprocesses they start, 2 cores, 2026-12-18),
+#: so that the workers end together; a module not named keeps its place after these.
+LONGEST_FIRST = SHARED_PROGRAMS + ("test_engine", "test_benchmarks", "test_distributed",
+                                   "test_select", "test_gymnax", "test_envs", "test_notebook")
+
+
+def _module(item) -> str:
+    return item.module.__name__.rpartition(".")[2] if getattr(item, "module", None) else ""
 
 
 def _module_rank(item):
-    name = item.module.__name__.rpartition(".")[2] if getattr(item, "module", None) else ""
+    name = _module(item)
     return LONGEST_FIRST.index(name) if name in LONGEST_FIRST else len(LONGEST_FIRST)
 
 
 def pytest_collection_modifyitems(config, items):
     items.sort(key=_module_rank)  # stable: a module's tests keep their order
+    for item in items:
+        name = _module(item)
+        item.add_marker(pytest.mark.xdist_group("shared-programs" if name in SHARED_PROGRAMS
+                                                else name or item.nodeid.split("::")[0]))
     seen = set()
     for item in items:
         name = getattr(item, "originalname", None) or item.name.split("[")[0]
