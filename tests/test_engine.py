@@ -340,7 +340,8 @@ def test_learning_curves_agree_with_reference_statistically():
     """Mean steps per episode over 400 seeds: jaxim (its counter stream) against the reference
     driven by NumPy's own generator (other seeds). Per block of 2 episodes the two means must
     agree within 4 standard errors of their difference; as a check that the bound has power, a
-    reference that does not learn (alpha = 0) must fall outside it."""
+    reference that does not learn (alpha = 0; 100 seeds are plenty for a difference this size,
+    and its long episodes are most of the test's time) must fall outside it."""
     n, cfg = 400, cfg_for("sarsa")
     jx = learn_big().steps[:n].astype(np.float64)
     ref_params = take(_BIG_PARAMS, np.arange(n))._replace(seed=np.arange(n) + 10**6)
@@ -357,7 +358,7 @@ def test_learning_curves_agree_with_reference_statistically():
     assert np.abs(z(jx, npr)).max() < 4.0, (blocks(jx).mean(0), blocks(npr).mean(0))
     # the curves do go down (learning), so the comparison is not vacuous
     assert blocks(jx).mean(0)[-1] < 0.7 * blocks(jx).mean(0)[0], blocks(jx).mean(0)
-    frozen = ref_params._replace(alpha=np.zeros(n, np.float32))
+    frozen = take(ref_params, np.arange(100))._replace(alpha=np.zeros(100, np.float32))
     no_learning = reference(TWO, cfg, frozen, NumpyStream)["steps"].astype(np.float64)
     assert np.abs(z(jx, no_learning)).max() > 4.0
 
