@@ -17,8 +17,9 @@ import pytest
 # runs), so that they compile each program once, not once per process. It starts empty (a clean
 # run compiles everything once) and is removed at the end; a user's own cache setting is left as
 # it is. JAX reads the setting when it is imported, so importing it first keeps this process off
-# the cache: its programs never repeat (engine.compiled caches them), and writing each entry
-# cost 7% of the fast subset's time.
+# the cache (in a serial run its programs never repeat: engine.compiled caches them, and writing
+# each entry cost 7% of the fast subset's time). The xdist workers inherit the setting and use
+# it; keeping them off it too changed nothing measurable (7m09 with, 7m10 without, 2026-12-18).
 import jax  # noqa: E402,F401
 
 _XLA_CACHE = None
