@@ -342,7 +342,10 @@ def policy(layout_: Layout, q: np.ndarray, title: str, path: str | None = None,
         ax.legend(handles=_policy_legend(threshold) + layout_legend(layout_), fontsize=7,
                   loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=4)
         return save_figure(fig, path)
-    fig, axes = plt.subplots(4, 2, figsize=(14, 10.5))
+    # The panels share their axes: coordinates on the outer panels only, so the figure's text
+    # (what tight_layout, the tight bounding box and the drawing each measure again) is a third
+    # of one labelled per panel.
+    fig, axes = plt.subplots(4, 2, figsize=(14, 10.5), sharex=True, sharey=True)
     q5 = q.reshape(n_cells, combos, -1)
     for bits in range(combos):
         ax = axes.flat[bits]
@@ -350,6 +353,7 @@ def policy(layout_: Layout, q: np.ndarray, title: str, path: str | None = None,
         _arrows(ax, layout_, q5[:, bits], threshold)
         held = [f for i, f in enumerate(FRUITS) if bits & (1 << i)] or ["nothing"]
         ax.set_title("holding " + ", ".join(held), fontsize=9)
+        ax.label_outer()
     fig.suptitle(title)
     fig.legend(handles=_policy_legend(threshold) + layout_legend(layout_), fontsize=8,
                loc="lower center", ncol=5)
