@@ -8,7 +8,8 @@ Compiles are the cost here (about a second each): the engine caches compiled loo
 content, Config, slots, devices), so the tests share a few module-level Configs and agent counts.
 Two jobs run in background subprocesses started at the top of the module, on the second core:
 the NaN sweep (every method on the market, the world-dependent rewards on every world), and the
-2-host-device run (XLA_FLAGS must be set before jax is imported). ``python tests/test_engine.py nan|devices OUT.npz ...`` runs one of them.
+2-host-device run (XLA_FLAGS must be set before jax is imported). ``python tests/test_engine.py
+nan|devices OUT.npz ...`` runs one of them.
 """
 
 from __future__ import annotations
