@@ -128,7 +128,7 @@ def run(env, cfg, params=PARAMS, **kw):
 #: goals, traps, pick and fruit bits); the intrinsic rewards index goals (IM, CM, CPM) or states
 #: (count), so they run on every world: 24 compiles instead of the 40 of every pair.
 NAN_PAIRS = tuple(("market", m) for m in METHODS) + tuple(
-    (w, m) for w in ("gridworld", "two-goals", "traps", "relocating")
+    (w, m) for w in thesis.SCENARIOS if w != "market"
     for m in METHODS if METHODS[m].intrinsic != "none")
 
 
@@ -685,7 +685,6 @@ def test_no_nan_or_inf_anywhere(background):
     """Every method of METHODS on the market and every intrinsic reward on every named world
     (:data:`NAN_PAIRS`; 8 agents x 5 episodes, horizon 300): every output finite and in range."""
     results = finish(background["nan"])
-    assert {w for w, _ in NAN_PAIRS} == set(thesis.SCENARIOS)
     H, E = NAN_CFG["horizon"], NAN_CFG["episodes"]
     for w, m in NAN_PAIRS:
         env = jaxim.make(w)
