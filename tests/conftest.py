@@ -98,11 +98,13 @@ FIRST_CASE_ONLY = {
 
 
 #: Modules that run the same compiled programs (the thesis's worlds and methods at quick sizes:
-#: the quick report, the quick studies, the docs' examples, the chunk-file tests): ``pytest -n``
+#: the quick report, the quick studies, the docs' examples, the chunk-file tests, then the NaN
+#: sweep, which runs 18 of its 24 loops at the same sizes): ``pytest -n``
 #: (pytest-xdist, ``--dist loadgroup``) gives them to one worker, which compiles each program
 #: once, as one process would. Every other module is a group of its own (its module fixtures
 #: run once).
-SHARED_PROGRAMS = ("test_reproduce", "test_study", "test_study_world", "test_docs", "test_faults")
+SHARED_PROGRAMS = ("test_reproduce", "test_study", "test_study_world", "test_docs", "test_faults",
+                   "test_finite")
 #: Then the longest modules (CPU seconds with the subprocesses they start, 2 cores, 2026-12-18),
 #: so that the workers end together; a module not named keeps its place after these.
 LONGEST_FIRST = SHARED_PROGRAMS + ("test_engine", "test_benchmarks", "test_distributed",

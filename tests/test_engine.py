@@ -1,15 +1,14 @@
 """The learning engine (jaxim.engine) against the independent NumPy learner of tests/np_sarsa.py,
 hand formulas for the intrinsic rewards, and the engine's promises: the same seed gives the same
 numbers whatever the batch, lane count, chunking or device count; refilled lanes stay busy; the
-relocating target moves every ``relocate_every``-th visit; no NaN/inf anywhere; bad inputs are
+relocating target moves every ``relocate_every``-th visit; bad inputs are
 refused with a message naming the parameter, the value and the allowed range.
 
 Compiles are the cost here (about a second each): the engine caches compiled loops by (world
 content, Config, slots, devices), so the tests share a few module-level Configs and agent counts.
-Two jobs run in background subprocesses started at the top of the module, on the second core:
-the NaN sweep (every method on the market, the world-dependent rewards on every world), and the
-2-host-device run (XLA_FLAGS must be set before jax is imported). ``python tests/test_engine.py
-nan|devices OUT.npz ...`` runs one of them.
+The 2-host-device run is a subprocess started at the top of the module (XLA_FLAGS must be set
+before jax is imported); ``python tests/test_engine.py devices OUT.npz`` runs it. The NaN sweep
+is tests/test_finite.py.
 """
 
 from __future__ import annotations
@@ -24,7 +23,7 @@ import numpy as np
 import pytest
 
 import jaxim
-from jaxim import engine, thesis
+from jaxim import engine
 from jaxim.engine import METHODS, Config, learn, make_params, resolve_method, validate_config
 
 import np_sarsa
@@ -123,15 +122,6 @@ def run(env, cfg, params=PARAMS, **kw):
 
 
 # ----------------------------------------------------------------------------- background jobs
-#: The NaN sweep's (world, method) pairs. The TD rules and the schedules see the world only
-#: through Q's shape and the rewards, so they run on the richest world (the market: several
-#: goals, traps, pick and fruit bits); the intrinsic rewards index goals (IM, CM, CPM) or states
-#: (count), so they run on every world: 24 compiles instead of the 40 of every pair.
-NAN_PAIRS = tuple(("market", m) for m in METHODS) + tuple(
-    (w, m) for w in thesis.SCENARIOS if w != "market"
-    for m in METHODS if METHODS[m].intrinsic != "none")
-
-
 def _spawn(out, *args, env=None):
     """``python tests/test_engine.py JOB OUT ARGS...`` in the background, importing the same
     jaxim as this process."""
@@ -154,8 +144,6 @@ def background(request, tmp_path_factory):
         flags = (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2")
         jobs["devices"] = _spawn(tmp / "devices.npz", "devices",
                                  env={"XLA_FLAGS": flags.strip()})
-    if "test_no_nan_or_inf_anywhere" in selected:
-        jobs["nan"] = _spawn(tmp / "nan.npz", "nan")
     yield jobs
     for proc, _ in jobs.values():
         if proc.poll() is None:
@@ -660,48 +648,6 @@ def test_other_bad_calls():
         make_params(epsilon=[0.1, 0.2], seed=[1, 2, 3])
 
 
-# ============================================================================= no NaN, no inf
-NAN_CFG = dict(episodes=5, horizon=300)
-
-
-def _nan_params():
-    return make_params(8, epsilon=[0.0, 0.1, 0.3, 1.0, 0.5, 0.05, 0.2, 1.0],
-                       alpha=[0.5, 1.0, 0.1, 0.5, 1.0, 0.0, 0.9, 1.0],
-                       gamma=[0.5, 1.0, 0.9, 0.0, 0.99, 0.5, 1.0, 1.0],
-                       c=[-100.0, -200.0, -100.0, 100.0, -1.0, -100.0, -1e4, -100.0],
-                       beta=[0.1, 1.0, 0.1, 0.5, 0.1, 0.1, 2.0, 10.0], seed=np.arange(8) + 77)
-
-
-def _nan_job(path):
-    out = {}
-    for w, m in NAN_PAIRS:
-        res = learn(jaxim.make(w), cfg_for(m, Config(**NAN_CFG)), _nan_params())
-        for f in FIELDS:
-            out[f"{w}/{m}/{f}"] = np.asarray(getattr(res, f))
-    np.savez(path, **out)
-
-
-def test_no_nan_or_inf_anywhere(background):
-    """Every method of METHODS on the market and every intrinsic reward on every named world
-    (:data:`NAN_PAIRS`; 8 agents x 5 episodes, horizon 300): every output finite and in range."""
-    results = finish(background["nan"])
-    H, E = NAN_CFG["horizon"], NAN_CFG["episodes"]
-    for w, m in NAN_PAIRS:
-        env = jaxim.make(w)
-        r = {f: results[f"{w}/{m}/{f}"] for f in FIELDS}
-        for f in ("returns", "intrinsic", "epsilon", "q"):
-            assert np.isfinite(r[f]).all(), (w, m, f)
-        assert ((r["steps"] >= 1) & (r["steps"] <= H)).all(), (w, m)
-        assert ((r["terminal"] >= -1) & (r["terminal"] < env.num_terminals)).all(), (w, m)
-        assert (r["terminal"][r["steps"] < H] >= 0).all(), (w, m)
-        assert r["q"].shape == (8, env.num_states, env.num_actions)
-        np.testing.assert_array_equal(r["visits"].sum(1), r["steps"].sum(1) + E)
-        if METHODS[m].intrinsic == "none":
-            assert (r["intrinsic"] == 0).all()
-        if w == "relocating":
-            assert (r["relocations"] == 0).all()  # 5 episodes < 10 visits
-
-
 if __name__ == "__main__":
     job, path, *rest = sys.argv[1:]
-    {"devices": _devices_job, "nan": _nan_job}[job](path, *rest)
+    {"devices": _devices_job}[job](path, *rest)
