@@ -136,11 +136,6 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
     if io.is_main_process():
         budget.announce(env, cfg, len(params.seed))
     unique, back = _dedupe(params) if dedupe else (params, np.arange(len(params.seed)))
-    want_q = cfg.return_q
-    # The chunk's name depends on what the caller asked for (with or without Q tables); the
-    # compiled loop always brings Q back, so one compile serves both, and small calls of
-    # similar size.
-    run_cfg = dataclasses.replace(cfg, return_q=True)
 
     def run_one(idx, per_dev):
         path = fp = None
@@ -150,9 +145,7 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
             cached = _cached(path, lambda: load_chunk(path, env, cfg, unique, idx, fp))
             if cached is not None:
                 return cached
-        out = engine.run_chunk(env, run_cfg, unique, idx, devices, per_dev)
-        if not want_q:
-            out.q = None
+        out = engine.run_chunk(env, cfg, unique, idx, devices, per_dev)
         if path is not None and io.is_main_process():
             _write_results(path, out, {"kind": "chunk", "fingerprint": fp},
                            _chunk_params(unique, idx))

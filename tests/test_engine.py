@@ -251,9 +251,8 @@ def test_tde_epsilon_per_episode():
                                np.broadcast_to(PARAMS.epsilon[:, None], res.epsilon.shape))
 
 
-def test_episodes_and_horizon_are_values_of_one_compile():
-    """Runs that differ only in episodes (within one capacity) or horizon reuse one compiled loop,
-    and each equals the NumPy reference for its own sizes (TDE: E enters its schedule)."""
+def _loop_compiles(thunk) -> list:
+    """The learning loops compiled while ``thunk()`` runs (durations), and its result."""
     import jax.monitoring
 
     compiled = []
@@ -262,25 +261,58 @@ def test_episodes_and_horizon_are_values_of_one_compile():
         if event == "/jax/core/compile/backend_compile_duration" and kw.get("fun_name") == "jit(run)":
             compiled.append(duration)
 
-    first = cfg_for("tde")
-    run(TWO, first)  # compiled here, or shared with an earlier test
     jax.monitoring.register_event_duration_secs_listener(listen)
     try:
-        others = [cfg_for("tde", episodes=5, horizon=20), cfg_for("tde", episodes=13, horizon=45)]
-        results = [learn(TWO, cfg, PARAMS) for cfg in others]
+        return compiled, thunk()
     finally:
         jax.monitoring.unregister_event_duration_listener(listen)
+
+
+@pytest.mark.parametrize("method,others", [
+    ("tde", [dict(episodes=5, horizon=20), dict(episodes=13, horizon=45),
+             dict(tau=0.5, epsilon0=0.3), dict(tau=0.05, epsilon0=0.9, return_q=False)]),
+    ("im", [dict(return_q=False, horizon=30)]),
+], ids=["tde", "im"])
+def test_run_values_share_one_compile(method, others):
+    """Runs that differ only in ``spec.RUN_VALUES`` (episodes within one capacity, horizon, TDE's
+    tau and epsilon0) or in ``return_q`` reuse one compiled loop, and each equals the
+    NumPy reference for its own numbers (TDE: E, tau and epsilon0 enter its schedule)."""
+    run(TWO, cfg_for(method))  # compiled here, or shared with an earlier test
+    cfgs = [cfg_for(method, **kw) for kw in others]
+    compiled, results = _loop_compiles(lambda: [learn(TWO, cfg, PARAMS) for cfg in cfgs])
     assert compiled == []
-    for cfg, res in zip(others, results):
+    for cfg, res in zip(cfgs, results):
         assert res.returns.shape == (N, cfg.episodes)
+        assert (res.q is None) == (not cfg.return_q)
         ref = reference(TWO, cfg, PARAMS)
         # TDE's epsilon to float32 rounding (XLA's exp against NumPy's, as in
         # test_tde_epsilon_per_episode); every decision it drove, exactly
         np.testing.assert_allclose(res.epsilon, ref["epsilon"], rtol=1e-6)
         for f in [f for f in PER_EPISODE + PER_STATE if f != "epsilon"]:
             np.testing.assert_array_equal(getattr(res, f), ref[f], err_msg=f)
-        np.testing.assert_allclose(res.q, ref["q"], **Q_TOL)
-    assert (results[1].terminal == -1).any() and (results[1].steps <= 45).all()
+        if cfg.return_q:
+            np.testing.assert_allclose(res.q, ref["q"], **Q_TOL)
+    if method == "tde":
+        assert (results[1].terminal == -1).any() and (results[1].steps <= 45).all()
+        assert results[2].epsilon[:, 0].tolist() == [np.float32(0.3)] * N
+
+
+def test_a_rule_that_reads_a_run_value_from_the_config_fails_when_traced():
+    """The compiled loop's config holds ``spec.RUN_VALUES`` as None: a rule reading the episode
+    count from it fails loudly instead of using a stale number."""
+    from jaxim.engine import rules
+
+    def stale(step, state, cfg):
+        return step.misachievement / cfg.episodes, state
+
+    rules.INTRINSIC_RULES["stale_episodes"] = rules.Intrinsic(stale)
+    try:
+        cfg = Config(method=engine.Method("sarsa", "constant", "stale_episodes"), episodes=2,
+                     horizon=10)
+        with pytest.raises(TypeError):
+            learn(TWO, cfg, make_params(2, seed=[0, 1]))
+    finally:
+        del rules.INTRINSIC_RULES["stale_episodes"]
 
 
 def test_episode_capacity_holds_e_with_under_a_quarter_spare():

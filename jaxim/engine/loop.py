@@ -42,20 +42,23 @@ from .rules import INTRINSIC_RULES, SCHEDULE_RULES, TD_TARGETS, Step, state_shap
 from .spec import Config, Params
 
 
-class Sizes(NamedTuple):
-    """A run's sizes, passed to the compiled loop as values (not compiled in), so runs that
-    differ only in them share one compile (docs/design.md §4): E, H, and TDE's denominator
-    ``tau * E`` (rounded to float32 on the host, as a Python constant would be)."""
+class RunValues(NamedTuple):
+    """The numbers of a run that the compiled loop takes as values (``spec.RUN_VALUES``), not
+    compiled in, so runs that differ only in them share one compile (docs/design.md §4.8): E,
+    H, and TDE's start epsilon0 and its denominator ``tau * E`` (rounded to float32 on the host,
+    as a Python constant would be). Each is a float32 or int32 scalar, as the constant it
+    replaced was once cast into the computation."""
 
     episodes: jax.Array   # int32 []
     horizon: jax.Array    # int32 []
     tde_scale: jax.Array  # float32 []
+    epsilon0: jax.Array   # float32 []
 
 
-def sizes_of(cfg: Config) -> Sizes:
-    """The host values of :class:`Sizes` for ``cfg``."""
-    return Sizes(np.int32(cfg.episodes), np.int32(cfg.horizon),
-                 np.float32(cfg.tau * cfg.episodes))
+def run_values(cfg: Config) -> RunValues:
+    """The host values of :class:`RunValues` for ``cfg``."""
+    return RunValues(np.int32(cfg.episodes), np.int32(cfg.horizon),
+                     np.float32(cfg.tau * cfg.episodes), np.float32(cfg.epsilon0))
 
 
 class Carry(NamedTuple):
@@ -129,18 +132,16 @@ def _initial_carry(env, capacity: int, n: int, w0: int, lane_types, ishapes, pta
         iters=jnp.zeros((), jnp.int32))
 
 
-def _outputs(env, cfg: Config, n: int, E, capacity: int, out) -> dict:
+def _outputs(env, n: int, E, capacity: int, out) -> dict:
     """The host-bound arrays of the finished loop (the scratch rows dropped; the statistics
     keep their ``capacity`` columns, of which the host keeps the first E)."""
     n_states, start = env.num_states, env.start_index
     # Every episode starts on S: count those occupations too.
     visits = out.visits.reshape(n + 1, n_states)[:n].at[:, start].add(E)
     last = out.last.reshape(n + 1, n_states)[:n].at[:, start].set(E - 1)
-    result = dict(stats=out.stats[:n, :capacity], visits=visits, last=last,
-                  lane_steps=out.lane_steps[None])
-    if cfg.return_q:
-        result["q"] = out.q.reshape(n + 1, n_states, env.num_actions)[:n]
-    return result
+    return dict(stats=out.stats[:n, :capacity], visits=visits, last=last,
+                lane_steps=out.lane_steps[None],
+                q=out.q.reshape(n + 1, n_states, env.num_actions)[:n])
 
 
 def _next_lanes(v: dict, finished, ended, truncated, real, start: int, target0: tuple) -> dict:
@@ -182,9 +183,9 @@ def _intrinsic_reward(rule, cfg: Config, n: int, pstar, istate, agent_params, go
 
 
 def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = True):
-    """The per-device learning loop over ``n`` agent slots: ``(params, queue, sizes) ->
-    outputs``, for any episode count up to ``capacity`` (``cfg``'s episodes and horizon are not
-    read: they come as :class:`Sizes`). ``cpu``: apply the XLA:CPU workarounds of
+    """The per-device learning loop over ``n`` agent slots: ``(params, queue, values) ->
+    outputs``, for any episode count up to ``capacity`` (``cfg``'s ``spec.RUN_VALUES`` are not
+    read: they come as :class:`RunValues`). ``cpu``: apply the XLA:CPU workarounds of
     :mod:`jaxim.engine.lanes`."""
     n_states, n_actions = env.num_states, env.num_actions
     C = capacity
@@ -201,8 +202,8 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
     lane_consts = dict(iret=0.0, nreloc=0, target_r=init_target[0], target_c=init_target[1],
                        tvisits=0)
 
-    def run(params: Params, queue, sizes: Sizes):
-        E, H = sizes.episodes, sizes.horizon
+    def run(params: Params, queue, values: RunValues):
+        E, H = values.episodes, values.horizon
         envtab = jnp.asarray(env_np)
         pstar = jnp.asarray(env.optimal_steps, jnp.float32)
         ptab = ln.agent_table(params, n)
@@ -248,7 +249,7 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
 
             # --- choose a' from s' by the epsilon-greedy policy (Alg. 3); at S after a terminal
             s_sel = jnp.where(terminated, start, s2)
-            eps_sel = schedule(P_["eps"], L["e"] + terminated, cfg, sizes)
+            eps_sel = schedule(P_["eps"], L["e"] + terminated, cfg, values)
             row = cs.q[srow + s_sel]  # [W, A]
             a2 = exploration.epsilon_greedy(row, eps_sel, u[:, 0], u[:, 1], u[:, 1],
                                             cfg.random_ties)
@@ -276,7 +277,7 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
             nreloc = L["nreloc"] + relocated.astype(jnp.int32)
             stat_row = jnp.stack([ret, iret, t1.astype(jnp.float32),
                                   jnp.where(terminated, tid, -1).astype(jnp.float32),
-                                  schedule(P_["eps"], L["e"], cfg, sizes)
+                                  schedule(P_["eps"], L["e"], cfg, values)
                                   * jnp.ones((W,), jnp.float32),
                                   nreloc.astype(jnp.float32)], axis=-1)
             stats = cs.stats.at[aid, jnp.where(ended, L["e"], C)].set(stat_row)
@@ -294,7 +295,7 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
                          stats=stats, visits=visits, last=last, istate=istate,
                          iters=cs.iters + 1)
 
-        return _outputs(env, cfg, n, E, C, _run_phases(carry, body, n_real, W0, n))
+        return _outputs(env, n, E, C, _run_phases(carry, body, n_real, W0, n))
 
     return run
 

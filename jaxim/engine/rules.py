@@ -30,12 +30,13 @@ TD_TARGETS: dict[str, Callable] = {
 }
 
 # --------------------------------------------------------------------------- epsilon schedules
-# ``schedule(epsilon_param, episode, config, sizes) -> epsilon`` of that episode; ``sizes``: the
-# run's :class:`jaxim.engine.loop.Sizes` (E and H are values of the run, not of the compile).
+# ``schedule(epsilon_param, episode, config, values) -> epsilon`` of that episode; ``values``:
+# the run's :class:`jaxim.engine.loop.RunValues` (E, tau and epsilon0 are values of the run, not
+# of the compile).
 SCHEDULE_RULES: dict[str, Callable] = {
-    "constant": lambda eps, episode, cfg, sizes: eps,
-    "tde": lambda eps, episode, cfg, sizes: exploration.tde_epsilon(
-        episode, sizes.episodes, cfg.tau, cfg.epsilon0, scale=sizes.tde_scale),
+    "constant": lambda eps, episode, cfg, values: eps,
+    "tde": lambda eps, episode, cfg, values: exploration.tde_epsilon(
+        episode, values.episodes, epsilon0=values.epsilon0, scale=values.tde_scale),
 }
 
 
@@ -72,7 +73,9 @@ class Intrinsic:
     ``agents`` a scratch row); ``state(world, config) -> {name: (shape, dtype)}`` declares that
     state's per-agent shapes (zeros at the start); ``every_step``: the reward is given on every
     real step (else only on a step into a terminal, as §3.4's three are). ``reward=None``: no
-    intrinsic reward (and no intrinsic return carried)."""
+    intrinsic reward (and no intrinsic return carried). ``config`` is the compiled loop's
+    :class:`~jaxim.engine.Config`: its ``spec.RUN_VALUES`` (episodes, horizon, tau, epsilon0)
+    are None there, values of the run."""
 
     reward: Callable | None
     state: Callable | None = None

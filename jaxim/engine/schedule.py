@@ -11,7 +11,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from ..envs.grid import GridWorld
-from .loop import local_loop, sizes_of
+from .loop import local_loop, run_values
 from .results import Results, from_outputs, merge
 from .spec import Config, Params, compile_key, positive_int
 
@@ -34,9 +34,9 @@ def _compiled_for(env_key, static: Config, capacity: int, n: int, devices: tuple
 
 def compiled(env: GridWorld, cfg: Config, n: int, devices: tuple):
     """The jitted, sharded loop for ``n`` agent slots per device, called as ``fn(params, queue,
-    sizes)``; cached by the world's content (two equal worlds share one compile) and by
-    :func:`~jaxim.engine.spec.compile_key` (runs that differ only in episodes or horizon share
-    one)."""
+    values)``; cached by the world's content (two equal worlds share one compile) and by
+    :func:`~jaxim.engine.spec.compile_key` (runs that differ only in the values of
+    ``spec.RUN_VALUES`` or in ``return_q`` share one)."""
     key = env.content_key
     _ENVS.setdefault(key, env)
     return _compiled_for(key, *compile_key(cfg), n, tuple(devices))
@@ -105,10 +105,12 @@ def run_chunk(env: GridWorld, config: Config, params: Params, idx: np.ndarray, d
                                                                lambda i, x=x: x[i]),
                         (local_params, queue))
     replicated = NamedSharding(mesh, P())
-    sizes = jax.tree.map(lambda x: jax.make_array_from_callback((), replicated,
-                                                                lambda i, x=x: x),
-                         sizes_of(config))
-    out = fn(*args, sizes)
+    values = jax.tree.map(lambda x: jax.make_array_from_callback((), replicated,
+                                                                 lambda i, x=x: x),
+                          run_values(config))
+    out = fn(*args, values)
+    if not config.return_q:  # computed (one compile serves both), not brought to the host
+        out = {k: v for k, v in out.items() if k != "q"}
     if jax.process_count() > 1:
         from jax.experimental import multihost_utils
 

@@ -130,10 +130,20 @@ def episode_capacity(episodes: int) -> int:
     return max(16, -(-int(episodes) >> shift) << shift)
 
 
+#: The :class:`Config` fields that the compiled loop takes as values of the run
+#: (:class:`jaxim.engine.loop.RunValues`), not compiled in: runs that differ only in them share
+#: one compile (docs/design.md §4.8).
+RUN_VALUES = ("episodes", "horizon", "tau", "epsilon0")
+
+
 def compile_key(cfg: Config) -> tuple[Config, int]:
-    """What a compiled loop depends on: ``cfg`` without its episodes and horizon (the loop
-    takes them as values, :class:`jaxim.engine.loop.Sizes`), and the episode capacity."""
-    return dataclasses.replace(cfg, episodes=0, horizon=0), episode_capacity(cfg.episodes)
+    """What a compiled loop depends on: ``cfg`` with its :data:`RUN_VALUES` set to None (the
+    loop reads them from :class:`~jaxim.engine.loop.RunValues`; a rule that read them from the
+    config would fail when traced, not run with a stale number) and ``return_q`` True (the loop
+    always computes Q; :func:`~jaxim.engine.schedule.run_chunk` leaves it on the device when it
+    is not asked for), and the episode capacity."""
+    return (dataclasses.replace(cfg, return_q=True, **dict.fromkeys(RUN_VALUES)),
+            episode_capacity(cfg.episodes))
 
 
 def validate_config(cfg: Config) -> Config:
