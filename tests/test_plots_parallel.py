@@ -101,3 +101,48 @@ def test_a_job_that_cannot_be_pickled_is_drawn_here(tmp_path):
     assert parallel._portable(jobs[-1]) is None and parallel._portable(jobs[0]) is not None
     parallel.draw_all(jobs, 2)  # no worker could get the last: this process drew it
     assert sorted(os.listdir(tmp_path)) == ["0.png", "1.png", "local.png"]
+
+
+PROBE = '''
+import sys
+
+from jaxim.plots.parallel import deferrable
+
+
+@deferrable
+def modules(path=None):
+    with open(path, "w") as f:
+        f.write(",".join(m for m in ("jax", "jaxim.engine", "jaxim.envs.grid") if m in sys.modules))
+
+
+@deferrable
+def grid_states(path=None):
+    import jaxim
+
+    with open(path, "w") as f:
+        f.write(str(jaxim.make("gridworld").num_states))
+'''
+
+
+def test_a_worker_draws_without_importing_jax_yet_a_figure_can_use_all_of_jaxim(tmp_path):
+    """The worker's own entry point, given the jobs as draw_all gives them: a job that imports
+    only jaxim's figure modules runs without JAX; one that calls ``jaxim.make`` gets jaxim's
+    whole ``__init__`` run then, and the world it asked for."""
+    import pickle
+    import subprocess
+    import sys
+
+    (tmp_path / "figure_probe.py").write_text(PROBE)
+    folder = tmp_path / "jobs"
+    folder.mkdir()
+    jobs = [("figure_probe", "modules", (), {"path": str(tmp_path / "modules.txt")}),
+            ("figure_probe", "grid_states", (), {"path": str(tmp_path / "states.txt")}),
+            ("figure_probe", "modules", (), {"path": str(tmp_path / "after.txt")})]
+    with open(folder / "jobs.pkl", "wb") as f:
+        pickle.dump(({}, [str(tmp_path)] + sys.path, [pickle.dumps(j) for j in jobs]), f)
+    proc = subprocess.run([sys.executable, "-c", parallel._WORKER, parallel.__file__,
+                           str(folder)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "modules.txt").read_text() == ""
+    assert (tmp_path / "states.txt").read_text() == str(make("gridworld").num_states)
+    assert "jax" in (tmp_path / "after.txt").read_text().split(",")

@@ -7,7 +7,10 @@ returns None; the block's end draws the queue: a share in this process, the rest
 fresh worker interpreters (``python -c`` running :func:`_worker`; no ``multiprocessing``, so a
 user's script is never re-imported by a worker). The workers get the jobs, this process's
 matplotlib ``rcParams`` and its ``sys.path`` through a temporary folder that this process
-writes and removes; each process takes the next job no other has taken. A job that cannot be
+writes and removes; each process takes the next job no other has taken. A worker imports jaxim's
+figure modules without running the ``__init__`` of ``jaxim`` and ``jaxim.envs``, which import JAX
+and set up XLA's devices: 2 CPU-seconds of every worker's start, for nothing matplotlib uses
+(:func:`_package_without_init`). A job that cannot be
 pickled (its data, or a function defined in ``__main__``) is drawn here. Called without a
 ``path``, or outside a block, a figure function draws at once and returns the Figure. An error
 in a worker is raised here with its traceback, after every worker has ended. Files are the
@@ -110,7 +113,8 @@ def draw_all(jobs: list, workers: int) -> None:
         rc = {k: v for k, v in matplotlib.rcParams.items() if k != "backend"}
         with open(os.path.join(folder, "jobs.pkl"), "wb") as f:
             pickle.dump((rc, sys.path, [p for p in payloads if p is not None]), f)
-        procs = [subprocess.Popen([sys.executable, "-c", _WORKER, folder],
+        procs = [subprocess.Popen([sys.executable, "-c", _WORKER, os.path.abspath(__file__),
+                                   folder],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
                  for _ in range(workers - 1)]
         error = None
@@ -146,11 +150,42 @@ def _take_jobs(folder: str, jobs: list) -> None:
         _run(job)
 
 
-_WORKER = "import sys; from jaxim.plots.parallel import _worker; _worker(sys.argv[1])"
+#: A worker runs this file (``sys.argv[1]``, so the same jaxim as its parent's) as a script,
+#: not as ``jaxim.plots.parallel``: importing it would run the package's ``__init__``.
+_WORKER = ("import runpy, sys; "
+           "runpy.run_path(sys.argv[1], run_name='jaxim_figure_worker')['_worker'](sys.argv[2])")
+
+
+def _package_without_init(name: str, folder: str) -> None:
+    """Put the package ``name`` (in ``folder``) into ``sys.modules`` without running its
+    ``__init__``, so that its submodules import alone. The first name asked of the package that
+    is not a submodule runs the ``__init__`` then (a figure function of the user's that calls
+    ``jaxim.make``, say), so nothing is missing, only later."""
+    import importlib
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        name, os.path.join(folder, "__init__.py"), submodule_search_locations=[folder])
+    module = importlib.util.module_from_spec(spec)
+
+    def __getattr__(attr):
+        if os.path.exists(os.path.join(folder, attr + ".py")) \
+                or os.path.isfile(os.path.join(folder, attr, "__init__.py")):
+            return importlib.import_module(f"{name}.{attr}")
+        del module.__getattr__
+        spec.loader.exec_module(module)
+        return getattr(module, attr)
+
+    module.__getattr__ = __getattr__
+    sys.modules[name] = module
 
 
 def _worker(folder: str) -> None:
-    """A worker's life: the parent's rcParams and import path, then jobs until none is left."""
+    """A worker's life: jaxim's packages without their ``__init__``, the parent's rcParams and
+    import path, then jobs until none is left."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    _package_without_init("jaxim", root)
+    _package_without_init("jaxim.envs", os.path.join(root, "envs"))
     import matplotlib
 
     matplotlib.use("Agg")
