@@ -78,6 +78,8 @@ SLOW_TESTS = {
     "test_relocating_world_equals_reference",
     "test_relocation_is_uniform_over_valid_cells",
     "test_two_devices_equal_one",
+    # 2026-12-18: a fresh interpreter that imports JAX halfway (the figure worker's own entry)
+    "test_a_worker_draws_without_importing_jax_yet_a_figure_can_use_all_of_jaxim",
 }
 #: Parametrised families whose first case stays in the fast subset and the rest are slow: the
 #: first case exercises the same code path, the others widen it (methods, worlds, sizes).
@@ -99,12 +101,13 @@ FIRST_CASE_ONLY = {
 
 #: Modules that run the same compiled programs (the thesis's worlds and methods at quick sizes:
 #: the quick report, the quick studies, the docs' examples, the chunk-file tests, then the NaN
-#: sweep, which runs 18 of its 24 loops at the same sizes): ``pytest -n``
+#: sweep, which runs 18 of its 24 loops at the same sizes, and the results tests, 2 of 3):
+#: ``pytest -n``
 #: (pytest-xdist, ``--dist loadgroup``) gives them to one worker, which compiles each program
 #: once, as one process would. Every other module is a group of its own (its module fixtures
 #: run once).
 SHARED_PROGRAMS = ("test_reproduce", "test_study", "test_study_world", "test_docs", "test_faults",
-                   "test_finite")
+                   "test_finite", "test_results")
 #: Then the longest modules (CPU seconds with the subprocesses they start, 2 cores, 2026-12-18),
 #: so that the workers end together; a module not named keeps its place after these.
 LONGEST_FIRST = SHARED_PROGRAMS + ("test_engine", "test_benchmarks", "test_distributed",
