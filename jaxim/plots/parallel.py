@@ -7,14 +7,14 @@ returns None; the block's end draws the queue: a share in this process, the rest
 fresh worker interpreters (``python -c`` running :func:`_worker`; no ``multiprocessing``, so a
 user's script is never re-imported by a worker). The workers get the jobs, this process's
 matplotlib ``rcParams`` and its ``sys.path`` through a temporary folder that this process
-writes and removes; each process takes the next job no other has taken. A worker imports jaxim's
-figure modules without running the ``__init__`` of ``jaxim`` and ``jaxim.envs``, which import JAX
-and set up XLA's devices: 2 CPU-seconds of every worker's start, for nothing matplotlib uses
-(:func:`_package_without_init`). A job that cannot be
-pickled (its data, or a function defined in ``__main__``) is drawn here. Called without a
-``path``, or outside a block, a figure function draws at once and returns the Figure. An error
-in a worker is raised here with its traceback, after every worker has ended. Files are the
-same byte for byte whichever process draws them.
+writes and removes; each process takes the next job no other has taken. A worker imports
+jaxim's figure modules without running the ``__init__`` of ``jaxim`` and ``jaxim.envs``, which
+import JAX and set up XLA's devices: 2 CPU-seconds of every worker's start, for nothing
+matplotlib uses (:func:`_package_without_init`). A job that cannot be pickled (its data, or a
+function defined in ``__main__``) is drawn here. Called without a ``path``, or outside a block,
+a figure function draws at once and returns the Figure. An error in a worker is raised here
+with its traceback, after every worker has ended. Files are the same byte for byte whichever
+process draws them.
 """
 
 from __future__ import annotations
