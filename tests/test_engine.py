@@ -251,8 +251,9 @@ def test_tde_epsilon_per_episode():
                                np.broadcast_to(PARAMS.epsilon[:, None], res.epsilon.shape))
 
 
-def _loop_compiles(thunk) -> list:
-    """The learning loops compiled while ``thunk()`` runs (durations), and its result."""
+def _loop_compiles(thunk) -> tuple:
+    """``(durations, result)``: the learning loops compiled while ``thunk()`` runs, and what it
+    returned."""
     import jax.monitoring
 
     compiled = []

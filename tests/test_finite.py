@@ -42,18 +42,16 @@ def _params():
 def test_no_nan_or_inf_anywhere(world):
     params = _params()
     env = jaxim.make(world)
-    for w, m in PAIRS:
-        if w != world:
-            continue
+    for m in [m for w, m in PAIRS if w == world]:
         r = learn(env, Config(method=resolve_method(m), episodes=E, horizon=H), params)
         for f in ("returns", "intrinsic", "epsilon", "q"):
-            assert np.isfinite(getattr(r, f)).all(), (w, m, f)
-        assert ((r.steps >= 1) & (r.steps <= H)).all(), (w, m)
-        assert ((r.terminal >= -1) & (r.terminal < env.num_terminals)).all(), (w, m)
-        assert (r.terminal[r.steps < H] >= 0).all(), (w, m)
+            assert np.isfinite(getattr(r, f)).all(), (world, m, f)
+        assert ((r.steps >= 1) & (r.steps <= H)).all(), (world, m)
+        assert ((r.terminal >= -1) & (r.terminal < env.num_terminals)).all(), (world, m)
+        assert (r.terminal[r.steps < H] >= 0).all(), (world, m)
         assert r.q.shape == (16, env.num_states, env.num_actions)
         np.testing.assert_array_equal(r.visits.sum(1), r.steps.sum(1) + E)
         if METHODS[m].intrinsic == "none":
             assert (r.intrinsic == 0).all()
-        if w == "relocating":
+        if world == "relocating":
             assert (r.relocations == 0).all()  # 5 episodes < 10 visits
