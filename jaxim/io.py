@@ -15,6 +15,7 @@ import hashlib
 import json
 import os
 import socket
+import stat
 import sys
 import tempfile
 import time
@@ -54,21 +55,40 @@ def umask() -> int:
     return mask
 
 
+#: Every temporary file jaxim writes starts with this: the next run may remove such leftovers
+#: of a killed one, and nothing else.
+TMP_PREFIX = ".tmp-jaxim-"
+
+
 def atomic_write(path: str, write: Callable[[str], None]) -> None:
     """Write through a temporary file in the same folder, then rename: a reader never sees a
-    half-written file, and an interrupted write leaves nothing behind under ``path``."""
+    half-written file, and an interrupted write leaves nothing behind under ``path``.
+
+    The temporary file is created exclusively (``mkstemp``: never through an existing name or
+    link) and given its mode through its descriptor; before the rename it must still be that
+    same file, so one swapped under its name while it was written is refused, not moved into
+    place. The rename replaces ``path`` itself: a symlink there is replaced, not followed."""
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.splitext(path)[1])
-    os.close(fd)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX, suffix=os.path.splitext(path)[1])
     try:
+        os.fchmod(fd, 0o666 & ~umask())
+        made = os.fstat(fd)
         write(tmp)
-        os.chmod(tmp, 0o666 & ~umask())
+        now = os.lstat(tmp)
+        if not os.path.samestat(made, now):
+            raise FileCheckError(tmp, "was replaced by something else while jaxim wrote it; "
+                                      "nothing was written through it")
         os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+        try:
+            if os.path.samestat(os.fstat(fd), os.lstat(tmp)):
+                os.remove(tmp)
+        except OSError:
+            pass
         raise
+    finally:
+        os.close(fd)
 
 
 def atomic_text(path: str, text: str) -> None:
@@ -178,26 +198,70 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+#: The most of a lock file read back: a holder's record is a few hundred bytes.
+_LOCK_READ = 1 << 16
+
+
+def _open_lock(path: str, create: bool) -> int:
+    """A descriptor of the lock file ``path`` (read-write with ``create``, else read-only),
+    never through a link and never anything but a regular file (a FIFO would block, a device
+    would be written to): :class:`FolderLocked` names what is there instead. A missing file
+    raises FileNotFoundError when ``create`` is false."""
+    flags = ((os.O_RDWR if create else os.O_RDONLY) | os.O_NONBLOCK
+             | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0))
+    try:
+        fd = os.open(path, flags | (os.O_CREAT if create else 0), 0o666)
+    except FileNotFoundError:
+        raise
+    except OSError as e:
+        if os.path.islink(path):
+            what = "a symlink"
+        elif os.path.isdir(path):
+            what = "a folder"
+        else:
+            what = f"not openable ({e.strerror})"
+        raise FolderLocked(_unsafe_lock(path, what)) from None
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode):
+        os.close(fd)
+        what = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+        raise FolderLocked(_unsafe_lock(path, what))
+    return fd
+
+
+def _unsafe_lock(path: str, what: str) -> str:
+    return (f"the lock file {path!r} is {what}; jaxim writes its lock only as a regular file of "
+            "its own and never through a link: remove it (it is not jaxim's) and run again")
+
+
+def _read_fd(fd: int) -> str:
+    os.lseek(fd, 0, os.SEEK_SET)
+    return os.read(fd, _LOCK_READ).decode("utf-8", errors="replace")
+
+
 def lock_holder(folder: str) -> dict | None:
     """Who holds ``folder``'s lock (``{"pid", "host", "since", "command"}``), or None when it is
-    free: no lock file, or one left by a process that is gone."""
+    free: no lock file, or one left by a process that is gone. A lock path that is a link, a
+    folder, a FIFO or a device raises :class:`FolderLocked` saying so."""
     path = os.path.join(folder, LOCK_NAME)
     try:
-        with open(path) as f:
-            text = f.read()
+        fd = _open_lock(path, create=False)
     except FileNotFoundError:
         return None
     try:
-        import fcntl
+        text = _read_fd(fd)
+        try:
+            import fcntl
 
-        with open(path) as f:
             try:
-                fcntl.flock(f, fcntl.LOCK_SH | fcntl.LOCK_NB)
+                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
             except BlockingIOError:
                 return _parse_holder(text)
             return None  # nobody holds it: whatever the file says is stale
-    except (ImportError, OSError):
-        pass
+        except (ImportError, OSError):
+            pass
+    finally:
+        os.close(fd)
     holder = _parse_holder(text)  # no flock here: the pid decides, on this host
     if not isinstance(holder.get("pid"), int) or "host" not in holder:
         return None  # empty or unreadable: no process records itself as holding it
@@ -236,32 +300,36 @@ class FolderLock:
 
         os.makedirs(self.folder, exist_ok=True)
         for _ in range(10):  # retry if the file was replaced between open and flock
-            f = open(self.path, "a+")
+            fd = _open_lock(self.path, create=True)
             try:
-                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                f.seek(0)
-                holder = _parse_holder(f.read())
-                f.close()
+                holder = _parse_holder(_read_fd(fd))
+                os.close(fd)
                 raise FolderLocked(f"{self.folder!r} is in use by another study: "
                                    f"{describe_holder(holder)}; wait for it to finish, or choose "
                                    "another --out") from None
             except OSError as e:
-                f.close()
+                os.close(fd)
                 if e.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS):
                     raise
                 return self._enter_without_flock()
-            if os.path.exists(self.path) and os.path.samestat(os.fstat(f.fileno()),
-                                                               os.stat(self.path)):
+            if self._still_ours(fd):
                 break
-            f.close()
+            os.close(fd)
         else:
             raise FolderLocked(f"cannot take the lock {self.path}: it keeps changing")
-        f.seek(0)
-        self._report_stale(_parse_holder(f.read()))
-        self._f = f
-        self._write(f)
+        self._report_stale(_parse_holder(_read_fd(fd)))
+        self._f = fd
+        self._write(fd)
         return self
+
+    def _still_ours(self, fd: int) -> bool:
+        """Whether the lock's name still leads to the file ``fd`` (not replaced, not a link)."""
+        try:
+            return os.path.samestat(os.fstat(fd), os.lstat(self.path))
+        except FileNotFoundError:
+            return False
 
     def _enter_without_flock(self):
         """Filesystems without ``flock`` (some network disks): the pid check alone."""
@@ -270,11 +338,10 @@ class FolderLock:
             raise FolderLocked(f"{self.folder!r} is in use by another study: "
                                f"{describe_holder(holder)}; wait for it to finish, or remove "
                                f"{self.path} if that process is gone")
-        if os.path.exists(self.path):
-            with open(self.path) as f:
-                self._report_stale(_parse_holder(f.read()))
-        self._f = open(self.path, "w")
-        self._write(self._f)
+        fd = _open_lock(self.path, create=True)
+        self._report_stale(_parse_holder(_read_fd(fd)))
+        self._f = fd
+        self._write(fd)
         return self
 
     def _report_stale(self, old: dict) -> None:
@@ -282,21 +349,22 @@ class FolderLock:
             print(f"note: taking over the lock on {self.folder!r} left by "
                   f"{describe_holder(old)}, which is no longer running", file=self.stream)
 
-    def _write(self, f) -> None:
-        f.seek(0)
-        f.truncate()
-        f.write(json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
-                            "since": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                            "command": self.command}))
-        f.flush()
-        os.chmod(self.path, 0o666 & ~umask())
+    def _write(self, fd: int) -> None:
+        """The holder's record, through the descriptor only (no name is reopened or chmod-ed)."""
+        record = json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                             "since": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                             "command": self.command}).encode()
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, record, 0)
+        os.fchmod(fd, 0o666 & ~umask())
 
     def __exit__(self, *exc):
         if self._f is not None:
             try:
-                os.remove(self.path)  # still holding the lock: nobody else can have it
-            except FileNotFoundError:
+                if self._still_ours(self._f):  # still holding the lock: nobody else can have it
+                    os.remove(self.path)
+            except OSError:
                 pass
-            self._f.close()
+            os.close(self._f)
             self._f = None
         return False

@@ -242,10 +242,17 @@ def check_out(args) -> None:
                          + ("not a folder" if not os.path.isdir(probe) else "read-only") + ")")
     _check_path_length(out, probe)
     chunks = os.path.join(out, "chunks")
+    if os.path.islink(chunks):
+        raise StudyError(f"{chunks!r} is a symlink; a study never follows a link with its "
+                         "chunks (it would write and remove files elsewhere): remove the link "
+                         "or choose another --out")
     if os.path.lexists(chunks) and not (os.path.isdir(chunks) and os.access(chunks, os.W_OK)):
         raise StudyError(f"{chunks!r} is not a writable folder; a study keeps its finished "
                          "chunks there: fix its permissions or choose another --out")
-    holder = io.lock_holder(out) if os.path.isdir(out) else None
+    try:
+        holder = io.lock_holder(out) if os.path.isdir(out) else None
+    except io.FolderLocked as e:
+        raise StudyError(str(e)) from None
     if holder is not None:
         raise StudyError(f"--out {out!r} is in use by another study: "
                          f"{io.describe_holder(holder)}; wait for it, or choose another --out")

@@ -1,0 +1,129 @@
+"""Nothing written through a link, nothing read from what is no file: the lock and the chunk
+folder refuse a symlink, a folder, a FIFO or an undecodable lock with one clear line, and the
+file a link points to keeps its content and mode."""
+
+import json
+import os
+import stat
+import subprocess
+import sys
+
+import pytest
+
+from jaxim import io, study
+from test_faults import QUICK
+
+
+def snapshot(folder):
+    """``{relative path: (bytes, mode)}`` of every file under ``folder`` (links not followed)."""
+    out = {}
+    for root, dirs, files in os.walk(folder):
+        for name in files + dirs:
+            p = os.path.join(root, name)
+            st = os.lstat(p)
+            data = open(p, "rb").read() if stat.S_ISREG(st.st_mode) else None
+            out[os.path.relpath(p, folder)] = (data, stat.S_IMODE(st.st_mode), st.st_mode >> 12)
+    return out
+
+
+@pytest.fixture
+def victim(tmp_path):
+    """A folder outside every --out, with a private file: it must not change in any test."""
+    folder = tmp_path / "victim"
+    folder.mkdir()
+    secret = folder / "secret.txt"
+    secret.write_text("another user's file\n")
+    os.chmod(secret, 0o600)
+    before = snapshot(folder)
+    yield secret
+    assert snapshot(folder) == before, "a file outside --out changed"
+
+
+def _main_error(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        study.main(argv)
+    err = capsys.readouterr().err
+    return e.value.code, err
+
+
+def test_a_lock_that_is_a_symlink_is_refused_and_its_target_untouched(tmp_path, victim):
+    out = tmp_path / "out"
+    out.mkdir()
+    os.symlink(victim, out / io.LOCK_NAME)
+    with pytest.raises(io.FolderLocked, match="is a symlink; .*never through a link"):
+        io.FolderLock(str(out)).__enter__()
+    with pytest.raises(io.FolderLocked, match="is a symlink"):
+        io.lock_holder(str(out))
+    assert os.path.islink(out / io.LOCK_NAME)  # refused, not removed either
+
+
+def test_a_dangling_lock_symlink_creates_nothing(tmp_path, victim):
+    out = tmp_path / "out"
+    out.mkdir()
+    target = victim.parent / "created-through-link"
+    os.symlink(target, out / io.LOCK_NAME)
+    with pytest.raises(io.FolderLocked, match="is a symlink"):
+        io.FolderLock(str(out)).__enter__()
+    assert not os.path.lexists(target)
+
+
+@pytest.mark.parametrize("kind", ["folder", "fifo"])
+def test_a_lock_that_is_no_file_is_refused_at_once(tmp_path, kind):
+    out = tmp_path / "out"
+    out.mkdir()
+    lock = out / io.LOCK_NAME
+    lock.mkdir() if kind == "folder" else os.mkfifo(lock)
+    want = "a folder" if kind == "folder" else "not a regular file"
+    with pytest.raises(io.FolderLocked, match=want):  # a FIFO would hang a plain open()
+        io.FolderLock(str(out)).__enter__()
+    with pytest.raises(io.FolderLocked, match=want):
+        io.lock_holder(str(out))
+
+
+def test_an_undecodable_lock_is_taken_over(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / io.LOCK_NAME).write_bytes(b"\xff\xfe\x00garbage")
+    assert io.lock_holder(str(out)) is None
+    with io.FolderLock(str(out), command="me"):
+        assert io.lock_holder(str(out))["command"] == "me"
+    assert not os.path.exists(out / io.LOCK_NAME)
+
+
+def test_the_cli_names_a_symlinked_lock_in_one_line(tmp_path, victim, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    os.symlink(victim, out / io.LOCK_NAME)
+    code, err = _main_error(QUICK + ["--out", str(out)], capsys)
+    assert code == 2 and "is a symlink" in err and "Traceback" not in err
+
+
+def test_a_symlinked_chunks_folder_is_never_followed(tmp_path, victim, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    os.symlink(victim.parent, out / "chunks")
+    for extra in ([], ["--resume"], ["--force"]):
+        code, err = _main_error(QUICK + ["--out", str(out)] + extra, capsys)
+        assert code == 2 and "is a symlink; a study never follows a link" in err, extra
+
+
+def test_an_atomic_write_replaces_a_symlink_instead_of_following_it(tmp_path, victim):
+    out = tmp_path / "out"
+    out.mkdir()
+    os.symlink(victim, out / "summary.json")
+    io.atomic_text(str(out / "summary.json"), "{}")
+    assert not os.path.islink(out / "summary.json")
+    assert (out / "summary.json").read_text() == "{}"
+
+
+def test_an_atomic_write_refuses_a_temporary_swapped_while_writing(tmp_path, victim):
+    out = tmp_path / "out"
+    out.mkdir()
+
+    def swap(tmp):  # someone replaces the temporary by a link to the victim
+        os.remove(tmp)
+        os.symlink(victim, tmp)
+
+    with pytest.raises(io.FileCheckError, match="was replaced by something else"):
+        io.atomic_write(str(out / "x.txt"), swap)
+    assert not os.path.exists(out / "x.txt")
