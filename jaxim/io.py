@@ -13,6 +13,7 @@ from __future__ import annotations
 import errno
 import hashlib
 import json
+import math
 import os
 import socket
 import stat
@@ -99,6 +100,27 @@ def atomic_text(path: str, text: str) -> None:
             f.write(text)
 
     atomic_write(path, write)
+
+
+def strict_json(obj, default=None, **kw) -> str:
+    """``json.dumps`` that writes only JSON: a NaN (an undefined statistic, such as the interval
+    of a single run) becomes ``null``; an infinite number raises ValueError naming where it is
+    (an overflow that must not be written down as a result)."""
+
+    def clean(x, where):
+        if isinstance(x, float) and not math.isfinite(x):
+            if math.isnan(x):
+                return None
+            raise ValueError(f"{where or 'the value'} is {x}, which JSON cannot hold: a value "
+                             "overflowed float32; choose smaller rewards, c or beta")
+        if isinstance(x, dict):
+            return {k: clean(v, f"{where}.{k}" if where else str(k)) for k, v in x.items()}
+        if isinstance(x, list):
+            return [clean(v, f"{where}[{i}]") for i, v in enumerate(x)]
+        return x
+
+    plain = json.loads(json.dumps(obj, default=default))
+    return json.dumps(clean(plain, ""), allow_nan=False, **kw)
 
 
 def is_main_process() -> bool:

@@ -1,9 +1,22 @@
-"""What a study owns in its ``--out`` folder: the only files ``--force`` may remove."""
+"""What a study owns in its ``--out`` folder: the only files ``--force`` may remove.
+
+A finished study lists every file it wrote, with its SHA-256, in :data:`MANIFEST` beside its
+results (written before ``summary.json``, so a study that has a summary has its manifest).
+``--force`` removes exactly the listed files whose content still matches; a study killed before
+its manifest leaves chunk files, which are removed only if they verify as jaxim chunks (the
+record :func:`jaxim.io.write_arrays` writes, of kind ``chunk``, named by its own fingerprint),
+and temporaries named :data:`jaxim.io.TMP_PREFIX`. Anything else under a name the study writes
+is refused by name, before anything is removed; a name read from ``summary.json`` is never
+trusted. Links are never followed and never removed.
+"""
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
-import shutil
+import re
+import stat
 
 from .. import io
 
@@ -12,24 +25,148 @@ class StudyError(Exception):
     """A bad argument found after parsing (reported argparse-style, exit code 2)."""
 
 
-#: What a study writes into --out: --force removes these and nothing else.
-OWN_FILES = ("summary.json", "curves.csv", "episodes.csv", "arrays.npz")
+#: The list of what a finished study wrote: ``{"format", "files": {relative path: sha256}}``.
+MANIFEST = "jaxim-manifest.json"
+MANIFEST_FORMAT = "jaxim-manifest/1"
+#: The names a study writes into --out (figures: these names and prefixes, plus registered ones).
+OWN_FILES = ("summary.json", "curves.csv", "episodes.csv", "arrays.npz", MANIFEST)
 OWN_DIRS = ("chunks",)
-
-
 OWN_FIGURES = ("layout.png", "comparison.png", "relocations.png")
 OWN_FIGURE_PREFIXES = ("study_", "heatmap_", "policy_")
+_CHUNK = re.compile(r"chunk-([0-9a-f]{20})\.npz")
+_REJECTED = re.compile(r"chunk-[0-9a-f]{20}\.npz\.rejected")
+_LISTED = re.compile(r"(chunks/)?[^/\\]+")
+#: The largest manifest read back (a study lists tens of files, a resumed one some thousands).
+_MANIFEST_MAX = 16 << 20
 
 
-def _own_entry(name: str) -> bool:
-    if name in OWN_FILES or name in OWN_DIRS or name in OWN_FIGURES or name.startswith(".tmp-"):
+def _own_name(name: str) -> bool:
+    """Whether ``name`` (in --out) is one a study writes."""
+    if name in OWN_FILES or name in OWN_DIRS or name in OWN_FIGURES:
         return True
     return name.endswith(".png") and name.startswith(OWN_FIGURE_PREFIXES)
 
 
+def _regular(path: str) -> bool:
+    try:
+        return stat.S_ISREG(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
+def sha256_file(path: str) -> str:
+    """SHA-256 of the regular file ``path``, opened without following a link."""
+    h = hashlib.sha256()
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | os.O_NONBLOCK)
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise OSError(f"{path} is not a regular file")
+        while block := os.read(fd, 1 << 20):
+            h.update(block)
+    finally:
+        os.close(fd)
+    return h.hexdigest()
+
+
+def read_manifest(out: str) -> dict | None:
+    """``{relative path: sha256}`` of ``out``'s manifest, None without one; a manifest that is
+    a link, no regular file, too large or not this format raises :class:`StudyError`."""
+    path = os.path.join(out, MANIFEST)
+    if not os.path.lexists(path):
+        return None
+    bad = f"{path!r} is not a jaxim manifest"
+    if not _regular(path) or os.lstat(path).st_size > _MANIFEST_MAX:
+        raise StudyError(f"{bad} (a link, no regular file, or over {_MANIFEST_MAX >> 20} MB); "
+                         "--force will not trust it: move it away or choose another --out")
+    try:
+        with open(path, "rb") as f:
+            record = json.loads(f.read().decode("utf-8"))
+        files = record["files"]
+        ok = record["format"] == MANIFEST_FORMAT and isinstance(files, dict) and all(
+            isinstance(k, str) and _LISTED.fullmatch(k) and k not in ("chunks/.", "chunks/..")
+            and k not in (".", "..") and isinstance(v, str) and re.fullmatch(r"[0-9a-f]{64}", v)
+            for k, v in files.items())
+    except (OSError, ValueError, KeyError, TypeError):
+        ok = False
+    if not ok:
+        raise StudyError(f"{bad} ({MANIFEST_FORMAT} with relative names and SHA-256 sums); "
+                         "--force will not trust it: move it away or choose another --out")
+    return files
+
+
+def is_jaxim_chunk(path: str) -> bool:
+    """Whether ``path`` verifies as a chunk jaxim wrote: a :func:`jaxim.io.read_arrays` file
+    (record, shapes, checksum) of kind ``chunk`` whose fingerprint is its own name's."""
+    m = _CHUNK.fullmatch(os.path.basename(path))
+    if not m or not _regular(path):
+        return False
+    try:
+        _, meta = io.read_arrays(path)
+    except (io.FileCheckError, OSError):
+        return False
+    return meta.get("kind") == "chunk" and meta.get("fingerprint") == m.group(1)
+
+
+def _chunk_entries(out: str, proven: set, foreign: list) -> None:
+    folder = os.path.join(out, "chunks")
+    if os.path.islink(folder) or not os.path.isdir(folder):
+        foreign.append("chunks")
+        return
+    for name in sorted(os.listdir(folder)):
+        rel = f"chunks/{name}"
+        path = os.path.join(folder, name)
+        if rel in proven:
+            continue
+        if _regular(path) and (is_jaxim_chunk(path) or _REJECTED.fullmatch(name)
+                               or name.startswith(io.TMP_PREFIX)):
+            proven.add(rel)
+        else:
+            foreign.append(rel)
+
+
+def force_plan(out: str) -> list[str]:
+    """The relative paths ``--force`` removes from ``out``: its manifest's files whose content
+    still matches, verified chunks, jaxim's temporaries. Raises :class:`StudyError` naming
+    every file under a study's name that is none of these (nothing is removed then)."""
+    if not os.path.isdir(out):
+        return []
+    listed = read_manifest(out) or {}
+    proven, foreign = set(), []
+    for rel, digest in sorted(listed.items()):
+        path = os.path.join(out, *rel.split("/"))
+        if not os.path.lexists(path):
+            continue
+        try:
+            same = _regular(path) and sha256_file(path) == digest
+        except OSError:
+            same = False
+        (proven.add(rel) if same else foreign.append(f"{rel} (changed since the study wrote "
+                                                     "it)"))
+    if listed or os.path.lexists(os.path.join(out, MANIFEST)):
+        proven.add(MANIFEST)
+    for name in sorted(os.listdir(out)):
+        if name in proven or name == io.LOCK_NAME:
+            continue
+        path = os.path.join(out, name)
+        if name == "chunks":
+            _chunk_entries(out, proven, foreign)
+        elif name.startswith(io.TMP_PREFIX) and _regular(path):
+            proven.add(name)
+        elif _own_name(name):
+            foreign.append(name)
+    foreign = sorted(set(foreign) - proven)
+    if foreign:
+        shown = ", ".join(repr(n) for n in foreign[:5]) + (" ..." if len(foreign) > 5 else "")
+        raise StudyError(f"--force removes only files this project wrote into {out!r} (listed "
+                         f"in its {MANIFEST} unchanged, or verified chunks); not proven its own: "
+                         f"{shown}; nothing was removed: move them away or choose another --out")
+    return sorted(proven)
+
+
 def check_force_target(out: str) -> None:
     """Refuse ``--force`` on a folder jaxim would not have written: the current directory or an
-    ancestor of it, or a non-empty folder holding none of a study's own files."""
+    ancestor of it, a non-empty folder holding nothing a study wrote, or a folder whose files
+    under a study's names are not proven the study's (:func:`force_plan`)."""
     real = os.path.realpath(out)
     cwd = os.path.realpath(os.getcwd())
     if cwd == real or cwd.startswith(real.rstrip(os.sep) + os.sep):
@@ -37,37 +174,60 @@ def check_force_target(out: str) -> None:
                          "--force never clears it: name a results folder of its own")
     if not os.path.isdir(out):
         return
+    plan = force_plan(out)
     names = [n for n in os.listdir(out) if n != io.LOCK_NAME]
-    if names and not any(n in OWN_FILES or n in OWN_DIRS for n in names):
+    if names and not plan:
         raise StudyError(f"--out {out!r} is not empty and holds no study results "
                          f"(found e.g. {sorted(names)[0]!r}); --force only replaces a study's "
                          "own files: choose another --out")
 
 
-def _recorded_figures(out: str) -> set:
-    """The figure files an earlier study in ``out`` recorded in its summary.json (registered
-    figures have names of their own)."""
-    import json
-
-    try:
-        with open(os.path.join(out, "summary.json")) as f:
-            figures = json.load(f).get("figures") or []
-    except (OSError, ValueError, AttributeError):
-        return set()
-    return {n for n in figures if isinstance(n, str) and os.path.basename(n) == n}
-
-
 def remove_own_outputs(out: str) -> None:
-    """Delete what a study writes (its result files, figures and ``chunks/``), nothing else."""
-    recorded = _recorded_figures(out)
-    for name in os.listdir(out):
-        if not (_own_entry(name) or name in recorded):
-            continue
-        path = os.path.join(out, name)
-        if os.path.isdir(path) and not os.path.islink(path):
-            if name in OWN_DIRS:
-                shutil.rmtree(path)
-        else:
+    """Delete what :func:`force_plan` proves a study wrote, nothing else; an emptied
+    ``chunks/`` goes too."""
+    for rel in force_plan(out):
+        path = os.path.join(out, *rel.split("/"))
+        if _regular(path):
             os.remove(path)
+    chunks = os.path.join(out, "chunks")
+    if os.path.isdir(chunks) and not os.path.islink(chunks) and not os.listdir(chunks):
+        os.rmdir(chunks)
 
 
+def clean_leftovers(out: str) -> list[str]:
+    """Remove the temporaries (:data:`jaxim.io.TMP_PREFIX`, regular files) a killed study left
+    in ``out`` and its ``chunks/``; call while holding ``out``'s lock, so no live study owns
+    them. Returns the relative paths removed."""
+    removed = []
+    for rel in ("", "chunks"):
+        folder = os.path.join(out, rel) if rel else out
+        if os.path.islink(folder) or not os.path.isdir(folder):
+            continue
+        for name in os.listdir(folder):
+            path = os.path.join(folder, name)
+            if name.startswith(io.TMP_PREFIX) and _regular(path):
+                os.remove(path)
+                removed.append(f"{rel}/{name}" if rel else name)
+    return sorted(removed)
+
+
+def write_manifest(out: str, names, pending: dict | None = None) -> None:
+    """Write ``out``'s manifest: the SHA-256 of each file in ``names`` (relative to ``out``)
+    and of every chunk in ``chunks/``, plus ``pending`` (``{name: text}`` of files about to be
+    written, hashed from that text), so that ``--force`` can later prove each its own."""
+    files = {}
+    for rel in list(names) + sorted(f"chunks/{n}" for n in _listdir(os.path.join(out, "chunks"))
+                                    if _CHUNK.fullmatch(n)):
+        path = os.path.join(out, *rel.split("/"))
+        if _regular(path):
+            files[rel] = sha256_file(path)
+    for rel, text in (pending or {}).items():
+        files[rel] = hashlib.sha256(text.encode()).hexdigest()
+    io.atomic_text(os.path.join(out, MANIFEST), json.dumps(
+        {"format": MANIFEST_FORMAT, "files": files}, indent=1, sort_keys=True, allow_nan=False))
+
+
+def _listdir(folder: str) -> list:
+    if os.path.islink(folder) or not os.path.isdir(folder):
+        return []
+    return os.listdir(folder)

@@ -12,7 +12,7 @@ import numpy as np
 
 from .. import budget, io, thesis
 from .cli import resolve_sizes
-from .folder import StudyError, remove_own_outputs
+from .folder import StudyError, clean_leftovers, remove_own_outputs, write_manifest
 from .outputs import (curves_csv, format_table, json_default, provenance, versions,
                       write_figures)
 from .select import criterion, final_performance, rank_settings
@@ -84,6 +84,8 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
 
         warnings.showwarning = show
         try:
+            if main:
+                clean_leftovers(args.out)  # a killed study's temporaries; the lock is ours
             if args.force and main:
                 remove_own_outputs(args.out)
             os.makedirs(chunks, exist_ok=True)
@@ -226,8 +228,6 @@ def _comparison(args, env, sizes, chosen, run_kw, progress, on_chunk, arrays) ->
 def _write_outputs(args, env, summary, arrays, study, compare, chosen, t_start) -> None:
     """The files, process 0 only: arrays, CSVs, figures, and summary.json last (its presence
     marks a finished study)."""
-    import json
-
     from .outputs import arrays_schema, episodes_csv
 
     out = args.out
@@ -245,8 +245,10 @@ def _write_outputs(args, env, summary, arrays, study, compare, chosen, t_start) 
         summary["figures"] = write_figures(env, args, compare, study, chosen,
                                            summary["sizes"]["episodes"], out)
     summary["seconds"] = time.perf_counter() - t_start
-    io.atomic_text(os.path.join(out, "summary.json"),
-                   json.dumps(summary, indent=2, default=json_default))
+    text = io.strict_json(summary, indent=2, default=json_default)
+    write_manifest(out, ["arrays.npz", "curves.csv", "episodes.csv", *summary.get("figures", [])],
+                   pending={"summary.json": text})  # before the summary, which marks the end
+    io.atomic_text(os.path.join(out, "summary.json"), text)
 
 
 def _study(args, env, sizes, max_batch, progress, after_chunk) -> dict:
