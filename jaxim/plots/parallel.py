@@ -11,8 +11,11 @@ writes and removes; each process takes the next job no other has taken. A worker
 jaxim's figure modules without running the ``__init__`` of ``jaxim`` and ``jaxim.envs``, which
 import JAX and set up XLA's devices: 2 CPU-seconds of every worker's start, for nothing
 matplotlib uses (:func:`_package_without_init`). A job that cannot be pickled (its data, or a
-function defined in ``__main__``) is drawn here. Called without a ``path``, or outside a block,
-a figure function draws at once and returns the Figure. An error in a worker is raised here
+function defined in ``__main__``) is drawn here. A worker ends as soon as its parent does (it
+watches its parent's pid, :func:`_die_with`), and Ctrl-C in the parent kills the workers, so a
+study stopped by any signal leaves no process writing into its folder (the last worker to go
+removes the jobs folder of a killed parent). Called without a ``path``, or outside a block, a
+figure function draws at once and returns the Figure. An error in a worker is raised here
 with its traceback, after every worker has ended. Files are the same byte for byte whichever
 process draws them.
 """
@@ -114,7 +117,7 @@ def draw_all(jobs: list, workers: int) -> None:
         with open(os.path.join(folder, "jobs.pkl"), "wb") as f:
             pickle.dump((rc, sys.path, [p for p in payloads if p is not None]), f)
         procs = [subprocess.Popen([sys.executable, "-c", _WORKER, os.path.abspath(__file__),
-                                   folder],
+                                   folder, str(os.getpid())],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
                  for _ in range(workers - 1)]
         error = None
@@ -125,6 +128,9 @@ def draw_all(jobs: list, workers: int) -> None:
             _take_jobs(folder, shared)
         except BaseException as e:  # wait for the workers before raising
             error = e
+            if not isinstance(e, Exception):  # Ctrl-C, SystemExit: no figure is wanted now
+                for proc in procs:
+                    proc.kill()
         failures = []
         for proc in procs:
             _, err = proc.communicate()
@@ -152,8 +158,35 @@ def _take_jobs(folder: str, jobs: list) -> None:
 
 #: A worker runs this file (``sys.argv[1]``, so the same jaxim as its parent's) as a script,
 #: not as ``jaxim.plots.parallel``: importing it would run the package's ``__init__``.
-_WORKER = ("import runpy, sys; "
-           "runpy.run_path(sys.argv[1], run_name='jaxim_figure_worker')['_worker'](sys.argv[2])")
+_WORKER = ("import runpy, sys; runpy.run_path(sys.argv[1], run_name='jaxim_figure_worker')"
+           "['_worker'](sys.argv[2], *map(int, sys.argv[3:4]))")
+
+
+def _die_with(parent: int, folder: str, interval: float = 0.1) -> None:
+    """End this process (at once, mid-figure) as soon as ``parent`` is no longer its parent:
+    a study killed by a signal leaves no worker writing into its folder. The jobs ``folder``
+    the parent can no longer remove goes too (only the names :func:`draw_all` writes there)."""
+    import threading
+    import time
+
+    def orphaned():
+        try:
+            for name in os.listdir(folder):
+                if name == "jobs.pkl" or name.endswith(".taken"):
+                    os.remove(os.path.join(folder, name))
+            os.rmdir(folder)
+        except OSError:  # another worker got there first, or the parent is still at it
+            pass
+        os._exit(1)
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(interval)
+        orphaned()
+
+    if os.getppid() != parent:
+        orphaned()
+    threading.Thread(target=watch, daemon=True, name="jaxim-parent-watch").start()
 
 
 def _package_without_init(name: str, folder: str) -> None:
@@ -180,9 +213,12 @@ def _package_without_init(name: str, folder: str) -> None:
     sys.modules[name] = module
 
 
-def _worker(folder: str) -> None:
-    """A worker's life: jaxim's packages without their ``__init__``, the parent's rcParams and
-    import path, then jobs until none is left."""
+def _worker(folder: str, parent: int | None = None) -> None:
+    """A worker's life: ended when ``parent`` is gone (:func:`_die_with`); jaxim's packages
+    without their ``__init__``, the parent's rcParams and import path, then jobs until none is
+    left."""
+    if parent is not None:
+        _die_with(parent, folder)
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     _package_without_init("jaxim", root)
     _package_without_init("jaxim.envs", os.path.join(root, "envs"))
