@@ -17,6 +17,7 @@ On a cluster whose scheduler JAX recognises (SLURM, Open MPI, ...) ``--num-proce
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 import time
@@ -24,23 +25,150 @@ import time
 DEFAULT_TIMEOUT_S = 60
 
 
+def parse_address(address: str) -> tuple[str, int]:
+    """``(host, port)`` of ``HOST:PORT``; ValueError naming the address otherwise."""
+    host, _, port = str(address).rpartition(":")
+    if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise ValueError(f"--coordinator must be HOST:PORT with a port in 1..65535, got "
+                         f"{address!r}")
+    return host.strip("[]"), int(port)
+
+
 def wait_for_coordinator(address: str, timeout_s: float) -> None:
     """Return once ``HOST:PORT`` accepts TCP connections; raise ``RuntimeError`` after
     ``timeout_s`` seconds otherwise (JAX itself would abort the process with a stack trace)."""
-    host, _, port = address.rpartition(":")
-    if not host or not port.isdigit():
-        raise ValueError(f"coordinator address must be HOST:PORT, got {address!r}")
+    host, port = parse_address(address)
     deadline = time.monotonic() + timeout_s
     last = None
     while time.monotonic() < deadline:
         try:
-            with socket.create_connection((host, int(port)), timeout=1.0):
+            with socket.create_connection((host, port), timeout=1.0):
                 return
         except OSError as e:  # not up yet, or unreachable
             last = e
             time.sleep(0.2)
     raise RuntimeError(f"cannot reach the coordinator at {address} within {timeout_s:g} s "
                        f"({last}); start process 0 first, or check the address and firewall")
+
+
+def _send(conn, record: dict) -> None:
+    conn.sendall((json.dumps(record) + "\n").encode())
+
+
+def _receive(conn, timeout: float) -> dict:
+    conn.settimeout(max(timeout, 0.1))
+    data = b""
+    while not data.endswith(b"\n") and len(data) < 4096:
+        block = conn.recv(4096)
+        if not block:
+            break
+        data += block
+    record = json.loads(data.decode() or "{}")
+    return record if isinstance(record, dict) else {}
+
+
+def _host_roll_call(address: str, num_processes: int, deadline: float) -> None:
+    """Process 0's side of :func:`roll_call`."""
+    _, port = parse_address(address)
+    listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        listener.bind(("", port))
+    except OSError as e:
+        listener.close()
+        raise RuntimeError(f"process 0 cannot listen on port {port} of --coordinator {address} "
+                           f"({e.strerror}): another study's process 0 may hold it; choose "
+                           "another port") from None
+    listener.listen(num_processes)
+    peers: dict = {}
+    try:
+        while len(peers) < num_processes - 1:
+            listener.settimeout(max(deadline - time.monotonic(), 0.01))
+            try:
+                conn, _ = listener.accept()
+            except socket.timeout:
+                missing = sorted(set(range(1, num_processes)) - set(peers))
+                raise RuntimeError(
+                    f"process 0 waited in vain for processes {missing} of {num_processes}: start each with "
+                    f"--coordinator {address} --num-processes {num_processes} and its own "
+                    "--process-id (JAXIM_DISTRIBUTED_TIMEOUT sets the wait)") from None
+            try:
+                hello = _receive(conn, deadline - time.monotonic())
+            except (OSError, ValueError):
+                conn.close()
+                continue
+            pid, n = hello.get("id"), hello.get("n")
+            why = None
+            if n != num_processes:
+                why = (f"it was given --num-processes {n}, process 0 {num_processes}: give every "
+                       "process the same --num-processes")
+            elif not isinstance(pid, int) or not 0 < pid < num_processes:
+                why = f"--process-id {pid!r} is not in [1, {num_processes})"
+            elif pid in peers:
+                why = (f"two processes were given --process-id {pid}: give each process its "
+                       f"own --process-id in [0, {num_processes})")
+            if why is not None:
+                for c in [conn, *peers.values()]:
+                    _send(c, {"error": why})
+                raise RuntimeError(f"process 0: {why}")
+            peers[pid] = conn
+        for c in peers.values():
+            _send(c, {"ok": True})
+        for c in peers.values():  # the peers close first, so the port is free for JAX at once
+            try:
+                _receive(c, 5.0)
+            except (OSError, ValueError):
+                pass
+    finally:
+        for c in peers.values():
+            c.close()
+        listener.close()
+
+
+def _join_roll_call(address: str, num_processes: int, process_id: int, deadline: float) -> None:
+    """A process's side of :func:`roll_call`."""
+    host, port = parse_address(address)
+    last = None
+    while True:
+        try:
+            conn = socket.create_connection((host, port), timeout=1.0)
+            break
+        except OSError as e:
+            last = e
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"process {process_id} cannot reach process 0 at --coordinator "
+                                   f"{address} ({last}); start process 0 first, or check the "
+                                   "address and firewall") from None
+            time.sleep(0.2)
+    with conn:
+        try:
+            _send(conn, {"id": process_id, "n": num_processes})
+            reply = _receive(conn, deadline - time.monotonic())
+        except (OSError, ValueError) as e:
+            raise RuntimeError(f"process {process_id}: no answer from process 0 at {address} "
+                               f"({e}); is it a jaxim study of the same version?") from None
+    if not reply.get("ok"):
+        raise RuntimeError(f"process {process_id}: {reply.get('error') or 'refused by process 0'}")
+
+
+def roll_call(address: str, num_processes: int, process_id: int, timeout_s: float) -> None:
+    """Before JAX's runtime starts (which aborts the process on a missing or doubled peer):
+    process 0 listens on the coordinator's port until every other process has called in with
+    its id, refusing a doubled id or another process count; each raises ``RuntimeError`` naming
+    the process and the fix within ``timeout_s`` seconds. Then the port is left to JAX."""
+    deadline = time.monotonic() + timeout_s
+    if process_id == 0:
+        if num_processes > 1:
+            _host_roll_call(address, num_processes, deadline)
+    else:
+        _join_roll_call(address, num_processes, process_id, deadline)
+
+
+#: Environment variables by which JAX's cluster detection recognises a scheduler that supplies
+#: the coordinator and process ids itself (jax._src.clusters: SLURM, Open MPI).
+CLUSTER_VARIABLES = {"SLURM": ("SLURM_JOB_ID", "SLURM_STEP_NODELIST", "SLURM_NTASKS",
+                               "SLURM_PROCID", "SLURM_LOCALID"),
+                     "Open MPI": ("OMPI_MCA_orte_hnp_uri",)}
 
 
 def initialize(coordinator: str | None = None, num_processes: int | None = None,
@@ -58,18 +186,12 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
             raise ValueError("--coordinator needs --num-processes and --process-id")
         if not 0 <= process_id < num_processes:
             raise ValueError(f"--process-id must be in [0, {num_processes}), got {process_id}")
+        roll_call(coordinator, num_processes, process_id, timeout_s)
         if process_id != 0:
             wait_for_coordinator(coordinator, timeout_s)
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes,
                                process_id=process_id, initialization_timeout=int(timeout_s))
-
-
-#: Environment variables by which JAX's cluster detection recognises a scheduler that supplies
-#: the coordinator and process ids itself (jax._src.clusters: SLURM, Open MPI).
-CLUSTER_VARIABLES = {"SLURM": ("SLURM_JOB_ID", "SLURM_STEP_NODELIST", "SLURM_NTASKS",
-                               "SLURM_PROCID", "SLURM_LOCALID"),
-                     "Open MPI": ("OMPI_MCA_orte_hnp_uri",)}
 
 
 def detected_cluster(environ=None) -> str | None:

@@ -90,9 +90,17 @@ def run_grid(env: GridWorld, method: str = "sarsa", *, epsilon=(0.1,), alpha=(0.
     when the same call is asked for again (resume). Agents that cannot learn (``alpha = 0``) are
     identical for every gamma: they run once and are copied (exact).
     """
+    from . import budget
+
+    if not isinstance(env, GridWorld):
+        raise TypeError(f"run_grid needs a world (jaxim.make('gridworld'), say), got {env!r}")
     m = engine.resolve_method(method, td)
     cfg = engine.validate_config(engine.Config(method=m, episodes=episodes, horizon=horizon,
                                                **config))
+    n = engine.positive_int("seeds", seeds) * int(np.prod(
+        [len(axis_values(k, v)) for k, v in (("epsilon", epsilon), ("alpha", alpha),
+                                              ("gamma", gamma), ("c", c)) if v is not None]))
+    budget.check_fits(env, cfg, n, max_batch, what="this run")  # before any array is built
     params, axes = grid_params(epsilon, alpha, gamma, seeds, seed, c, beta)
     res = run_agents(env, cfg, params, max_batch=max_batch, devices=devices,
                      cache_dir=cache_dir, progress=progress)
@@ -156,7 +164,22 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
     order = engine.pilot_order(env, cfg, unique, devices)
     res = engine.run_chunks(unique, len(devices), run_one, order=order, max_batch=max_batch,
                             slots=_slots, progress=progress)
+    _check_finite(res, env)
     return res.take(back) if dedupe else res
+
+
+def _check_finite(res: engine.Results, env) -> None:
+    """Raise ``FloatingPointError`` if a run's returns, intrinsic returns or Q values left the
+    float32 range (rewards, ``c`` or ``beta`` so large that their sums overflow): such numbers
+    are never handed back as a result."""
+    for k in ("returns", "intrinsic", "q"):
+        a = getattr(res, k)
+        if a is not None and not np.isfinite(a).all():
+            raise FloatingPointError(
+                f"the run's {k} are not finite: they overflowed float32 (largest reward "
+                f"{float(np.abs(env.terminal_rewards).max(initial=0.0)):.3g}, wall "
+                f"{env.wall_reward:g}, trap {env.trap_reward:g}); choose smaller rewards, c or "
+                "beta")
 
 
 class ChunkRejected(UserWarning):

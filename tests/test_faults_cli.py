@@ -25,7 +25,9 @@ LONG = "x" * 300
     (["--beta=-inf"], "--beta: expected a finite number, got '-inf'"),
     (["--c", "inf"], "--c: expected a finite number"),
     (["--tau", "nan"], "--tau: expected a finite number"),
-    (["--seed", "-1"], "--seed: expected an integer in [0, 2**32 - 1], got -1"),
+    (["--seed", "-1"], "--seed: expected an integer in [0, 2**32 - 2] (the comparison runs on "
+                        "seed + 1), got -1"),
+    (["--seed", str(2**32 - 1)], "got 4294967295"),  # its comparison seed would overflow
     (["--seed", str(2**70)], f"got {2**70}"),
     (["--seed", "2**70"], "got '2**70'"),
     (["--grid", "alpha=0.5;alpha=1"], "--grid gives 'alpha' twice"),
@@ -53,7 +55,8 @@ def test_distributed_from_the_environment_needs_a_scheduler(tmp_path, monkeypatc
 
 @pytest.mark.parametrize("name, value, needle", [
     ("beta", float("nan"), "--beta must be finite, got nan"),
-    ("seed", -1, "--seed must be an integer in [0, 2**32 - 1], got -1"),
+    ("seed", -1, "--seed must be an integer in [0, 2**32 - 2] (the comparison runs on seed + 1), "
+                 "got -1"),
     ("seed", 2**70, f"got {2**70}"), ("seed", 1.5, "got 1.5"),
 ])
 def test_values_set_without_argparse_are_checked_too(name, value, needle, tmp_path):
@@ -102,7 +105,7 @@ def test_read_only_chunks_exit_2(tmp_path, capsys):
 def test_a_study_too_big_for_memory_exits_2_before_any_work(tmp_path, capsys):
     out = tmp_path / "o"
     with pytest.raises(SystemExit) as e:
-        study.main(QUICK + ["--episodes", "1000000000", "--out", str(out)])
+        study.main(QUICK + ["--episodes", "1000000000", "--horizon", "1", "--out", str(out)])
     assert e.value.code == 2
     err = capsys.readouterr().err
     # 2 x 2 x 2 grid x 2 seeds in the study + 3 in the comparison
@@ -152,7 +155,7 @@ def test_a_write_that_fails_mid_run_is_an_error_and_resumable(tmp_path, capsys, 
     (out / "arrays.npz").mkdir(parents=True)  # a user's folder where the study writes a file
     (out / "arrays.npz" / "mine.txt").write_text("keep")
     with pytest.raises(SystemExit) as e:
-        study.main(ARGS + ["--out", str(out), "--force"])
+        study.main(ARGS + ["--out", str(out)])
     assert e.value.code == 1
     err = capsys.readouterr().err
     assert "error: cannot write" in err and "arrays.npz" in err and "--resume" in err
@@ -188,7 +191,8 @@ def test_sizes_explicit_flags_win_over_quick_and_the_thesis():
     assert sizes["horizon"] == 7000 and sizes["seeds"] == study.QUICK["seeds"]
     assert sizes["grid"]["alpha"] == [0.25]
     assert sizes["grid"]["gamma"] == study.QUICK["grid"]["gamma"]
-    assert notes == ["--quick with explicit --horizon, --grid: the explicit values win"]
+    assert notes == [f"--quick: {study.cli.QUICK_TEXT}",
+                     "--quick with explicit --horizon, --grid: the explicit values win"]
 
 
 def test_force_on_a_foreign_folder_deletes_nothing(tmp_path):

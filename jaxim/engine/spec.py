@@ -114,11 +114,34 @@ def register_method(name: str, method: Method) -> None:
     METHODS[name] = _check_method(method)
 
 
-def positive_int(name, value) -> int:
-    """``value`` as an int, or a ``ValueError`` naming ``name`` unless it is a positive integer."""
+#: The largest count the engine holds (its counters are int32).
+INT32_MAX = 2**31 - 1
+#: The largest magnitude a float32 holds; a larger finite float64 becomes inf in the engine.
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def positive_int(name, value, high: int = INT32_MAX) -> int:
+    """``value`` as an int, or a ``ValueError`` naming ``name`` unless it is an integer in
+    ``[1, high]`` (default: what an int32 holds, the engine's counters)."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
         raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    if value > high:
+        raise ValueError(f"{name} must be at most {high:,} (the engine counts in int32), got "
+                         f"{value!r}")
     return int(value)
+
+
+def float32_finite(name: str, values) -> np.ndarray:
+    """``values`` as float32, or a ``ValueError`` naming ``name`` and the first value that is
+    not a finite float32 (NaN, inf, or a float64 beyond +-3.4e38 that would overflow)."""
+    v = np.asarray(values, dtype=np.float64)
+    if not np.isfinite(v).all():
+        raise ValueError(f"{name} must be finite, got {v[~np.isfinite(v)].ravel()[0].item()!r}")
+    big = np.abs(v) > FLOAT32_MAX
+    if big.any():
+        raise ValueError(f"{name} must be within +-3.4e38 (the engine computes in float32), "
+                         f"got {v[big].ravel()[0].item()!r}")
+    return v.astype(np.float32)
 
 
 def episode_capacity(episodes: int) -> int:
@@ -151,8 +174,19 @@ def validate_config(cfg: Config) -> Config:
     resolve_method(cfg.method)
     for name in ("episodes", "horizon", "theta", "lanes"):
         positive_int(name, getattr(cfg, name))
+    if cfg.episodes * (cfg.horizon + 1) > INT32_MAX:
+        raise ValueError(f"episodes x (horizon + 1) = {cfg.episodes * (cfg.horizon + 1):,} "
+                         f"visits of one state could pass the int32 counters ({INT32_MAX:,}): "
+                         "run fewer episodes or a shorter horizon")
     if not (cfg.tau > 0 and math.isfinite(cfg.tau)):
         raise ValueError(f"tau must be a positive number, got {cfg.tau!r}")
+    scale = np.float32(cfg.tau) * np.float32(cfg.episodes)
+    if not (np.isfinite(scale) and scale >= np.finfo(np.float32).tiny):
+        raise ValueError(f"tau x episodes = {cfg.tau * cfg.episodes!r} is not a normal float32 "
+                         "(TDE's epsilon would be NaN or stuck): tau must be within about "
+                         f"[{float(np.finfo(np.float32).tiny) / cfg.episodes:.3g}, "
+                         f"{FLOAT32_MAX / cfg.episodes:.3g}] for {cfg.episodes} episodes, "
+                         f"got {cfg.tau!r}")
     if not 0 <= cfg.epsilon0 <= 1:
         raise ValueError(f"epsilon0 must be in [0, 1], got {cfg.epsilon0!r}")
     if not (cfg.band >= 0 and math.isfinite(cfg.band)):
@@ -181,9 +215,7 @@ def make_params(n: int | None = None, *, epsilon=0.1, alpha=0.5, gamma=0.5, c=-1
         if bad.any():
             raise ValueError(f"{k} must be in [0, 1], got {v[bad][0].item()!r}")
     for k in ("c", "beta"):
-        v = out[k].astype(np.float64)
-        if not np.isfinite(v).all():
-            raise ValueError(f"{k} must be finite, got {v[~np.isfinite(v)][0].item()!r}")
+        float32_finite(k, out[k])
     seeds = out["seed"]
     if not np.issubdtype(seeds.dtype, np.integer) or (seeds < 0).any() or (seeds >= 2**32).any():
         bad = seeds if not np.issubdtype(seeds.dtype, np.integer) else seeds[(seeds < 0)

@@ -93,11 +93,12 @@ class GridWorld:
                    "wall_reward": wall_reward, "trap_reward": trap_reward}
         for what, v in rewards.items():
             try:
-                ok = math.isfinite(float(v))
+                ok = math.isfinite(float(v)) and abs(float(v)) <= 3.4028234663852886e38
             except (TypeError, ValueError):
                 ok = False
-            if not ok:
-                raise ValueError(f"{what} must be a finite number, got {v!r}")
+            if not ok:  # the engine computes in float32: a larger number would become inf
+                raise ValueError(f"{what} must be a finite number, got {v!r} (at most 3.4e38 "
+                                 "in size: the engine computes in float32)")
         if relocate_every is not None:
             if isinstance(relocate_every, bool) or not isinstance(relocate_every, (int, np.integer)) \
                     or relocate_every < 1:

@@ -1,4 +1,5 @@
-"""The study's command line: arguments, the checks argparse cannot express, ``main``."""
+"""The study's command line: the checks argparse cannot express, ``--config``'s replay, ``main``
+(the parser and its value types: :mod:`jaxim.study.args`)."""
 
 from __future__ import annotations
 
@@ -7,162 +8,17 @@ import math
 import os
 import sys
 
-from .. import __version__, io, thesis
+from .. import io, thesis
 from ..devices import configure_cpu_devices
+from .args import QUICK, QUICK_TEXT, SCENARIOS, SEED_MAX, Parser, build_parser  # noqa: F401
 from .folder import StudyError, check_force_target
-
-SCENARIOS = thesis.SCENARIOS
-
-QUICK = dict(seeds=2, eval_seeds=3, episodes=8, horizon=150,
-             grid=dict(epsilon=[0.01, 0.1], alpha=[0.5, 1.0], gamma=[0.5, 1.0]))
-
-
-# ----------------------------------------------------------------------------- arguments
-def _unit_list(text: str):
-    try:
-        vals = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}")
-    if not vals:
-        raise argparse.ArgumentTypeError("expected at least one value")
-    return vals
-
-
-def _grid(text: str):
-    """``epsilon=0.01,0.1;alpha=0.5;gamma=1``"""
-    out = {}
-    for part in text.split(";"):
-        if not part.strip():
-            continue
-        if "=" not in part:
-            raise argparse.ArgumentTypeError(
-                f"--grid part {part!r} is not NAME=V1,V2 (NAME one of epsilon, alpha, gamma)")
-        name, vals = part.split("=", 1)
-        name = name.strip()
-        if name not in ("epsilon", "alpha", "gamma"):
-            raise argparse.ArgumentTypeError(
-                f"--grid parameter {name!r} is unknown; allowed: epsilon, alpha, gamma")
-        if name in out:
-            raise argparse.ArgumentTypeError(f"--grid gives {name!r} twice; give each "
-                                             "parameter once, e.g. 'alpha=0.5,1'")
-        vals = _unit_list(vals)
-        bad = [v for v in vals if not 0 <= v <= 1]
-        if bad:
-            raise argparse.ArgumentTypeError(f"--grid {name} value {bad[0]!r} is outside [0, 1]")
-        out[name] = vals
-    return out
-
-
-def _int_in(text: str, low: int, high: int | None, allowed: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected {allowed}, got {text!r}")
-    if v < low or (high is not None and v > high):
-        raise argparse.ArgumentTypeError(f"expected {allowed}, got {v}")
-    return v
-
-
-def _pos_int(text: str):
-    return _int_in(text, 1, None, "a positive integer")
-
-
-def _seed(text: str):
-    return _int_in(text, 0, 2**32 - 1, "an integer in [0, 2**32 - 1]")
-
-
-def _number(text: str):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}")
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return v
-
-
-def build_parser():
-    from ..engine import METHODS
-    from .select import CRITERIA, DEFAULT_CRITERION
-
-    THESIS_METHODS = thesis.THESIS_METHODS
-
-    p = argparse.ArgumentParser(
-        prog="python -m jaxim.study",
-        description="Parameter study, best settings and method comparison for one of the "
-                    "thesis's worlds, with figures and open-format results.")
-    world = p.add_mutually_exclusive_group(required=True)
-    world.add_argument("--scenario", choices=SCENARIOS,
-                       help="one of the thesis's worlds: " + ", ".join(SCENARIOS))
-    world.add_argument("--layout", metavar="FILE",
-                       help="any ASCII world from a layout file (format: jaxim.study.world)")
-    p.add_argument("--rewards", default=None, metavar="K=V,...",
-                   help="terminal rewards of a --layout world, e.g. 'T=100,t=10' (overrides the "
-                        "file's; keys T, t, apple, orange, banana)")
-    p.add_argument("--config", metavar="SUMMARY_JSON", default=None,
-                   help="replay the arguments recorded in a summary.json (flags given here win)")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    p.add_argument("--version", action="version", version=f"jaxim {__version__}")
-    p.add_argument("--methods", type=lambda s: [m.strip() for m in s.split(",") if m.strip()],
-                   default=list(THESIS_METHODS),
-                   help="comma-separated methods (default: the thesis's five: "
-                        + ",".join(THESIS_METHODS) + "); available: " + ",".join(METHODS))
-    p.add_argument("--seeds", type=_pos_int, default=None, help="seeds per setting in the "
-                   f"parameter study (default {thesis.STUDY_SEEDS}, as the thesis)")
-    p.add_argument("--eval-seeds", type=_pos_int, default=None,
-                   help="seeds in the comparison (default 50; 20 for the market, Fig 4.5)")
-    p.add_argument("--episodes", type=_pos_int, default=None,
-                   help="episodes per run (default the thesis's: 100 first world, 200 "
-                        "scenarios 1-3, 300 market)")
-    p.add_argument("--horizon", type=_pos_int, default=None, help="steps before a time-out "
-                   f"(default {thesis.HORIZON}, §3.2)")
-    p.add_argument("--params", choices=("study", "thesis"), default="study",
-                   help="compare with the best settings the study found (default) or with the "
-                        "thesis's published ones (then the parameter study is skipped)")
-    p.add_argument("--select", choices=tuple(CRITERIA), default=DEFAULT_CRITERION,
-                   help="how the parameter study picks each method's setting (default "
-                        f"{DEFAULT_CRITERION}: "
-                        + CRITERIA[DEFAULT_CRITERION].formula.replace("%", "%%") + ")")
-    p.add_argument("--grid", type=_grid, default=None,
-                   help="override the study grid, e.g. 'epsilon=0.01,0.1;alpha=0.5,1;gamma=1'")
-    p.add_argument("--c", type=_number, default=thesis.C,
-                   help=f"intrinsic constant c (§3.4, {thesis.C:g})")
-    p.add_argument("--theta", type=_pos_int, default=thesis.THETA,
-                   help=f"CPM window theta (§3.4.3, {thesis.THETA})")
-    p.add_argument("--tau", type=_number, default=thesis.TDE_TAU,
-                   help=f"TDE decay (docs/design.md §3.7, {thesis.TDE_TAU:g})")
-    p.add_argument("--band", type=_number, default=0.0,
-                   help="ranged misachievement: l_g <= band counts as 0 (default 0, the thesis)")
-    p.add_argument("--beta", type=_number, default=0.1, help="count bonus scale (method count)")
-    p.add_argument("--relocate-every", type=_pos_int, default=None,
-                   help="relocating world: visits before the target moves (default "
-                        f"{thesis.RELOCATE_EVERY})")
-    p.add_argument("--ties", choices=("random", "first"), default="random",
-                   help="argmax ties broken uniformly at random (default) or by first index")
-    p.add_argument("--out", default=None, help="output folder (default results/<scenario>/)")
-    p.add_argument("--quick", action="store_true", help="tiny sizes, for smoke tests; "
-                   "--seeds, --eval-seeds, --episodes, --horizon and --grid given with it win")
-    p.add_argument("--max-batch", type=_pos_int, default=None,
-                   help="most agents in one compiled call (default: by memory, ~1 GB)")
-    p.add_argument("--resume", action="store_true",
-                   help="continue an interrupted study in --out, reusing finished chunks")
-    p.add_argument("--force", action="store_true", help="overwrite existing results in --out")
-    p.add_argument("--strict", action="store_true", help="with --resume: stop at a chunk file "
-                   "that does not verify instead of setting it aside and recomputing it")
-    p.add_argument("--seed", type=_seed, default=0, help="base seed in [0, 2**32 - 1] "
-                   "(default 0)")
-    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    p.add_argument("--coordinator", default=None,
-                   help="HOST:PORT of process 0, to run as one of --num-processes processes")
-    p.add_argument("--num-processes", type=_pos_int, default=None)
-    p.add_argument("--process-id", type=int, default=None)
-    return p
 
 
 def check_args(args) -> None:
     """Checks argparse cannot express; raises StudyError naming the value."""
     from ..engine import METHODS
 
+    check_values(args)
     for m in args.methods:
         if m not in METHODS:
             raise StudyError(f"unknown method {m!r}; valid methods: {', '.join(METHODS)}")
@@ -170,12 +26,6 @@ def check_args(args) -> None:
         raise StudyError("--methods is empty")
     if len(set(args.methods)) != len(args.methods):
         raise StudyError(f"--methods repeats a method: {','.join(args.methods)}")
-    if not (args.tau > 0 and math.isfinite(args.tau)):
-        raise StudyError(f"--tau must be a positive number, got {args.tau}")
-    if not (args.band >= 0 and math.isfinite(args.band)):
-        raise StudyError(f"--band must be >= 0, got {args.band}")
-    if not math.isfinite(args.c):
-        raise StudyError(f"--c must be finite, got {args.c}")
     if args.layout:
         if args.params == "thesis":
             raise StudyError("--params thesis needs one of the thesis's --scenario worlds; the "
@@ -191,12 +41,6 @@ def check_args(args) -> None:
             raise StudyError(str(e))
     elif args.rewards is not None:
         raise StudyError("--rewards applies only to a --layout world")
-    # argparse's types check typed values; these also hold for values set another way
-    if not math.isfinite(args.beta):
-        raise StudyError(f"--beta must be finite, got {args.beta}")
-    if isinstance(args.seed, bool) or not isinstance(args.seed, int) \
-            or not 0 <= args.seed < 2**32:
-        raise StudyError(f"--seed must be an integer in [0, 2**32 - 1], got {args.seed!r}")
     if args.relocate_every is not None and args.scenario != "relocating":
         raise StudyError("--relocate-every applies only to --scenario relocating")
     check_processes(args)
@@ -205,13 +49,86 @@ def check_args(args) -> None:
     check_out(args)
 
 
+#: Integer arguments and their least value; all are held in int32 by the engine.
+_INTS = {"seeds": 1, "eval_seeds": 1, "episodes": 1, "horizon": 1, "theta": 1, "max_batch": 1,
+         "relocate_every": 1, "num_processes": 1, "process_id": 0}
+#: Arguments with a fixed set of values (argparse's choices, checked again for other sources).
+_CHOICES = {"params": ("study", "thesis"), "ties": ("random", "first")}
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def check_values(args) -> None:
+    """Every value in the range the engine holds, however it was set (argparse's types check
+    the command line; a namespace built in Python or replayed is checked here too): numbers
+    finite in float32, counts positive int32, the base seed with room for seed + 1."""
+    from ..engine.spec import float32_finite
+    from .select import CRITERIA
+
+    for name, low in _INTS.items():
+        v = getattr(args, name, None)
+        if v is None:
+            continue
+        if isinstance(v, bool) or not isinstance(v, int) or not low <= v <= 2**31 - 1:
+            raise StudyError(f"{_flag(name)} must be an integer in [{low}, 2**31 - 1], got {v!r}")
+    for name in ("c", "beta", "tau", "band"):
+        v = getattr(args, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise StudyError(f"{_flag(name)} must be a number, got {v!r}")
+        try:
+            float32_finite(_flag(name), v)
+        except ValueError as e:
+            raise StudyError(str(e)) from None
+    if not args.tau > 0:
+        raise StudyError(f"--tau must be a positive number, got {args.tau}")
+    if not args.band >= 0:
+        raise StudyError(f"--band must be >= 0, got {args.band}")
+    if isinstance(args.seed, bool) or not isinstance(args.seed, int) \
+            or not 0 <= args.seed <= SEED_MAX:
+        raise StudyError(f"--seed must be an integer in [0, 2**32 - 2] (the comparison runs on "
+                         f"seed + 1), got {args.seed!r}")
+    for name, allowed in {**_CHOICES, "select": tuple(CRITERIA)}.items():
+        if getattr(args, name) not in allowed:
+            raise StudyError(f"{_flag(name)} must be one of {', '.join(allowed)}, got "
+                             f"{getattr(args, name)!r}")
+    if args.scenario is not None and args.scenario not in SCENARIOS:
+        raise StudyError(f"--scenario must be one of {', '.join(SCENARIOS)}, got "
+                         f"{args.scenario!r}")
+    if not isinstance(args.methods, list) or not all(isinstance(m, str) for m in args.methods):
+        raise StudyError(f"--methods must be method names, got {args.methods!r}")
+    if args.grid is not None:
+        _check_grid(args.grid)
+
+
+def _check_grid(grid) -> None:
+    if not isinstance(grid, dict):
+        raise StudyError(f"--grid must map epsilon/alpha/gamma to values, got {grid!r}")
+    for k, vals in grid.items():
+        if k not in ("epsilon", "alpha", "gamma"):
+            raise StudyError(f"--grid parameter {k!r} is unknown; allowed: epsilon, alpha, gamma")
+        if not isinstance(vals, list) or not vals or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 1
+                for v in vals):
+            raise StudyError(f"--grid {k} must be a non-empty list of numbers in [0, 1], got "
+                             f"{vals!r}")
+
+
 def check_processes(args) -> None:
     """The multi-process arguments: all three, or ``--num-processes`` alone on a cluster JAX
     detects by itself."""
     from ..distributed import detected_cluster
 
+    from ..distributed import parse_address
+
     if args.coordinator is not None and (args.num_processes is None or args.process_id is None):
         raise StudyError("--coordinator needs --num-processes and --process-id")
+    if args.coordinator is not None:
+        try:
+            parse_address(args.coordinator)
+        except ValueError as e:
+            raise StudyError(str(e)) from None
     if args.coordinator is None and (args.num_processes or args.process_id is not None) \
             and detected_cluster() is None:
         raise StudyError("--num-processes and --process-id need --coordinator HOST:PORT (the "
@@ -302,6 +219,7 @@ def resolve_sizes(args, episodes: int, eval_seeds: int) -> tuple[dict, list[str]
              "horizon": thesis.HORIZON, "grid": thesis.study_grid()}
     notes = []
     if args.quick:
+        notes.append(f"--quick: {QUICK_TEXT}")
         sizes.update({k: v for k, v in QUICK.items() if k != "grid"}, grid=dict(QUICK["grid"]))
         given = [k for k, v in explicit.items() if v is not None] + (["grid"] if args.grid else [])
         if given:
@@ -318,61 +236,50 @@ def _layout_name(path: str) -> str:
     return os.path.splitext(os.path.basename(path))[0] or "custom"
 
 
-def replay_defaults(parser, argv) -> None:
-    """With ``--config SUMMARY_JSON`` in ``argv``, make that study's recorded arguments the
-    parser's defaults, so flags given on the command line still win."""
-    import json
-
-    pre = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
-    pre.add_argument("--config")
-    known, _ = pre.parse_known_args(argv)
-    if not known.config:
-        return
-    try:
-        with open(known.config) as f:
-            recorded = json.load(f)["arguments"]
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        parser.error(f"--config {known.config!r} is not a summary.json with recorded "
-                     f"arguments ({type(e).__name__}: {e})")
-    allowed = {a.dest for a in parser._actions}
-    unknown = sorted(set(recorded) - allowed)
-    if unknown:
-        parser.error(f"--config {known.config!r} records unknown arguments {unknown}")
-    recorded = {k: v for k, v in recorded.items() if k not in ("config", "out", "resume", "force")}
-    parser.set_defaults(**recorded)
-    for action in parser._actions:  # the world group is satisfied by the recorded world
-        if action.dest in ("scenario", "layout") and recorded.get(action.dest):
-            action.required = False
-    for group in parser._mutually_exclusive_groups:
-        if any(recorded.get(a.dest) for a in group._group_actions):
-            group.required = False
-
-
 def main(argv=None) -> int:
     """Parse, check, join the other processes (if any), run; exit code 2 for a bad argument,
-    1 for a run that had to stop (its folder in use, a chunk that fails --strict, ...)."""
+    1 for a run that had to stop (its folder in use, a chunk that fails --strict, ...), 130 for
+    Ctrl-C. Every error is one line, never a traceback (``JAXIM_TRACEBACK=1`` shows one for an
+    error jaxim did not foresee)."""
+    from .replay import config_argv
+
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
-    replay_defaults(parser, argv)
-    args = parser.parse_args(argv)
-    args.argv = argv
-    if args.out is None:
-        args.out = os.path.join("results", args.scenario or _layout_name(args.layout))
     try:
-        check_args(args)
-    except StudyError as e:
-        parser.error(str(e))  # exit code 2
-    if args.coordinator or args.num_processes or os.environ.get("JAXIM_DISTRIBUTED"):
-        from ..distributed import check_same_arguments, initialize
-
-        initialize(args.coordinator, args.num_processes, args.process_id)
+        args = parser.parse_args(config_argv(parser, argv))
+        args.argv = argv
+        if args.out is None:
+            args.out = os.path.join("results", args.scenario or _layout_name(args.layout))
         try:
-            check_same_arguments({k: v for k, v in vars(args).items()
-                                  if k not in ("process_id", "argv")})
-        except ValueError as e:
-            parser.exit(2, f"{parser.prog}: error: {e}\n")
-    else:
+            check_args(args)
+        except StudyError as e:
+            parser.error(str(e))  # exit code 2
+        _start(parser, args)
+        _run(parser, args)
+    except KeyboardInterrupt:
+        parser.exit(130, f"{parser.prog}: stopped; --resume continues\n")
+    return 0
+
+
+def _start(parser, args) -> None:
+    """Join the other processes (a failure to is one line naming the process and the fix), or
+    set up this machine's CPU devices."""
+    if not (args.coordinator or args.num_processes or os.environ.get("JAXIM_DISTRIBUTED")):
         configure_cpu_devices()
+        return
+    from ..distributed import check_same_arguments, initialize
+
+    try:
+        initialize(args.coordinator, args.num_processes, args.process_id)
+        check_same_arguments({k: v for k, v in vars(args).items()
+                              if k not in ("process_id", "argv")})
+    except ValueError as e:
+        parser.exit(2, f"{parser.prog}: error: {e}\n")
+    except RuntimeError as e:  # a peer missing, doubled or unreachable; JAX's own start-up
+        parser.exit(1, f"{parser.prog}: error: {e}\n")
+
+
+def _run(parser, args) -> None:
     from ..sweep import ChunkRejected
     from .pipeline import run
 
@@ -384,14 +291,19 @@ def main(argv=None) -> int:
         parser.exit(1, f"{parser.prog}: error: chunk {e.path} does not verify ({e.reason}); "
                        "--strict stops here and leaves the file as it is: remove it to have it "
                        "recomputed, or resume without --strict\n")
-    except io.FolderLocked as e:
+    except (io.FolderLocked, io.FileCheckError, FloatingPointError, MemoryError) as e:
         parser.exit(1, f"{parser.prog}: error: {e}\n")
     except OSError as e:  # a disk that filled up, a folder made read-only during the run
         where = getattr(e, "filename2", None) or e.filename or args.out
         parser.exit(1, f"{parser.prog}: error: cannot write {where!r}: "
                        f"{e.strerror or e}; finished chunks are kept: fix it and run again "
                        "with --resume\n")
-    return 0
+    except Exception as e:  # not foreseen: still one line, the traceback on request
+        if os.environ.get("JAXIM_TRACEBACK"):
+            raise
+        parser.exit(1, f"{parser.prog}: error: {type(e).__name__}: {e} (unexpected; "
+                       "JAXIM_TRACEBACK=1 shows where; finished chunks are kept for "
+                       "--resume)\n")
 
 
 if __name__ == "__main__":

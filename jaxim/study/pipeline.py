@@ -40,9 +40,11 @@ class Progress:
               file=self.stream, flush=True)
 
 
-def default_max_batch(env, episodes: int) -> int:
-    """Agents per compiled call so that one call's arrays take about 1 GB."""
-    per_agent = env.num_states * env.num_actions * 4 + episodes * 24 + env.num_states * 8 + 4096
+def default_max_batch(env, episodes: int, state: int = 0) -> int:
+    """Agents per compiled call so that one call's arrays (with ``state`` bytes of intrinsic
+    state per agent, :func:`jaxim.budget.state_bytes`) take about 1 GB."""
+    per_agent = (env.num_states * env.num_actions * 4 + episodes * 24 + env.num_states * 8 + 4096
+                 + state)
     return max(64, int(1e9 // per_agent))
 
 
@@ -65,9 +67,12 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
         eval_seeds=thesis.EVAL_SEEDS.get(args.scenario, thesis.DEFAULT_EVAL_SEEDS))
     for note in notes:
         progress.stage(note)
-    max_batch = args.max_batch or default_max_batch(env, sizes["episodes"])
+    runs = _stages(env, args, sizes)
+    max_batch = args.max_batch or default_max_batch(
+        env, sizes["episodes"], max(budget.state_bytes(env, cfg) for cfg, _ in runs))
     steps = check_memory(env, args, sizes, max_batch)
-    progress.stage(f"estimate: {budget.describe_steps(steps)}")
+    cost = max(budget.step_cost(env, cfg) for cfg, _ in runs)
+    progress.stage(f"estimate: {budget.describe_steps(steps, cost)}")
     main = io.is_main_process()  # only process 0 writes files
     chunks = os.path.join(args.out, "chunks")
     made = not os.path.isdir(chunks)
@@ -100,15 +105,16 @@ def _stages(env, args, sizes):
     """``(engine config, agents)`` of every run the study makes, for the estimates."""
     from .. import engine
 
-    common = dict(episodes=sizes["episodes"], horizon=sizes["horizon"])
+    common = dict(episodes=sizes["episodes"], horizon=sizes["horizon"], theta=args.theta)
     grid = sizes["grid"]
     runs = []
     if args.params == "study":
         for m in args.methods:
             n_eps = 1 if engine.METHODS[m].schedule == "tde" else len(grid["epsilon"])
-            runs.append((engine.Config(return_q=False, **common),
+            runs.append((engine.Config(method=engine.METHODS[m], return_q=False, **common),
                          n_eps * len(grid["alpha"]) * len(grid["gamma"]) * sizes["seeds"]))
-    runs += [(engine.Config(return_q=True, **common), sizes["eval_seeds"])] * len(args.methods)
+    runs += [(engine.Config(method=engine.METHODS[m], return_q=True, **common),
+              sizes["eval_seeds"]) for m in args.methods]
     return runs
 
 
@@ -116,7 +122,14 @@ def check_memory(env, args, sizes, max_batch, available: int | None = None) -> i
     """Raise :class:`StudyError` if the study's results (all stages, kept to the end) and one
     call's working set would not fit in ``available`` memory (default: MemAvailable); returns
     the most agent-steps the study can take."""
+    from .. import engine
+
     runs = _stages(env, args, sizes)
+    for cfg, _ in runs:  # the sizes as the engine holds them (int32 counts, float32 tau)
+        try:
+            engine.validate_config(cfg)
+        except ValueError as e:
+            raise StudyError(str(e)) from None
     results = sum(budget.need(env, cfg, n, max_batch)[0] for cfg, n in runs)
     working = max(budget.need(env, cfg, n, max_batch)[1] for cfg, n in runs)
     try:

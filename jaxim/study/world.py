@@ -24,10 +24,17 @@ import os
 
 from .. import thesis
 
+FLOAT32_MAX = 3.4028234663852886e38
 HEADER_KEYS = ("name", "rewards", "episodes", "relocate-every", "wall-reward", "trap-reward")
 REWARD_KEYS = ("T", "t", "apple", "orange", "banana")
 #: Episodes per run for a user's layout that names none (the thesis's scenarios 1-3 use 200).
 DEFAULT_LAYOUT_EPISODES = 200
+#: The largest layout file read, and the most cells of its grid: building a world's tables and
+#: shortest paths takes about 3 s at 256 x 256 cells (13 s at 500 x 500), before any agent runs;
+#: a larger grid is refused before any of that is built (``jaxim.envs.make_from_layout`` in
+#: Python takes any size).
+MAX_LAYOUT_BYTES = 1 << 20
+MAX_LAYOUT_CELLS = 256 * 256
 
 
 class WorldFileError(ValueError):
@@ -53,17 +60,21 @@ def parse_rewards(text: str, where: str = "--rewards") -> dict:
             raise WorldFileError(f"{where}: reward {key}={value.strip()!r} is not a number")
         if not math.isfinite(v):
             raise WorldFileError(f"{where}: reward {key}={v} must be finite")
+        if abs(v) > FLOAT32_MAX:
+            raise WorldFileError(f"{where}: reward {key}={value.strip()} must be within +-3.4e38 "
+                                 "(the engine computes in float32)")
         out[key] = v
     return out
 
 
 def read_layout_file(path: str) -> tuple[dict, str]:
     """The header (``{key: text}``) and the grid text of a layout file."""
+    from ..io import FileCheckError, read_text
+
     try:
-        with open(path) as f:
-            lines = f.read().splitlines()
-    except OSError as e:
-        raise WorldFileError(f"--layout {path!r} cannot be read: {e.strerror}")
+        lines = read_text(path, MAX_LAYOUT_BYTES, "--layout").splitlines()
+    except FileCheckError as e:
+        raise WorldFileError(f"--layout {path!r}: {e.reason}") from None
     header, grid = {}, []
     for i, line in enumerate(lines, 1):
         if not grid and ":" in line:
@@ -77,6 +88,11 @@ def read_layout_file(path: str) -> tuple[dict, str]:
             grid.append(line)
     if not "".join(grid).strip():
         raise WorldFileError(f"--layout {path!r} holds no grid")
+    cells = len(grid) * max(len(line) for line in grid)
+    if cells > MAX_LAYOUT_CELLS:
+        raise WorldFileError(f"--layout {path!r}: its grid is {len(grid)} x "
+                             f"{max(len(line) for line in grid)} = {cells:,} cells; the study "
+                             f"builds at most {MAX_LAYOUT_CELLS:,} (256 x 256)")
     return header, "\n".join(grid)
 
 
@@ -88,7 +104,8 @@ def _header_number(header, key, path, kind):
     except ValueError:
         raise WorldFileError(f"--layout {path!r}: {key} {header[key]!r} is not a "
                              f"{'whole number' if kind is int else 'number'}")
-    if (kind is int and v < 1) or (kind is float and not math.isfinite(v)):
+    if (kind is int and not 1 <= v <= 2**31 - 1) or (
+            kind is float and not (math.isfinite(v) and abs(v) <= FLOAT32_MAX)):
         raise WorldFileError(f"--layout {path!r}: {key} {header[key]!r} is out of range")
     return v
 

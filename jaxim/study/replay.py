@@ -1,0 +1,114 @@
+"""``--config SUMMARY_JSON``: a recorded study's arguments replayed as a command line.
+
+The recorded arguments are turned back into flags and parsed by the study's own parser, before
+the flags given on the command line (which win), so a replayed value passes exactly the checks
+a typed one does. Never replayed: where the results go (``out``, ``resume``, ``force``), the
+process and network settings (``coordinator``, ``num_processes``, ``process_id``: a tampered
+file must not make a study connect anywhere), and a ``layout`` path, which is read only when
+the command line names it (a tampered file must not make a study read any file).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from .. import io
+
+#: Recorded arguments never replayed (see the module docstring).
+NOT_REPLAYED = ("config", "out", "resume", "force", "coordinator", "num_processes", "process_id",
+                "layout")
+#: The largest summary.json read for its arguments.
+MAX_CONFIG_BYTES = 64 << 20
+
+
+def _given(argv, flag: str) -> bool:
+    return any(a == flag or a.startswith(flag + "=") for a in argv)
+
+
+def _reject_constant(name):
+    raise ValueError(f"{name} is not JSON")
+
+
+def read_recorded(path: str) -> dict:
+    """The ``arguments`` a summary.json recorded; ValueError naming what is wrong."""
+    try:
+        text = io.read_text(path, MAX_CONFIG_BYTES, "--config")
+        recorded = json.loads(text, parse_constant=_reject_constant)["arguments"]
+    except io.FileCheckError as e:
+        raise ValueError(f"is not a summary.json with recorded arguments: {e.reason}") from None
+    except (ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"is not a summary.json with recorded arguments ({type(e).__name__}: "
+                         f"{e})") from None
+    if not isinstance(recorded, dict):
+        raise ValueError("records its arguments as something other than an object")
+    return recorded
+
+
+def _grid_text(value) -> str:
+    if not isinstance(value, dict) or not all(
+            isinstance(v, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                        for x in v) for v in value.values()):
+        raise ValueError(f"grid {value!r} is not {{name: [numbers]}}")
+    return ";".join(f"{k}=" + ",".join(repr(float(x)) for x in v) for k, v in value.items())
+
+
+def _tokens(action, name, value) -> list[str]:
+    flag = action.option_strings[-1]
+    if action.nargs == 0:  # a switch: true adds it, false leaves it out
+        if not isinstance(value, bool):
+            raise ValueError(f"{name} {value!r} is not true or false")
+        return [flag] if value else []
+    if value is None:
+        return []
+    if name == "grid":
+        return [f"{flag}={_grid_text(value)}"]
+    if name == "methods":
+        if not isinstance(value, list) or not all(isinstance(m, str) and "," not in m
+                                                  for m in value):
+            raise ValueError(f"methods {value!r} is not a list of method names")
+        return [f"{flag}={','.join(value)}"]
+    if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+        raise ValueError(f"{name} {value!r} is not a string or a number")
+    return [f"{flag}={value!r}" if isinstance(value, float) else f"{flag}={value}"]
+
+
+def config_argv(parser, argv: list) -> list:
+    """``argv`` with the arguments recorded in its ``--config`` file (if any) in front, as
+    flags; ``parser.error`` (exit 2, one line) for a file or value that cannot be replayed."""
+    pre = type(parser)(add_help=False, allow_abbrev=False, prog=parser.prog)
+    pre.add_argument("--config")
+    known, _ = pre.parse_known_args(argv)
+    if not known.config:
+        return list(argv)
+    where = f"--config {known.config!r}"
+    try:
+        recorded = read_recorded(known.config)
+    except ValueError as e:
+        parser.error(f"{where} {e}")
+    actions = {a.dest: a for a in parser._actions if a.option_strings}
+    unknown = sorted(set(recorded) - set(actions))
+    if unknown:
+        parser.error(f"{where} records unknown arguments {unknown}")
+    if recorded.get("layout") and not (_given(argv, "--layout") or _given(argv, "--scenario")):
+        parser.error(f"{where} records --layout {recorded['layout']!r}; a layout file is read "
+                     "only when the command line names it: add --layout "
+                     f"{recorded['layout']!r} (or another world)")
+    world_given = _given(argv, "--layout") or _given(argv, "--scenario")
+    front = []
+    for name, value in recorded.items():
+        if name in NOT_REPLAYED or (name == "scenario" and world_given):
+            continue
+        action = actions[name]
+        try:
+            tokens = _tokens(action, name, value)
+            for t in tokens[:1] if action.nargs != 0 else []:
+                text = t.split("=", 1)[1]
+                typed = action.type(text) if action.type else text
+                if action.choices is not None and typed not in action.choices:
+                    raise ValueError(f"{name} {value!r} is not one of "
+                                     f"{', '.join(map(str, action.choices))}")
+        except (ValueError, argparse.ArgumentTypeError) as e:  # the flag's own check
+            parser.error(f"{where} records {action.option_strings[-1]} {value!r}: {e}")
+        front += tokens
+    return front + list(argv)
