@@ -125,8 +125,10 @@ def _host_roll_call(address: str, num_processes: int, deadline: float) -> None:
         listener.close()
 
 
-def _join_roll_call(address: str, num_processes: int, process_id: int, deadline: float) -> None:
+def _join_roll_call(address: str, num_processes: int, process_id: int,
+                    timeout_s: float) -> None:
     """A process's side of :func:`roll_call`."""
+    deadline = time.monotonic() + timeout_s
     host, port = parse_address(address)
     last = None
     while True:
@@ -136,9 +138,9 @@ def _join_roll_call(address: str, num_processes: int, process_id: int, deadline:
         except OSError as e:
             last = e
             if time.monotonic() > deadline:
-                raise RuntimeError(f"process {process_id} cannot reach process 0 at --coordinator "
-                                   f"{address} ({last}); start process 0 first, or check the "
-                                   "address and firewall") from None
+                raise RuntimeError(f"process {process_id}: cannot reach the coordinator at "
+                                   f"{address} within {timeout_s:g} s ({last}); start process "
+                                   "0 first, or check the address and firewall") from None
             time.sleep(0.2)
     with conn:
         try:
@@ -161,7 +163,7 @@ def roll_call(address: str, num_processes: int, process_id: int, timeout_s: floa
         if num_processes > 1:
             _host_roll_call(address, num_processes, deadline)
     else:
-        _join_roll_call(address, num_processes, process_id, deadline)
+        _join_roll_call(address, num_processes, process_id, timeout_s)
 
 
 #: Environment variables by which JAX's cluster detection recognises a scheduler that supplies

@@ -105,7 +105,8 @@ def _stages(env, args, sizes):
     """``(engine config, agents)`` of every run the study makes, for the estimates."""
     from .. import engine
 
-    common = dict(episodes=sizes["episodes"], horizon=sizes["horizon"], theta=args.theta)
+    common = dict(episodes=sizes["episodes"], horizon=sizes["horizon"], theta=args.theta,
+                  tau=args.tau, band=args.band)
     grid = sizes["grid"]
     runs = []
     if args.params == "study":
