@@ -144,19 +144,20 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
     if io.is_main_process():
         budget.announce(env, cfg, len(params.seed))
     unique, back = _dedupe(params) if dedupe else (params, np.arange(len(params.seed)))
+    key = chunk_key() if cache_dir is not None else None  # a bad key file stops here
 
     def run_one(idx, per_dev):
         path = fp = None
         if cache_dir is not None:
             fp = _fingerprint(env, cfg, unique, idx)
             path = os.path.join(cache_dir, f"chunk-{fp}.npz")
-            cached = _cached(path, lambda: load_chunk(path, env, cfg, unique, idx, fp))
+            cached = _cached(path, lambda: load_chunk(path, env, cfg, unique, idx, fp, key=key))
             if cached is not None:
                 return cached
         out = engine.run_chunk(env, cfg, unique, idx, devices, per_dev)
         if path is not None and io.is_main_process():
             _write_results(path, out, {"kind": "chunk", "fingerprint": fp},
-                           _chunk_params(unique, idx))
+                           _chunk_params(unique, idx), key=key)
         return out
 
     # The queue order (longest agents first) comes from a short pilot of the run itself; it
@@ -280,10 +281,13 @@ def _results_arrays(res: engine.Results, where: str) -> tuple[dict, dict]:
     return arrays, scalars
 
 
-def _write_results(path, res, meta: dict, extra: dict) -> None:
+def _write_results(path, res, meta: dict, extra: dict, key: bytes | None = None) -> None:
     arrays, scalars = _results_arrays(res, "save_results")
-    io.write_arrays(path, {**arrays, **extra},
-                    {**meta, **scalars, "has_q": "q" in arrays})
+    arrays = {**arrays, **extra}
+    meta = {**meta, **scalars, "has_q": "q" in arrays}
+    if key is not None:
+        meta["hmac"] = _mac(key, arrays, meta)
+    io.write_arrays(path, arrays, meta)
 
 
 def save_results(path: str, res: engine.Results) -> None:
@@ -316,7 +320,7 @@ def load_results(path: str) -> engine.Results:
 
 
 def load_chunk(path: str, env, cfg: engine.Config, params: engine.Params, idx,
-               fingerprint: str) -> engine.Results:
+               fingerprint: str, key: bytes | None | str = "env") -> engine.Results:
     """A chunk file, used only if it is the chunk asked for: its record names this fingerprint
     and these agents' parameters and seeds, its arrays have the shapes and kinds this world and
     config give, and its numbers are possible (steps within the horizon, terminals of this
@@ -330,6 +334,7 @@ def load_chunk(path: str, env, cfg: engine.Config, params: engine.Params, idx,
     if meta.get("kind") != "chunk" or meta.get("fingerprint") != fingerprint:
         bad(f"records fingerprint {meta.get('fingerprint')!r}, not {fingerprint!r} (a file "
             "of another chunk, renamed or copied here)")
+    check_chunk_mac(arrays, meta, chunk_key() if key == "env" else key, bad)
     for k, v in _chunk_params(params, idx).items():
         if k not in arrays or not np.array_equal(arrays[k], v) or arrays[k].dtype != v.dtype:
             bad(f"records other agents' {k[6:]} than this chunk's")
@@ -349,6 +354,46 @@ def load_chunk(path: str, env, cfg: engine.Config, params: engine.Params, idx,
             bad(f"{k} has dtype {a.dtype}")
     _check_plausible(res, env, cfg, bad)
     return res
+
+
+#: The environment variables that hold the key of keyed chunks (the key, or a file holding it).
+CHUNK_KEY_ENV, CHUNK_KEY_FILE_ENV = "JAXIM_CHUNK_KEY", "JAXIM_CHUNK_KEY_FILE"
+
+
+def chunk_key() -> bytes | None:
+    """The chunk key from ``JAXIM_CHUNK_KEY`` or the file ``JAXIM_CHUNK_KEY_FILE`` names; None
+    when neither is set (chunks then carry only their checksum)."""
+    if os.environ.get(CHUNK_KEY_ENV):
+        return os.environ[CHUNK_KEY_ENV].encode()
+    path = os.environ.get(CHUNK_KEY_FILE_ENV)
+    if not path:
+        return None
+    key = io.read_text(path, 4096, CHUNK_KEY_FILE_ENV).strip().encode()
+    if not key:
+        raise io.FileCheckError(path, f"{CHUNK_KEY_FILE_ENV} names an empty key file")
+    return key
+
+
+def _mac(key: bytes, arrays: dict, meta: dict) -> str:
+    """HMAC-SHA256 under ``key`` of a chunk's array checksum and its record (but the HMAC)."""
+    import hmac
+    import json
+
+    record = json.dumps({k: v for k, v in meta.items() if k != "hmac"}, sort_keys=True)
+    return hmac.new(key, f"{io.checksum(arrays)}|{record}".encode(), "sha256").hexdigest()
+
+
+def check_chunk_mac(arrays: dict, meta: dict, key: bytes | None, bad: Callable) -> None:
+    """With a chunk ``key``, ``bad(reason)`` unless the chunk's HMAC is the key's over its
+    arrays and record: an unkeyed chunk, or one keyed otherwise, is refused."""
+    import hmac
+
+    if key is None:
+        return
+    if "hmac" not in meta:
+        bad(f"carries no HMAC, and a chunk key is set ({CHUNK_KEY_ENV}): written without it")
+    if not hmac.compare_digest(str(meta["hmac"]), _mac(key, arrays, meta)):
+        bad("its HMAC does not match the chunk key (forged, or written under another key)")
 
 
 def _check_plausible(res: engine.Results, env, cfg, bad) -> None:

@@ -96,12 +96,19 @@ def read_manifest(out: str) -> dict | None:
 
 def is_jaxim_chunk(path: str) -> bool:
     """Whether ``path`` verifies as a chunk jaxim wrote: a :func:`jaxim.io.read_arrays` file
-    (record, shapes, checksum) of kind ``chunk`` whose fingerprint is its own name's."""
+    (record, shapes, checksum) of kind ``chunk`` whose fingerprint is its own name's, and with
+    a chunk key set (``JAXIM_CHUNK_KEY``) one whose HMAC is that key's."""
     m = _CHUNK.fullmatch(os.path.basename(path))
     if not m or not _regular(path):
         return False
+    from ..sweep import check_chunk_mac, chunk_key
+
+    def bad(reason):
+        raise io.FileCheckError(path, reason)
+
     try:
-        _, meta = io.read_arrays(path)
+        arrays, meta = io.read_arrays(path)
+        check_chunk_mac(arrays, meta, chunk_key(), bad)  # with a chunk key: keyed by it
     except (io.FileCheckError, OSError):
         return False
     return meta.get("kind") == "chunk" and meta.get("fingerprint") == m.group(1)
