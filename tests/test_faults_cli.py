@@ -320,3 +320,47 @@ def test_kill_9_then_resume_is_bit_identical_and_a_second_run_is_refused(tmp_pat
     for f, t in kept.items():
         assert os.path.getmtime(os.path.join(chunks, f)) == t
     _assert_same_arrays(full, cut)
+
+
+# ----------------------------------------------------------------------------- help and errors
+@pytest.mark.parametrize("module", ["study", "reproduce"])
+def test_every_option_has_help_in_groups_with_examples(module, capsys):
+    from jaxim.reproduce import cli as reproduce_cli
+
+    parser = study.build_parser() if module == "study" else reproduce_cli.build_parser()
+    undocumented = [a.option_strings for a in parser._actions
+                    if a.option_strings and not (a.help or "").strip()]
+    assert undocumented == []
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--help"])
+    text = capsys.readouterr().out
+    groups = text.count(":\n  --")  # a group's title, then its first option
+    assert "examples:\n" in text and groups >= (6 if module == "study" else 2), groups
+    if module == "study":
+        for flag in ("--num-processes N", "--process-id I", "--coordinator HOST:PORT"):
+            assert flag in text
+        assert study.cli.QUICK_TEXT.split(",")[0] in text
+
+
+@pytest.mark.parametrize("argv", [["--scenario", "nope"], ["--scenario", "gridworld",
+                                                            "--seeds", "x"], []])
+def test_errors_are_two_lines_without_the_usage_block(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        study.main(argv)
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "usage:" not in err and len(err.strip().splitlines()) == 2, err
+    assert err.startswith("python -m jaxim.study: error: ")
+
+
+def test_quick_says_its_sizes_when_run(tmp_path, capsys, full_run):
+    out = tmp_path / "o"
+    assert study.main(ARGS + ["--out", str(out)]) == 0
+    assert f"== --quick: {study.cli.QUICK_TEXT}" in capsys.readouterr().err
+
+
+def test_the_report_goes_to_results_unless_told(monkeypatch):
+    from jaxim.reproduce import cli as reproduce_cli
+
+    assert reproduce_cli.build_parser().parse_args([]).out == os.path.join("results",
+                                                                           "reproduction")
+    assert reproduce_cli.build_parser().parse_args(["--out", "docs"]).out == "docs"

@@ -1,5 +1,6 @@
 """``python -m jaxim.reproduce [--quick] [--out DIR] [--study-seeds N] ...``: every experiment
-behind the thesis's findings, judged by explicit rules, written to ``DIR/reproduction.md``.
+behind the thesis's findings, judged by explicit rules, written to ``DIR/reproduction.md``
+(default ``results/reproduction/``; ``--out docs`` regenerates the repository's report).
 
 For each finding the report gives the thesis's claim, jaxim's numbers (mean over runs with its
 95% interval and n) with the thesis's published parameters (:func:`jaxim.thesis.published_setting`),

@@ -31,33 +31,60 @@ QUICK = dict(seeds=3, market_seeds=3, sens_seeds=2, horizon=STUDY_QUICK["horizon
 _SIZE_OPTIONS = ("study_seeds", "study_horizon", "seeds", "market_seeds", "sens_seeds")
 
 
+#: Where the report goes unless --out says otherwise (never docs/: a run in a checkout would
+#: overwrite the repository's own report; regenerate that with --out docs).
+DEFAULT_OUT = os.path.join("results", "reproduction")
+
+EXAMPLES = """examples:
+  python -m jaxim.reproduce --quick
+      every section rendered at tiny sizes, in a few minutes, into results/reproduction/
+  python -m jaxim.reproduce --cache-dir /tmp/repro-cache --out docs
+      the repository's docs/reproduction.md at the thesis's sizes (resumable through the cache)
+  python -m jaxim.reproduce --use-study-results --results-dir results
+      settings read from earlier `python -m jaxim.study` runs instead of a parameter study
+"""
+
+
 def build_parser():
-    p = argparse.ArgumentParser(prog="python -m jaxim.reproduce",
-                                description="Run every experiment behind the thesis's findings "
-                                            "and write DIR/reproduction.md with figures.")
-    p.add_argument("--quick", action="store_true", help="tiny sizes (a few minutes): checks that "
-                   "the report renders; its numbers mean nothing")
-    p.add_argument("--out", default="docs", help="output folder (default docs/): the report at "
-                   "DIR/reproduction.md, figures at DIR/figures/")
-    p.add_argument("--study-seeds", type=int, default=None,
+    from ..study.args import Parser
+
+    p = Parser(prog="python -m jaxim.reproduce", epilog=EXAMPLES,
+               formatter_class=argparse.RawDescriptionHelpFormatter,
+               description="Run every experiment behind the thesis's findings and write\n"
+                           "DIR/reproduction.md with figures.")
+    g = p.add_argument_group("sizes (the thesis's by default)")
+    g.add_argument("--quick", action="store_true", help="tiny sizes (a few minutes): checks that "
+                   f"the report renders, its numbers mean nothing: {QUICK['seeds']} seeds "
+                   f"({QUICK['market_seeds']} on the market, {QUICK['sens_seeds']} for the "
+                   f"sensitivity runs), {STUDY_QUICK['episodes']} episodes, horizon "
+                   f"{QUICK['horizon']}, a parameter study of {QUICK['study_seeds']} seeds over "
+                   + "; ".join(f"{k}=" + ",".join(f"{v:g}" for v in vals)
+                               for k, vals in QUICK["grid"].items()))
+    g.add_argument("--study-seeds", type=int, default=None, metavar="N",
                    help=f"seeds per setting of the parameter study (default {FULL['study_seeds']})")
-    p.add_argument("--study-horizon", type=int, default=None,
+    g.add_argument("--study-horizon", type=int, default=None, metavar="H",
                    help=f"horizon of the parameter study (default {FULL['study_horizon']}, as the "
                         "comparisons)")
-    p.add_argument("--seeds", type=int, default=None,
+    g.add_argument("--seeds", type=int, default=None, metavar="N",
                    help=f"comparison seeds (default {FULL['seeds']})")
-    p.add_argument("--market-seeds", type=int, default=None,
+    g.add_argument("--market-seeds", type=int, default=None, metavar="N",
                    help=f"comparison seeds on the market (default {FULL['market_seeds']}, as "
                         "Fig 4.5)")
-    p.add_argument("--sens-seeds", type=int, default=None,
+    g.add_argument("--sens-seeds", type=int, default=None, metavar="N",
                    help=f"seeds of the sensitivity runs (default {FULL['sens_seeds']})")
-    p.add_argument("--use-study-results", action="store_true",
+    g = p.add_argument_group("settings, output and resuming")
+    g.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
+                   help=f"output folder (default {DEFAULT_OUT}/): the report at "
+                        "DIR/reproduction.md, figures at DIR/figures/; --out docs regenerates "
+                        "the repository's own report")
+    g.add_argument("--use-study-results", action="store_true",
                    help="take chosen_settings from RESULTS/<scenario>/summary.json of "
                         "`python -m jaxim.study` where present, instead of running the study")
-    p.add_argument("--results-dir", default="results", help="where --use-study-results looks")
-    p.add_argument("--cache-dir", default=None,
+    g.add_argument("--results-dir", default="results", metavar="RESULTS",
+                   help="where --use-study-results looks (default results/)")
+    g.add_argument("--cache-dir", default=None, metavar="DIR",
                    help="keep finished chunks here so an interrupted run resumes")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    g.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
 
@@ -69,17 +96,29 @@ def sizes_for(args, parser) -> dict:
     for name in _SIZE_OPTIONS:
         v = getattr(args, name)
         if v is not None:
-            if v < 1:
-                parser.error(f"--{name.replace('_', '-')} must be a positive integer, got {v}")
+            if not 1 <= v <= 2**31 - 1:
+                parser.error(f"--{name.replace('_', '-')} must be a positive integer, got {v}"
+                             + (" (at most 2**31 - 1: the engine counts in int32)" if v > 1
+                                else ""))
             sizes[name] = v
     return sizes
 
 
 def main(argv=None) -> int:
+    """Parse, run, write; Ctrl-C ends in one line (exit 130), a --cache-dir keeps what was done."""
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
     sizes = sizes_for(args, parser)
+    try:
+        return _run(args, argv, sizes)
+    except KeyboardInterrupt:
+        parser.exit(130, f"{parser.prog}: stopped"
+                         + ("; the same command continues from --cache-dir\n" if args.cache_dir
+                            else " (--cache-dir DIR would let a rerun continue)\n"))
+
+
+def _run(args, argv, sizes) -> int:
     from ..devices import configure_cpu_devices
 
     configure_cpu_devices()
