@@ -173,8 +173,15 @@ class GridEnv(environment.Environment):
         """gymnax's ``step``: a transition, then a new episode in the same world when it
         terminated or reached ``max_steps_in_episode``. A concrete out-of-range action raises
         ``ValueError`` here."""
+        self.check_params(params)
         if not isinstance(action, jax.core.Tracer):
             a = np.asarray(action)
+            if a.dtype.kind not in "biuf":
+                raise ValueError(
+                    f"action {action!r} is not a number; {self.world.name!r} takes integers "
+                    f"0..{self.world.num_actions - 1}, in this order: "
+                    f"{', '.join(self.world.action_names)} (so the index of a name in "
+                    "env.world.action_names)")
             bad = (a < 0) | (a >= self.world.num_actions) | (a != np.round(a))
             if np.any(bad):
                 raise ValueError(
@@ -182,6 +189,37 @@ class GridEnv(environment.Environment):
                     f"allowed: integers 0..{self.world.num_actions - 1} "
                     f"({', '.join(self.world.action_names)})")
         return self._step(key, state, action, params)
+
+    def reset(self, key: jax.Array, params: EnvParams | None = None):
+        """gymnax's ``reset``, after :meth:`check_params`."""
+        self.check_params(params)
+        return super().reset(key, params)
+
+    def check_params(self, params: EnvParams | None) -> None:
+        """Raise ``ValueError`` for concrete :class:`EnvParams` this world cannot run (traced
+        ones, as under ``vmap`` over params, are the caller's to get right): terminal rewards
+        one finite float32 per terminal, finite wall and trap rewards, a horizon and a
+        relocation period that are positive int32s."""
+        if params is None or any(isinstance(leaf, jax.core.Tracer)
+                                 for leaf in jax.tree.leaves(params)):
+            return
+        w = self.world
+        rewards = np.asarray(params.terminal_rewards)
+        if rewards.shape != (w.num_terminals,):
+            raise ValueError(f"terminal_rewards has shape {rewards.shape}; {w.name!r} has "
+                             f"{w.num_terminals} terminals ({', '.join(w.terminal_names)}): "
+                             f"give shape ({w.num_terminals},)")
+        for name in ("terminal_rewards", "wall_reward", "trap_reward"):
+            v = np.asarray(getattr(params, name), np.float64)
+            if not (np.isfinite(v) & (np.abs(v) <= np.finfo(np.float32).max)).all():
+                raise ValueError(f"{name} must be finite numbers within +-3.4e38 (float32), "
+                                 f"got {getattr(params, name)!r}")
+        for name, used in (("max_steps_in_episode", True), ("relocate_every",
+                                                            bool(w.relocate_every))):
+            v = np.asarray(getattr(params, name))
+            if used and (v.shape != () or v.dtype.kind not in "iu" or not 1 <= int(v) < 2**31):
+                raise ValueError(f"{name} must be a positive integer (int32), got "
+                                 f"{getattr(params, name)!r}")
 
     @partial(jax.jit, static_argnames=("self",))
     def _step(self, key, state, action, params=None):
