@@ -60,3 +60,63 @@ def test_figure_workers_die_with_a_killed_parent(tmp_path):
     assert not [n for n in os.listdir(out) if n.startswith("done-")]
     left = [n for n in os.listdir("/tmp") if n.startswith("jaxim-figures-")]
     assert len(left) < len(jobs_dirs) or not jobs_dirs
+
+
+def _files(out):
+    return sorted(os.listdir(out)) if os.path.isdir(out) else []
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_study_in_one_line_and_resume_finishes_it(tmp_path):
+    from test_faults_cli import _study_proc
+    from test_faults import QUICK
+
+    out = str(tmp_path / "o")
+    args = QUICK + ["--seeds", "20", "--max-batch", "2", "--out", out]
+    p = _study_proc(args)
+    try:
+        assert _wait_for(lambda: len([f for f in _files(os.path.join(out, "chunks"))
+                                      if f.startswith("chunk-")]) >= 2, timeout=180)
+        p.send_signal(signal.SIGINT)
+        text, _ = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, text[-2000:]
+    assert "Traceback" not in text
+    assert text.rstrip().splitlines()[-1] == "python -m jaxim.study: stopped; --resume continues"
+    r = _study_proc(args + ["--resume", "--quiet"])
+    text, _ = r.communicate(timeout=300)
+    assert r.returncode == 0, text[-2000:]
+
+
+@pytest.mark.slow
+def test_sigterm_during_the_figures_leaves_no_writer_and_the_next_run_cleans_up(tmp_path):
+    from test_faults_cli import _study_proc
+
+    out = str(tmp_path / "o")
+    args = ["--scenario", "two-goals", "--quick", "--methods", "sarsa,cm", "--out", out]
+    p = _study_proc(args)
+    try:
+        assert _wait_for(lambda: any(f.endswith(".png") for f in _files(out)), timeout=300)
+        p.send_signal(signal.SIGTERM)
+        p.wait(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    time.sleep(1.0)  # a worker's watch notices within 0.1 s
+    after = {f: os.stat(os.path.join(out, f)).st_mtime_ns for f in _files(out)}
+    time.sleep(3.0)
+    assert {f: os.stat(os.path.join(out, f)).st_mtime_ns for f in _files(out)} == after
+    assert not os.path.exists(os.path.join(out, "summary.json"))
+    r = _study_proc(args + ["--resume", "--quiet"])
+    text, _ = r.communicate(timeout=300)
+    assert r.returncode == 0, text[-2000:]
+    from jaxim import io
+
+    assert not [f for f in _files(out) if f.startswith(io.TMP_PREFIX)]
+    import json
+
+    with open(os.path.join(out, "summary.json")) as f:
+        figures = set(json.load(f)["figures"])
+    assert {f for f in _files(out) if f.endswith(".png")} == figures

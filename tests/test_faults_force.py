@@ -12,7 +12,9 @@ import pytest
 from jaxim import io, study
 from jaxim.study import folder
 from test_faults import QUICK
-from test_faults_links import snapshot, victim  # noqa: F401  (a fixture)
+from test_faults_links import repo_unchanged, snapshot, victim  # noqa: F401  (fixtures)
+
+pytestmark = pytest.mark.usefixtures("repo_unchanged")
 
 FIG = ["--scenario", "gridworld", "--quick", "--methods", "sarsa", "--max-batch", "3"]
 

@@ -11,7 +11,10 @@ import pytest
 
 from jaxim import io, sweep
 from jaxim.study import folder
+from test_faults_links import repo_unchanged  # noqa: F401  (a fixture)
 from test_faults import _chunks, _grid, _rewrite, _same, reference  # noqa: F401
+
+pytestmark = pytest.mark.usefixtures("repo_unchanged")
 
 
 def _possible(path):

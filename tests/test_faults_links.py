@@ -26,6 +26,38 @@ def snapshot(folder):
     return out
 
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def tracked_files():
+    """``{path: (sha256, mode)}`` of the repository's tracked files: a fault test's study must
+    change none of them (they are outside every --out)."""
+    import hashlib
+
+    names = subprocess.run(["git", "-C", ROOT, "ls-files", "-z"], capture_output=True,
+                           check=True).stdout.decode().split("\0")
+    out = {}
+    for n in filter(None, names):
+        p = os.path.join(ROOT, n)
+        if os.path.isfile(p) and not os.path.islink(p):
+            out[n] = (hashlib.sha256(open(p, "rb").read()).hexdigest(),
+                      stat.S_IMODE(os.stat(p).st_mode))
+    return out
+
+
+@pytest.fixture(scope="module")
+def repo_unchanged():
+    """No file of the repository changes, in content or mode, during a fault module."""
+    before = tracked_files()
+    yield
+    after = tracked_files()
+    changed = sorted(n for n in before if after.get(n) != before[n])
+    assert not changed, f"fault tests changed files outside --out: {changed}"
+
+
+pytestmark = pytest.mark.usefixtures("repo_unchanged")
+
+
 @pytest.fixture
 def victim(tmp_path):
     """A folder outside every --out, with a private file: it must not change in any test."""

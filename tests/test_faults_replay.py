@@ -13,7 +13,9 @@ import pytest
 from jaxim import distributed, study
 from jaxim.study import pipeline
 from test_faults import QUICK
-from test_faults_links import victim  # noqa: F401  (a fixture)
+from test_faults_links import repo_unchanged, victim  # noqa: F401  (fixtures)
+
+pytestmark = pytest.mark.usefixtures("repo_unchanged")
 
 FAST = QUICK + ["--max-batch", "3"]
 

@@ -13,7 +13,9 @@ import jaxim
 from jaxim import budget, engine, io, study, sweep
 from jaxim.study import world
 from test_faults import QUICK
-from test_faults_links import snapshot, victim  # noqa: F401  (a fixture)
+from test_faults_links import repo_unchanged, snapshot, victim  # noqa: F401  (fixtures)
+
+pytestmark = pytest.mark.usefixtures("repo_unchanged")
 
 FAST = QUICK + ["--max-batch", "3"]
 LAYOUT = "S.....T\n.......\n"

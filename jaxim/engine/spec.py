@@ -191,6 +191,9 @@ def validate_config(cfg: Config) -> Config:
         raise ValueError(f"epsilon0 must be in [0, 1], got {cfg.epsilon0!r}")
     if not (cfg.band >= 0 and math.isfinite(cfg.band)):
         raise ValueError(f"band must be a non-negative number, got {cfg.band!r}")
+    for name in ("random_ties", "return_q"):
+        if not isinstance(getattr(cfg, name), (bool, np.bool_)):
+            raise ValueError(f"{name} must be True or False, got {getattr(cfg, name)!r}")
     if cfg.cpm_first not in CPM_FIRST:
         raise ValueError(f"cpm_first must be one of {', '.join(CPM_FIRST)}, got {cfg.cpm_first!r}")
     return cfg
