@@ -39,41 +39,13 @@ def per_agent_bytes(env, episodes: int, return_q: bool) -> int:
     return episodes * 6 * 4 + env.num_states * 2 * 4 + q
 
 
-def _state_shapes(env, cfg) -> dict:
-    from .engine.rules import INTRINSIC_RULES
-
-    rule = INTRINSIC_RULES.get(cfg.method.intrinsic)
-    return rule.state(env, cfg) if rule is not None and rule.state is not None else {}
-
-
-def state_bytes(env, cfg) -> int:
-    """Bytes of one agent's intrinsic-reward state in the loop (CPM: a window of ``theta``
-    misachievements per goal), which the working set holds besides the results."""
-    import numpy as np
-
-    return sum(int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
-               for shape, dtype in _state_shapes(env, cfg).values())
-
-
-#: Window entries that cost about one plain step's work (measured: CPM with theta = 1000 ran
-#: at a sixth of its theta = 10 speed on the gridworld).
-WINDOW_PER_STEP = 200
-
-
-def step_cost(env, cfg) -> float:
-    """A step's work under ``cfg`` in plain steps: CPM reads its goal's whole window of
-    ``theta`` entries on every step, so its steps cost about ``1 + theta / WINDOW_PER_STEP``."""
-    longest = max((shape[-1] for shape, _ in _state_shapes(env, cfg).values() if shape),
-                  default=0)
-    return 1.0 + longest / WINDOW_PER_STEP
-
-
-def need(env, cfg, n_agents: int, max_batch: int | None) -> tuple[int, int]:
+def need(env, cfg, n_agents: int, max_batch: int | None, state: int = 0) -> tuple[int, int]:
     """``(results, working)`` bytes of a run of ``n_agents`` agents under ``cfg`` in calls of at
-    most ``max_batch`` agents (None: one call)."""
+    most ``max_batch`` agents (None: one call), each agent with ``state`` bytes of intrinsic
+    state in the loop (:func:`jaxim.engine.spec.state_bytes`)."""
     results = n_agents * per_agent_bytes(env, cfg.episodes, cfg.return_q)
     chunk = n_agents if max_batch is None else min(int(max_batch), n_agents)
-    working = 2 * chunk * (per_agent_bytes(env, cfg.episodes, True) + state_bytes(env, cfg))
+    working = 2 * chunk * (per_agent_bytes(env, cfg.episodes, True) + state)
     return results, working
 
 
@@ -101,9 +73,10 @@ def check(results: int, working: int, what: str, available: int | None = None,
         f"{gb(available)} is available (MemAvailable in /proc/meminfo). {fixes}")
 
 
-def check_fits(env, cfg, n_agents: int, max_batch: int | None, what: str) -> None:
+def check_fits(env, cfg, n_agents: int, max_batch: int | None, what: str,
+               state: int = 0) -> None:
     """:func:`check` for one run."""
-    results, working = need(env, cfg, n_agents, max_batch)
+    results, working = need(env, cfg, n_agents, max_batch, state)
     check(results, working, f"{what}: {n_agents:,} agents x {cfg.episodes:,} episodes")
 
 
@@ -114,7 +87,7 @@ def max_agent_steps(cfg, n_agents: int) -> int:
 
 def describe_steps(steps: int, cost: float = 1.0) -> str:
     """``steps`` agent-steps in words, with the time they may take at ``cost`` plain steps'
-    work each (:func:`step_cost`)."""
+    work each (:func:`jaxim.engine.spec.step_cost`)."""
     from .devices import usable_cores
 
     cores = usable_cores()
@@ -125,10 +98,10 @@ def describe_steps(steps: int, cost: float = 1.0) -> str:
             f"~{STEPS_PER_CORE_S / 1e6:g} M agent-steps/s a core")
 
 
-def announce(env, cfg, n_agents: int, stream=None) -> None:
-    """Say how long a large run may take (``ANNOUNCE_STEPS`` agent-steps or more)."""
+def announce(env, cfg, n_agents: int, stream=None, cost: float = 1.0) -> None:
+    """Say how long a large run may take (``ANNOUNCE_STEPS`` plain agent-steps' work or more,
+    at ``cost`` plain steps a step)."""
     steps = max_agent_steps(cfg, n_agents)
-    cost = step_cost(env, cfg)
     if steps * cost >= ANNOUNCE_STEPS:
         print(f"note: {n_agents:,} agents in {env.name}: {describe_steps(steps, cost)}",
               file=stream or sys.stderr, flush=True)

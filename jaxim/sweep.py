@@ -100,7 +100,8 @@ def run_grid(env: GridWorld, method: str = "sarsa", *, epsilon=(0.1,), alpha=(0.
     n = engine.positive_int("seeds", seeds) * int(np.prod(
         [len(axis_values(k, v)) for k, v in (("epsilon", epsilon), ("alpha", alpha),
                                               ("gamma", gamma), ("c", c)) if v is not None]))
-    budget.check_fits(env, cfg, n, max_batch, what="this run")  # before any array is built
+    budget.check_fits(env, cfg, n, max_batch, what="this run",  # before any array is built
+                      state=engine.spec.state_bytes(env, cfg))
     params, axes = grid_params(epsilon, alpha, gamma, seeds, seed, c, beta)
     res = run_agents(env, cfg, params, max_batch=max_batch, devices=devices,
                      cache_dir=cache_dir, progress=progress)
@@ -140,9 +141,10 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
     from . import budget
 
     devices = tuple(devices or engine.default_devices())
-    budget.check_fits(env, cfg, len(params.seed), max_batch, what="this run")
+    budget.check_fits(env, cfg, len(params.seed), max_batch, what="this run",
+                      state=engine.spec.state_bytes(env, cfg))
     if io.is_main_process():
-        budget.announce(env, cfg, len(params.seed))
+        budget.announce(env, cfg, len(params.seed), cost=engine.spec.step_cost(env, cfg))
     unique, back = _dedupe(params) if dedupe else (params, np.arange(len(params.seed)))
     key = chunk_key() if cache_dir is not None else None  # a bad key file stops here
 

@@ -110,11 +110,29 @@ def test_a_cpm_window_counts_in_the_estimate_and_the_working_set():
     env = jaxim.make("two-goals")
     plain = engine.Config(method=engine.METHODS["cpm"], theta=10, episodes=10, horizon=10)
     wide = engine.Config(method=engine.METHODS["cpm"], theta=500_000, episodes=10, horizon=10)
-    assert budget.state_bytes(env, wide) == env.num_goals * 500_000 * 4 + env.num_goals * 4
-    assert budget.state_bytes(env, engine.Config()) == 0
-    assert budget.step_cost(env, wide) > 1000 * budget.step_cost(env, plain) / 2
-    assert budget.need(env, wide, 100, None)[1] > budget.need(env, plain, 100, None)[1] + 1e8
-    assert "h on" in budget.describe_steps(10**9, budget.step_cost(env, wide))
+    spec = engine.spec
+    assert spec.state_bytes(env, wide) == env.num_goals * 500_000 * 4 + env.num_goals * 4
+    assert spec.state_bytes(env, engine.Config()) == 0
+    assert spec.step_cost(env, wide) > 1000 * spec.step_cost(env, plain) / 2
+    assert budget.need(env, wide, 100, None, spec.state_bytes(env, wide))[1] > 1e8 + \
+        budget.need(env, plain, 100, None, spec.state_bytes(env, plain))[1]
+    assert "h on" in budget.describe_steps(10**9, spec.step_cost(env, wide))
+
+
+def test_a_long_cpm_window_is_in_the_study_estimate(tmp_path, capsys, monkeypatch):
+    from jaxim.study import pipeline
+
+    monkeypatch.setattr(pipeline, "_study", lambda *a, **k: {})  # the estimate, not the run
+    args = study.build_parser().parse_args(FAST + ["--methods", "cpm", "--theta", "500000",
+                                                   "--episodes", "200", "--horizon", "5000",
+                                                   "--out", str(tmp_path / "o")])
+    pipeline.run(args)
+    line = next(x for x in capsys.readouterr().err.splitlines() if "estimate" in x)
+    import re
+
+    amount, unit = re.search(r"at most about ([0-9.]+) (min|h) on", line).groups()
+    plain = 1.9e7 / (budget.STEPS_PER_CORE_S * jaxim.devices.usable_cores()) / 60
+    assert float(amount) * (60 if unit == "h" else 1) > 100 * plain, line  # not "0.0 min"
 
 
 def test_strict_json_writes_no_nan_and_refuses_inf():

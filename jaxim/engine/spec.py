@@ -199,6 +199,33 @@ def validate_config(cfg: Config) -> Config:
     return cfg
 
 
+#: Window entries that cost about one plain step's work (measured: CPM with theta = 1000 ran
+#: at a sixth of its theta = 10 speed on the gridworld).
+WINDOW_PER_STEP = 200
+
+
+def _state_shapes(env, cfg: Config) -> dict:
+    from .rules import INTRINSIC_RULES
+
+    rule = INTRINSIC_RULES.get(cfg.method.intrinsic)
+    return rule.state(env, cfg) if rule is not None and rule.state is not None else {}
+
+
+def state_bytes(env, cfg: Config) -> int:
+    """Bytes of one agent's intrinsic-reward state in the loop (CPM: a window of ``theta``
+    misachievements per goal), which a call's working set holds besides the results."""
+    return sum(int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
+               for shape, dtype in _state_shapes(env, cfg).values())
+
+
+def step_cost(env, cfg: Config) -> float:
+    """A step's work under ``cfg`` in plain steps: CPM reads its goal's whole window of
+    ``theta`` entries on every step, so its steps cost about ``1 + theta / WINDOW_PER_STEP``."""
+    longest = max((shape[-1] for shape, _ in _state_shapes(env, cfg).values() if shape),
+                  default=0)
+    return 1.0 + longest / WINDOW_PER_STEP
+
+
 def make_params(n: int | None = None, *, epsilon=0.1, alpha=0.5, gamma=0.5, c=-100.0, beta=0.1,
                 seed=0) -> Params:
     """Per-agent parameters, broadcast to ``[n]`` (n inferred from the longest argument), with

@@ -93,7 +93,11 @@ def _int_in(text: str, low: int, high: int | None, allowed: str) -> int:
 
 
 def _pos_int(text: str):
-    return _int_in(text, 1, INT32_MAX, "a positive integer up to 2**31 - 1")
+    v = _int_in(text, 1, None, "a positive integer")
+    if v > INT32_MAX:
+        raise argparse.ArgumentTypeError(f"expected a positive integer up to 2**31 - 1 (the "
+                                         f"engine counts in int32), got {v}")
+    return v
 
 
 def _process_id(text: str):

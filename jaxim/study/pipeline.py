@@ -67,11 +67,13 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
         eval_seeds=thesis.EVAL_SEEDS.get(args.scenario, thesis.DEFAULT_EVAL_SEEDS))
     for note in notes:
         progress.stage(note)
+    from ..engine.spec import state_bytes, step_cost
+
     runs = _stages(env, args, sizes)
     max_batch = args.max_batch or default_max_batch(
-        env, sizes["episodes"], max(budget.state_bytes(env, cfg) for cfg, _ in runs))
+        env, sizes["episodes"], max(state_bytes(env, cfg) for cfg, _ in runs))
     steps = check_memory(env, args, sizes, max_batch)
-    cost = max(budget.step_cost(env, cfg) for cfg, _ in runs)
+    cost = max(step_cost(env, cfg) for cfg, _ in runs)
     progress.stage(f"estimate: {budget.describe_steps(steps, cost)}")
     main = io.is_main_process()  # only process 0 writes files
     chunks = os.path.join(args.out, "chunks")
@@ -132,7 +134,8 @@ def check_memory(env, args, sizes, max_batch, available: int | None = None) -> i
         except ValueError as e:
             raise StudyError(str(e)) from None
     results = sum(budget.need(env, cfg, n, max_batch)[0] for cfg, n in runs)
-    working = max(budget.need(env, cfg, n, max_batch)[1] for cfg, n in runs)
+    working = max(budget.need(env, cfg, n, max_batch, engine.spec.state_bytes(env, cfg))[1]
+                  for cfg, n in runs)
     try:
         budget.check(results, working, f"this study ({sum(n for _, n in runs):,} agents x "
                      f"{sizes['episodes']:,} episodes)", available,
