@@ -75,7 +75,9 @@ def test_expected_sarsa_target_is_the_policy_expectation(mode):
                       0.05 * (0 + 2 + 4 - 1) + 0.8 * 4.0)
 
 
-@pytest.mark.parametrize("random_ties", [True, False])
+@pytest.mark.parametrize("random_ties", [True, pytest.param(False, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("mode", ["eager", pytest.param("jit", marks=pytest.mark.slow)],
+                         indirect=True)
 def test_closed_form_expected_sarsa_equals_the_policy_expectation(mode, random_ties):
     """eps * mean Q + (1 - eps) * max Q is sum_a pi(a|s) Q(s, a) for either tie rule, ties
     included (rows 0-1 tie at the max), under jit and vmap."""

@@ -31,6 +31,8 @@ from jaxim.sweep import grid_params
 from benchmarks import harness, report, throughput, workloads
 from benchmarks.baselines import numba_loop, numpy_loop
 
+pytestmark = pytest.mark.early(9)
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 # A small world where SARSA visibly learns within 20 episodes and early episodes often time out
@@ -157,6 +159,7 @@ def test_the_check_detects_a_rule_difference(jaxim_runs):
     assert np.max(np.abs(_z(steps, jres.steps))) > 10
 
 
+@pytest.mark.slow
 def test_loops_agree_exactly_on_a_deterministic_agent():
     """With epsilon = 0 and first-index ties no random number matters: the engine and both loops
     must then give identical episodes (the rules, the truncation and the update order agree)."""

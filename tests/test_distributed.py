@@ -10,6 +10,8 @@ import time
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.early(10)
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 GRID = dict(epsilon=[0.01, 0.1], alpha=[0.0, 0.5, 1.0], gamma=[0.5, 1.0], seeds=3, episodes=6,
             horizon=300)
@@ -60,6 +62,7 @@ WORKER = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_two_processes_equal_one(tmp_path):
     import jaxim
     from jaxim.sweep import run_grid
@@ -80,6 +83,7 @@ def test_two_processes_equal_one(tmp_path):
                 np.testing.assert_array_equal(z[k], getattr(ref, k), err_msg=f"process {i} {k}")
 
 
+@pytest.mark.slow
 def test_two_process_quick_study_equals_one(tmp_path):
     from jaxim import study
 
@@ -100,6 +104,7 @@ def test_two_process_quick_study_equals_one(tmp_path):
             np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
+@pytest.mark.slow
 def test_unreachable_coordinator_fails_fast_and_clearly():
     addr = f"127.0.0.1:{_free_port()}"  # nobody listens there
     code = ("from jaxim import distributed; "

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = [pytest.mark.xdist_group("shared-programs"), pytest.mark.early(4)]
+
 DOC = Path(__file__).resolve().parent.parent / "docs" / "api.md"
 BLOCK = re.compile(r"^```python\n(.*?)^```", re.S | re.M)
 
@@ -19,7 +21,8 @@ def blocks():
         line = text.count("\n", 0, m.start()) + 2  # first code line, 1-based
         heading = [h for h in re.findall(r"^## (.*)$", text[:m.start()], re.M)][-1:]
         found.append(pytest.param(m.group(1), line,
-                                  id=f"line{line}-{heading[0].split(':')[0] if heading else ''}"))
+                                  id=f"line{line}-{heading[0].split(':')[0] if heading else ''}",
+                                  marks=pytest.mark.slow if found else ()))  # first one fast
     return found
 
 

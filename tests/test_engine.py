@@ -29,6 +29,8 @@ from jaxim.engine import METHODS, Config, learn, make_params, resolve_method, va
 import np_sarsa
 from np_sarsa import CounterStream, NumpyStream, RefWorld
 
+pytestmark = pytest.mark.early(8)
+
 HERE = Path(__file__).resolve()
 PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocations")
 PER_STATE = ("visits", "last_visit")
@@ -178,7 +180,9 @@ def test_reference_rng_is_jaxims_rng():
     assert 0.0 <= u.min() and u.max() < 1.0 and abs(u.mean() - 0.5) < 0.02
 
 
-@pytest.mark.parametrize("env", [TWO, RELOC, MARKET], ids=["two", "reloc", "market"])
+@pytest.mark.parametrize("env", [TWO, pytest.param(RELOC, marks=pytest.mark.slow),
+                                 pytest.param(MARKET, marks=pytest.mark.slow)],
+                         ids=["two", "reloc", "market"])
 def test_reference_bfs_is_the_worlds_optimum(env):
     np.testing.assert_array_equal(ref_world(env).optimal, env.optimal_steps)
 
@@ -189,7 +193,8 @@ def test_reference_bfs_known_values():
 
 
 # ============================================================================= SARSA & co
-@pytest.mark.parametrize("method", list(METHODS))
+@pytest.mark.parametrize("method", [m if i == 0 else pytest.param(m, marks=pytest.mark.slow)
+                                    for i, m in enumerate(METHODS)])
 def test_engine_equals_reference_with_the_same_random_stream(method):
     """Every method of METHODS, exploring with the re-implemented counter stream: per-episode
     returns, intrinsic returns, steps, terminals, epsilons, visits identical; Q to rounding."""
@@ -212,6 +217,7 @@ def test_greedy_agents_equal_reference_exactly():
     assert (res.terminal[greedy] >= 0).any()
 
 
+@pytest.mark.slow
 def test_first_index_greedy_is_deterministic_and_equals_reference():
     """epsilon = 0, first-index argmax: no randomness at all, so every seed gives the same life;
     the count bonus makes the agent leave S (plain SARSA would wait there for ever)."""
@@ -241,6 +247,7 @@ def test_time_out_bootstraps():
     assert (res.steps[res.terminal >= 0] <= cfg.horizon).all()
 
 
+@pytest.mark.slow
 def test_tde_epsilon_per_episode():
     cfg = cfg_for("tde")
     res = run(TWO, cfg)
@@ -326,6 +333,7 @@ def test_episode_capacity_holds_e_with_under_a_quarter_spare():
     assert len(set(caps[:16].tolist() + [episode_capacity(8), episode_capacity(12)])) == 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["sarsa", "cpm"])
 def test_relocating_world_equals_reference(method):
     cfg = cfg_for(method, RELOC_CFG)
@@ -335,6 +343,7 @@ def test_relocating_world_equals_reference(method):
     assert res.relocations.sum() > 0
 
 
+@pytest.mark.slow
 def test_market_equals_reference():
     cfg = cfg_for("sarsa")
     res = run(MARKET, cfg)
@@ -358,6 +367,7 @@ def test_visit_counts_and_last_visits():
             assert res.last_visit[i, 2 * 4 + 3] == ends[-1]  # T0 at (2, 3)
 
 
+@pytest.mark.slow
 def test_learning_curves_agree_with_reference_statistically():
     """Mean steps per episode over 400 seeds: jaxim (its counter stream) against the reference
     driven by NumPy's own generator (other seeds). Per block of 2 episodes the two means must
@@ -417,7 +427,8 @@ def expected_intrinsic(res, env, params, kind, theta=10, band=0.0):
     return out, guard
 
 
-@pytest.mark.parametrize("kind", ["im", "cm", "cpm"])
+@pytest.mark.parametrize("kind", ["im", pytest.param("cm", marks=pytest.mark.slow),
+                                  pytest.param("cpm", marks=pytest.mark.slow)])
 def test_intrinsic_per_episode_is_the_hand_formula(kind):
     res = run(TWO, cfg_for(kind))
     want, guard = expected_intrinsic(res, TWO, PARAMS, kind)
@@ -435,6 +446,7 @@ def test_intrinsic_per_episode_is_the_hand_formula(kind):
                     assert res.intrinsic[i, hits[0]] == 0.0
 
 
+@pytest.mark.slow
 def test_cpm_window_theta_3():
     """CPM's mean over the previous <= theta = 3 misachievements of the same goal."""
     cfg = cfg_for("cpm", theta=3)
@@ -452,6 +464,7 @@ def test_cpm_window_theta_3():
     assert not np.allclose(want10, want)
 
 
+@pytest.mark.slow
 def test_ranged_misachievement_band():
     cfg = cfg_for("im", band=1.0)
     res = run(TWO, cfg)
@@ -507,6 +520,7 @@ def learn_big():
     return run(TWO, cfg_for("sarsa"), _BIG_PARAMS)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("i", [0, 399, 400, 613, BIG - 1])
 def test_agent_alone_equals_agent_in_a_batch_of_1000_others(i):
     res = learn_big()
@@ -514,13 +528,14 @@ def test_agent_alone_equals_agent_in_a_batch_of_1000_others(i):
     assert_results_equal(alone, res.take([i]))
 
 
-@pytest.mark.parametrize("lanes", [1, 7])
+@pytest.mark.parametrize("lanes", [1, pytest.param(7, marks=pytest.mark.slow)])
 def test_lane_count_does_not_change_results(lanes):
     cfg = cfg_for("cpm")
     assert_results_equal(run(TWO, dataclasses.replace(cfg, lanes=lanes)), run(TWO, cfg))
     assert cfg.lanes == 512
 
 
+@pytest.mark.slow
 def test_max_batch_chunking_does_not_change_results():
     cfg = cfg_for("cpm")
     chunked = learn(TWO, cfg, PARAMS, max_batch=10)  # 10 + 10 + 4 (padded) agents
@@ -535,6 +550,7 @@ def test_queue_order_does_not_change_results():
     assert_results_equal(shuffled, run(TWO, cfg).take(perm))
 
 
+@pytest.mark.slow
 def test_learned_order_puts_the_long_agents_first_and_changes_no_result():
     """pilot_order learns from a short pilot that the epsilon-1 agents (time-outs towards a far
     target) are the long ones and queues them first, which keeps the lanes busier; the natural,
@@ -558,6 +574,7 @@ def test_learned_order_puts_the_long_agents_first_and_changes_no_result():
         learn(FAR, cfg, params, order=np.zeros(30, int))
 
 
+@pytest.mark.slow
 def test_two_devices_equal_one(background):
     """The same batch split over 2 XLA host devices (a subprocess: XLA_FLAGS must be set before
     jax is imported) gives bit-identical results."""
@@ -578,6 +595,7 @@ def _devices_job(path):
     np.savez(path, num_devices=len(devices), **{f: getattr(res, f) for f in FIELDS})
 
 
+@pytest.mark.slow
 def test_engine_runs_with_jax_enable_x64():
     """Under ``jax.enable_x64`` (docs/design.md §5: the engine must not depend on 64-bit mode)
     every count the loop carries stays int32 (``jnp.sum(..., dtype=jnp.int32)``; an int64 sum
@@ -591,6 +609,7 @@ def test_engine_runs_with_jax_enable_x64():
 
 
 # ============================================================================= lanes stay busy
+@pytest.mark.slow
 def test_lane_refilling_keeps_lanes_busy():
     """4 agents that time out nearly every episode (epsilon 1 towards a far target) among 400
     quick learners, 32 lanes: the long agents are queued first and the other lanes keep
@@ -610,7 +629,7 @@ def test_lane_refilling_keeps_lanes_busy():
 
 
 # ============================================================================= relocation
-@pytest.mark.parametrize("method", ["sarsa", "cpm"])
+@pytest.mark.parametrize("method", ["sarsa", pytest.param("cpm", marks=pytest.mark.slow)])
 def test_relocations_every_kth_visit(method):
     res = run(RELOC, cfg_for(method, RELOC_CFG), sweep_params(seed0=5))
     k = RELOC.relocate_every

@@ -43,6 +43,7 @@ def test_relocation_index_is_the_search(layout):
                 assert np.array_equal(np.asarray(got[1]), want[1])
 
 
+@pytest.mark.slow
 def test_lane_pool_simulation_is_the_engine():
     """benchmarks.ablations' lane-pool simulation (the widths table) gives the engine's own
     lane_steps from the agents' lengths, in two queue orders, with the pool refilled (more

@@ -17,6 +17,8 @@ from jaxim.envs import EnvState, layouts
 
 from np_reference import KING_MOVES, PICK, REF_MOVES, REF_WORLD_SPECS, RefWorld, read_grid
 
+pytestmark = pytest.mark.early(13)
+
 NAMES = ("gridworld", "two-goals", "traps", "relocating", "market")
 LAYOUT_TEXT = {"gridworld": layouts.FIRST_GRID_WORLD, "two-goals": layouts.TWO_GOALS,
                "traps": layouts.TRAPS, "relocating": layouts.FIRST_GRID_WORLD,
@@ -174,6 +176,7 @@ def test_single_jitted_step_matches_reference(name):
     check_coverage(w.ref, outcomes, states, actions)
 
 
+@pytest.mark.slow
 def test_unjitted_vmap_matches_jitted():
     w = world("market")
     states, actions = random_pairs(w.ref, np.random.default_rng(3), 64)
@@ -194,7 +197,8 @@ def test_relocate_every_3_step_matches_reference():
 
 
 # ----------------------------------------------------------------------------- 2. tables
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", [n if i == 0 else pytest.param(n, marks=pytest.mark.slow)
+                                  for i, n in enumerate(NAMES)])
 def test_tables_match_reference_exhaustively(name):
     w = world(name)
     env, ref = w.env, w.ref
@@ -309,6 +313,7 @@ def relocation_draws(w, old_target, keys):
     return [tuple(c) for c in np.asarray(new.target).tolist()]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("every", [10, 3])
 @pytest.mark.parametrize("old_target", [(0, 0), (4, 19), (2, 10)])
 def test_relocation_is_uniform_over_valid_cells(every, old_target):
@@ -368,7 +373,8 @@ def test_visit_target_maps_u_uniformly():
 
 
 # ----------------------------------------------------------------------------- 6. purity
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", [n if i == 0 else pytest.param(n, marks=pytest.mark.slow)
+                                  for i, n in enumerate(NAMES)])
 def test_step_is_pure(name):
     w = world(name)
     states, actions = random_pairs(w.ref, np.random.default_rng(21), 6)
@@ -511,6 +517,7 @@ def test_custom_layout_end_to_end():
     np.testing.assert_array_equal(rew[free], rrew[free])
 
 
+@pytest.mark.slow
 def test_custom_market_end_to_end():
     text = "A..S\n.#.a\nOo.."
     env = jaxim.make_from_layout(text, fruit_rewards=(1.0, 2.0, 3.0))

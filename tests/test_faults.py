@@ -18,6 +18,8 @@ import jaxim
 from jaxim import budget, distributed, io, results, study, sweep
 from jaxim.study import pipeline
 
+pytestmark = [pytest.mark.xdist_group("shared-programs"), pytest.mark.early(5)]
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 GRID = dict(epsilon=[0.1], alpha=[0.5, 1.0], gamma=[0.5], seeds=3, episodes=8, horizon=150,
             max_batch=3)  # 6 agents: two chunks of 3
@@ -147,6 +149,7 @@ FAULTS = {"tampered": (_tamper, "checksum does not match"),
           "forged last visit": (_forger("last_visit", 99), "visit records out of range")}
 
 
+@pytest.mark.slow
 def test_a_chunk_of_another_world_is_not_used(tmp_path, reference):
     """Same agents, same config, same shapes (the relocating world is the first grid world
     with a moving target): only the fingerprint tells the chunks apart."""

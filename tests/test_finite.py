@@ -8,7 +8,7 @@ rewards index goals (IM, CM, CPM) or states (count), so they run on every world:
 instead of the 40 of every pair.
 
 16 agents, 5 episodes: the agent slots and the episode capacity of the quick studies and the
-quick report, so in the worker that runs them first (tests/conftest.py's ``SHARED_PROGRAMS``)
+quick report, so in the worker that runs them first (the ``shared-programs`` group below)
 18 of the 24 loops are compiled already; run alone, this module compiles all 24.
 """
 
@@ -20,6 +20,8 @@ import pytest
 import jaxim
 from jaxim import thesis
 from jaxim.engine import METHODS, Config, learn, make_params, resolve_method
+
+pytestmark = [pytest.mark.xdist_group("shared-programs"), pytest.mark.early(6)]
 
 H, E = 300, 5
 #: (world, method) pairs, as the module's docstring says.
@@ -38,6 +40,7 @@ def _params():
                        seed=np.arange(16) + 77)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("world", sorted({w for w, _ in PAIRS}))
 def test_no_nan_or_inf_anywhere(world):
     params = _params()

@@ -66,8 +66,8 @@ def adapter_rollout(env, seed, actions):
 
 @pytest.mark.parametrize("world", [
     jaxim.make("market"),
-    jaxim.make("two-goals"),
-    jaxim.make_from_layout(SMALL, relocate_every=1),
+    pytest.param(jaxim.make("two-goals"), marks=pytest.mark.slow),
+    pytest.param(jaxim.make_from_layout(SMALL, relocate_every=1), marks=pytest.mark.slow),
 ], ids=["market", "two-goals", "small-relocating"])
 def test_trajectory_equals_direct_jax_steps(world):
     rng = np.random.default_rng(7)
@@ -193,6 +193,7 @@ def test_import_without_gymnasium_names_the_extra(monkeypatch):
         importlib.import_module("jaxim.gym")
 
 
+@pytest.mark.slow
 def test_importing_jaxim_does_not_import_gymnasium():
     code = "import sys, jaxim; assert 'gymnasium' not in sys.modules and 'jaxim.gym' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)

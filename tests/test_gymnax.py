@@ -21,6 +21,8 @@ from jax.experimental import checkify  # noqa: E402
 import jaxim  # noqa: E402
 import jaxim.gymnax as jg  # noqa: E402
 
+pytestmark = pytest.mark.early(12)
+
 NAMES = jaxim.envs.NAMES
 # The fast edit loop checks the two worlds with extra rules (relocation; fruit and pick); the
 # full run checks all five.
@@ -46,6 +48,7 @@ def all_pairs(world, rng):
     return ws._replace(t=t), state, jnp.asarray(a, jnp.int32)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", WORLDS)
 def test_step_env_matches_gridworld_step_on_every_state_action(name):
     env, params = jg.make(name)
@@ -89,6 +92,7 @@ def reference_rollout(world, horizon, key, actions):
     return jax.lax.scan(body, (key, world.reset()), actions)[1]
 
 
+@pytest.mark.slow
 def test_step_auto_resets_into_the_same_world_under_jit_and_vmap():
     env, params = jg.make(SMALL, relocate_every=1, max_steps_in_episode=7)
     world = env.world
@@ -155,6 +159,7 @@ def test_params_vmap_over_rewards_matches_worlds_built_with_them(name):
         np.testing.assert_allclose(r[i], ref, rtol=0, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_params_vmap_over_relocation_period_matches_worlds_built_with_it():
     env, params = jg.make(SMALL, relocate_every=3)
     periods = [1, 2, 5]

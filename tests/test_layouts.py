@@ -216,6 +216,7 @@ def test_market_optima():
     assert world("market").optimal_steps_by_name() == best
 
 
+@pytest.mark.slow
 def test_market_bfs_on_a_small_market():
     # S(0,0) -> (0,1) -> A(0,2), pick, -> a(0,3): 4 actions, the pick counted.
     rows = read_grid("S.Aa")

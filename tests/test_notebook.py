@@ -20,6 +20,8 @@ pytest.importorskip("ipykernel")
 from jupyter_client.kernelspec import KernelSpecManager  # noqa: E402
 from jupyter_client.manager import AsyncKernelManager  # noqa: E402
 
+pytestmark = pytest.mark.early(14)
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NOTEBOOK_DIR = os.path.join(ROOT, "notebooks")
 NOTEBOOK = os.path.join(NOTEBOOK_DIR, "explore.ipynb")
@@ -73,6 +75,7 @@ def _with_test_sizes(nb):
     return nb
 
 
+@pytest.mark.slow
 def test_notebook_runs_top_to_bottom(tmp_path):
     nb = _with_test_sizes(_read())
     start = time.perf_counter()

@@ -124,6 +124,7 @@ def grid_states(path=None):
 '''
 
 
+@pytest.mark.slow
 def test_a_worker_draws_without_importing_jax_yet_a_figure_can_use_all_of_jaxim(tmp_path):
     """The worker's own entry point, given the jobs as draw_all gives them: a job that imports
     only jaxim's figure modules runs without JAX; one that calls ``jaxim.make`` gets jaxim's

@@ -72,6 +72,7 @@ def test_registered_reward_through_run_grid_equals_the_numpy_reference():
     assert not np.array_equal(plain.results.q, res.results.q)
 
 
+@pytest.mark.slow
 def test_per_agent_state_of_a_registered_reward_is_kept_across_episodes_and_lanes():
     cfg = engine.Config(method=engine.METHODS["novelty"], episodes=8, horizon=40, lanes=3)
     params = engine.make_params(7, epsilon=0.2, alpha=0.5, gamma=0.9, c=6.0,

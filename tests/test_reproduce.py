@@ -14,6 +14,8 @@ from jaxim.reproduce import cli, rules, runner as runner_mod
 from jaxim.reproduce.verdicts import REPRODUCED, Judgement, exploited_relocations, final_mean
 from jaxim.sweep import GridResult
 
+pytestmark = [pytest.mark.xdist_group("shared-programs"), pytest.mark.early(1)]
+
 
 # ----------------------------------------------------------------------------- a fake runner
 class FakeRunner(rp.Runner):
@@ -325,6 +327,7 @@ def test_sensitivity_tables_pair_each_variant_with_the_reference_by_seed():
     assert "B − A" in line and "2.00 [2.00, 2.00] (n = 10)" in line
 
 
+@pytest.mark.slow
 def test_use_study_results_reads_the_chosen_settings_and_the_traps_study(tmp_path):
     import json
 

@@ -21,6 +21,8 @@ from jaxim.results import GridResult, load_study_arrays
 from jaxim.study import outputs
 from jaxim.sweep import run_grid
 
+pytestmark = [pytest.mark.xdist_group("shared-programs"), pytest.mark.early(7)]
+
 EPS, GAMMA = [0.01, 0.1, 0.5], [0.5, 1.0]
 
 

@@ -9,6 +9,8 @@ from jaxim import engine, thesis
 from jaxim.study import select
 from jaxim.sweep import GridResult
 
+pytestmark = pytest.mark.early(11)
+
 
 def _results(returns, steps, terminal):
     """Synthetic engine results ``[agents, E]`` (what the selection reads, the rest zeros)."""

@@ -8,6 +8,8 @@ import pytest
 
 from jaxim import study, thesis
 
+pytestmark = [pytest.mark.xdist_group("shared-programs"), pytest.mark.early(2)]
+
 SCENARIOS = study.SCENARIOS
 
 
@@ -33,6 +35,7 @@ def quick_runs(tmp_path_factory):
 FIGURE_WORLDS = ("relocating", "market")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_quick_study_writes_every_file(quick_runs, scenario):
     out = quick_runs[scenario]
@@ -55,6 +58,7 @@ def test_quick_study_writes_every_file(quick_runs, scenario):
         assert os.path.getsize(os.path.join(out, f)) > 0, f
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_quick_summary_makes_sense(quick_runs, scenario):
     import jaxim
@@ -186,6 +190,7 @@ def test_thesis_params_are_published_values():
     assert note.startswith("not published") and (a, g) == (0.5, 0.5)
 
 
+@pytest.mark.slow
 def test_params_thesis_skips_the_study(tmp_path):
     out = str(tmp_path / "t")
     assert study.main(["--scenario", "traps", "--quick", "--params", "thesis", "--methods",

@@ -10,6 +10,8 @@ import pytest
 from jaxim import study
 from jaxim.study import world
 
+pytestmark = [pytest.mark.xdist_group("shared-programs"), pytest.mark.early(3)]
+
 LAYOUT = """name: corridor
 rewards: T=100, t=5
 episodes: 12
@@ -69,6 +71,7 @@ def test_a_layout_runs_as_a_study_and_records_its_provenance(tmp_path, capsys):
     assert prov["git_commit"] is None or len(prov["git_commit"].split("+")[0]) == 40
 
 
+@pytest.mark.slow
 def test_config_replays_a_study_bit_for_bit_and_quiet_prints_nothing(tmp_path, capsys):
     first = str(tmp_path / "first")
     assert study.main(["--scenario", "two-goals", "--out", first, "--seed", "7"] + FAST) == 0
@@ -120,6 +123,7 @@ def test_version(capsys):
     assert capsys.readouterr().out.strip() == f"jaxim {jaxim.__version__}"
 
 
+@pytest.mark.slow
 def test_a_registered_figure_is_one_entry_and_a_study_file(tmp_path, monkeypatch):
     from jaxim import plots
     from jaxim.study import outputs

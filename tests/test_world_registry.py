@@ -13,6 +13,7 @@ def clean_registry(monkeypatch):
     monkeypatch.setattr(registry, "WORLDS", dict(registry.WORLDS))
 
 
+@pytest.mark.slow
 def test_registered_world_is_made_and_learned(clean_registry):
     registry.register_world("corridor", "S..#\n...T", "a small test world",
                             target_rewards={"T": 5.0})
