@@ -20,7 +20,7 @@ from importlib import metadata
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DEVICE_FLAG = "--xla_force_host_platform_device_count"
 #: environment variables that choose JAX's CPU devices; removed for a "no flags" run
-DEVICE_VARS = ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES")
+DEVICE_VARS = ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES", "JAXIM_CPU_DEVICES")
 
 
 def usable_cpus() -> list[int]:

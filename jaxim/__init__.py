@@ -1,14 +1,37 @@
 """jaxim: thousands of tabular RL agents with competence-based intrinsic motivation, in JAX.
 
-Importing jaxim gives XLA one CPU device per usable core (:func:`jaxim.devices.configure_cpu_devices`),
-the layout that runs the engine fastest, unless the user chose another or JAX already runs.
+``import jaxim`` is light and changes nothing: its submodules (``jaxim.engine``,
+``jaxim.envs``, ...) and the names below are imported when first used (PEP 562), so a program
+that only draws figures or reads the thesis's facts never imports JAX, and JAX's configuration
+is left to the user. The engine chooses the CPU device layout when a run first asks for its
+devices (:mod:`jaxim.devices`).
 """
 
-from .devices import configure_cpu_devices
+from __future__ import annotations
 
-configure_cpu_devices()
-
-from .envs import GridWorld, make, make_from_layout  # noqa: E402  (after the device layout)
+import importlib
 
 __version__ = "0.1.0"
+
+#: The submodules and subpackages, imported on first use.
+SUBMODULES = ("agents", "budget", "devices", "distributed", "engine", "envs", "gym", "gymnax",
+              "io", "plots", "reproduce", "results", "rng", "stats", "study", "sweep", "thesis")
+#: Names re-exported from a submodule, imported on first use.
+_NAMES = {"GridWorld": "envs", "make": "envs", "make_from_layout": "envs"}
+
 __all__ = ["GridWorld", "make", "make_from_layout", "__version__"]
+
+
+def __getattr__(name: str):
+    if name in _NAMES:
+        value = getattr(importlib.import_module(f".{_NAMES[name]}", __name__), name)
+    elif name in SUBMODULES:
+        value = importlib.import_module(f".{name}", __name__)
+    else:
+        raise AttributeError(f"module 'jaxim' has no attribute {name!r}")
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_NAMES) | set(SUBMODULES))

@@ -1,19 +1,32 @@
-"""How many XLA host devices a process uses (docs/design.md §4).
+"""How many XLA host devices a process uses (docs/design.md §4.9).
 
-On a CPU, one XLA device runs the engine's loop on one thread; splitting the agents over one
-device per usable core is what makes several cores pay (measured in ``benchmarks/RESULTS.md``).
-The number of devices must be chosen before JAX's backend starts, so ``import jaxim`` calls
-:func:`configure_cpu_devices`. Results never depend on it.
+On a CPU one XLA device runs the engine's loop on one thread; splitting the agents over one
+device per usable core is what makes several cores pay (``python -m benchmarks.throughput``,
+``benchmarks/RESULTS.md``). The count must be chosen before JAX's backend starts. Importing
+jaxim changes nothing; jaxim chooses in one function, :func:`configure_cpu_devices`, which the
+engine calls when a run first asks for its devices (:func:`jaxim.engine.default_devices`) and
+the command-line entry points call first thing. It gives XLA one CPU device per usable core and
+says so in one line on stderr, unless
+
+- the switch says otherwise: ``JAXIM_CPU_DEVICES=0`` (or ``off``) keeps JAX's default,
+  ``JAXIM_CPU_DEVICES=N`` asks for N devices, ``auto`` (or unset) for one per usable core;
+- the user chose a count (``XLA_FLAGS`` with ``--xla_force_host_platform_device_count``,
+  ``JAX_NUM_CPU_DEVICES``, or ``jax.config.update("jax_num_cpu_devices", ...)``);
+- or JAX's backend already runs.
+
+In those cases it changes nothing and says nothing. Results never depend on the count.
 """
 
 from __future__ import annotations
 
 import os
 import re
-import warnings
+import sys
 
 DEVICE_FLAG = "--xla_force_host_platform_device_count"
-_warned = False
+#: The switch: ``auto`` (the default), ``0``/``off``, or a count.
+SWITCH = "JAXIM_CPU_DEVICES"
+_decided = False
 
 
 def usable_cores() -> int:
@@ -37,46 +50,45 @@ def user_choice(environ=None) -> tuple[str, int | None] | None:
     return None
 
 
-def _warn_once(message: str) -> None:
-    global _warned
-    if not _warned:
-        _warned = True
-        warnings.warn(message, stacklevel=3)
+def requested(environ=None) -> int | None:
+    """The device count :data:`SWITCH` asks jaxim to set: the usable cores for ``auto`` or
+    unset, None for ``0`` or ``off`` (jaxim leaves JAX's default), N for a positive N."""
+    environ = os.environ if environ is None else environ
+    value = environ.get(SWITCH, "").strip().lower()
+    if value in ("", "auto"):
+        return usable_cores()
+    if value in ("0", "off"):
+        return None
+    if value.isdigit():
+        return int(value)
+    raise ValueError(f"{SWITCH}={environ[SWITCH]!r}: expected 'auto' (one XLA CPU device per "
+                     f"usable core), '0' or 'off' (JAX's default), or a positive device count")
 
 
-def _how_to(n: int) -> str:
-    return (f"set XLA_FLAGS={DEVICE_FLAG}={n} (or JAX_NUM_CPU_DEVICES={n}) before Python "
-            f"starts, or import jaxim before any JAX operation runs")
+def configure_cpu_devices(environ=None, announce: bool = True) -> int | None:
+    """Give XLA's CPU backend the count :func:`requested` asks for, unless the user chose one
+    or JAX's backend already runs; the first call decides and later calls do nothing. Says so
+    in one line on stderr (with ``announce``, and where the count is not JAX's default of 1).
+    Returns the count set, or None where nothing changed.
 
-
-def configure_cpu_devices(environ=None) -> int | None:
-    """Give XLA one host device per usable core, unless the user chose a count
-    (``XLA_FLAGS`` with ``--xla_force_host_platform_device_count``, ``JAX_NUM_CPU_DEVICES``,
-    or ``jax.config.update("jax_num_cpu_devices", ...)``) or JAX's backend is already running.
-    Then nothing changes, and where the CPU devices differ from the usable cores a warning
-    (once) says what jaxim would have set and how. Returns the count set, or None.
-
-    Only the CPU backend's device count is touched: on a GPU machine the setting is inert and
-    no warning is given."""
+    Only the CPU backend's device count is touched: on a GPU machine the setting is inert."""
+    global _decided
+    n = requested(environ)  # a bad switch is an error at every call, not only the first
+    if _decided:
+        return None
+    _decided = True
+    if n is None or user_choice(environ) is not None:
+        return None
     import jax
 
-    n = usable_cores()
-    chosen = user_choice(environ)
-    if chosen is not None:
-        how, count = chosen
-        if count is not None and count != n:
-            _warn_once(f"jaxim: {how} gives XLA {count} CPU device(s) but this process may use "
-                       f"{n} cores; jaxim runs fastest with one device per core: "
-                       f"{_how_to(n)}")
-        return None
     if jax.config.jax_num_cpu_devices != -1:  # the user's own jax.config.update
         return None
     try:
         jax.config.update("jax_num_cpu_devices", n)
-    except RuntimeError:  # the backend already runs (e.g. JAX was used before import jaxim)
-        if jax.default_backend() == "cpu" and len(jax.devices()) != n:
-            _warn_once(f"jaxim: JAX started with {len(jax.devices())} CPU device(s) before "
-                       f"jaxim could give it one per usable core ({n}); jaxim runs fastest "
-                       f"with {n}: {_how_to(n)}")
+    except RuntimeError:  # the backend already runs: its devices stay as they are
         return None
+    if announce and n != 1:
+        how = "one per usable core" if n == usable_cores() else f"{SWITCH}={n}"
+        print(f"jaxim: {n} XLA CPU devices ({how}; {SWITCH}=0 keeps JAX's default)",
+              file=sys.stderr)
     return n

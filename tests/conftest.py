@@ -37,6 +37,12 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
                       JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
                       JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
 
+# The test process runs on the CPU layout a user's first run gets (one XLA device per usable
+# core, docs/design.md §4.9), chosen here, before a test module can start JAX's backend.
+from jaxim import devices  # noqa: E402
+
+devices.configure_cpu_devices(announce=False)
+
 
 def pytest_sessionfinish(session, exitstatus):
     if _XLA_CACHE is not None:

@@ -349,7 +349,7 @@ def test_quick_runs_are_the_configurations_they_claim(quick_run):
     assert r["mode"] == "quick" and "benchmarks.throughput" in r["command"]
     for wl in workloads.WORKLOADS:
         j = {k: runs[k][wl] for k in report.JAXIM_RUNS}
-        # no flags: import jaxim gives one XLA device per usable core (jaxim.devices)
+        # no flags: the first run gives one XLA device per usable core (jaxim.devices)
         assert j["jaxim_default"]["devices"] == cores and j["jaxim_1core"]["devices"] == 1
         assert j["jaxim_devices"]["devices"] == cores
         assert len(j["jaxim_1core"]["cpus"]) == 1 and len(runs["numba_1core"][wl]["cpus"]) == 1

@@ -27,7 +27,7 @@ def _env():
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES")}
     env["JAX_PLATFORMS"] = "cpu"
     # one device per process: two processes share this 2-core machine (without it each would
-    # take one device per usable core, jaxim's import-time default)
+    # take one device per usable core, jaxim's default)
     env["JAX_NUM_CPU_DEVICES"] = "1"
     env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
     return env

@@ -582,7 +582,7 @@ def test_two_devices_equal_one(background):
     assert int(out["num_devices"]) == 2
     import jax
 
-    one = run(TWO, cfg_for("cpm"), devices=tuple(jax.devices()[:1]))  # import jaxim gives 2 here
+    one = run(TWO, cfg_for("cpm"), devices=tuple(jax.devices()[:1]))  # 2 here (conftest)
     for f in FIELDS:
         np.testing.assert_array_equal(out[f], getattr(one, f), err_msg=f)
 

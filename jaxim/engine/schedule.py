@@ -10,6 +10,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
+from ..devices import configure_cpu_devices
 from ..envs.grid import GridWorld
 from .loop import local_loop, run_values
 from .results import Results, from_outputs, merge
@@ -43,6 +44,9 @@ def compiled(env: GridWorld, cfg: Config, n: int, devices: tuple):
 
 
 def default_devices() -> tuple:
+    """Every device of ``jax.devices()``; the first call, before JAX's backend starts, is where
+    jaxim chooses the CPU device layout (:func:`jaxim.devices.configure_cpu_devices`)."""
+    configure_cpu_devices()
     return tuple(jax.devices())
 
 

@@ -1,9 +1,30 @@
-"""Grid worlds: layouts, the pure step, the registry."""
+"""Grid worlds: layouts, the pure step, the registry.
 
-from .grid import NO_TERMINAL, EnvState, GridWorld, StepInfo
-from .layouts import ACTION_NAMES, LEGEND, MOVES, Layout, parse_layout
-from .registry import NAMES, WORLDS, make, make_from_layout, register_world
+The names below come from their submodules on first use (PEP 562), so that reading a layout
+(:mod:`jaxim.envs.layouts`, NumPy only) does not import JAX; the step and the registry do.
+"""
 
-__all__ = ["ACTION_NAMES", "EnvState", "GridWorld", "LEGEND", "Layout", "MOVES", "NAMES",
-           "NO_TERMINAL", "StepInfo", "WORLDS", "make", "make_from_layout", "parse_layout",
-           "register_world"]
+from __future__ import annotations
+
+import importlib
+
+_NAMES = {
+    "grid": ("NO_TERMINAL", "EnvState", "GridWorld", "StepInfo"),
+    "layouts": ("ACTION_NAMES", "LEGEND", "MOVES", "Layout", "parse_layout"),
+    "registry": ("NAMES", "WORLDS", "make", "make_from_layout", "register_world"),
+}
+_MODULE_OF = {name: module for module, names in _NAMES.items() for name in names}
+
+__all__ = sorted(_MODULE_OF)
+
+
+def __getattr__(name: str):
+    if name not in _MODULE_OF:
+        raise AttributeError(f"module 'jaxim.envs' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_MODULE_OF[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_MODULE_OF))

@@ -8,13 +8,12 @@ fresh worker interpreters (``python -c`` running :func:`_worker`; no ``multiproc
 user's script is never re-imported by a worker). The workers get the jobs, this process's
 matplotlib ``rcParams`` and its ``sys.path`` through a temporary folder that this process
 writes and removes; each process takes the next job no other has taken. A worker imports
-jaxim's figure modules without running the ``__init__`` of ``jaxim`` and ``jaxim.envs``, which
-import JAX and set up XLA's devices: 2 CPU-seconds of every worker's start, for nothing
-matplotlib uses (:func:`_package_without_init`). A job that cannot be pickled (its data, or a
-function defined in ``__main__``) is drawn here. Called without a ``path``, or outside a block,
-a figure function draws at once and returns the Figure. An error in a worker is raised here
-with its traceback, after every worker has ended. Files are the same byte for byte whichever
-process draws them.
+jaxim's figure modules as any program does; they do not import JAX (``import jaxim`` is lazy),
+which would cost 2 CPU-seconds of every worker's start. A job that cannot be pickled (its data,
+or a function defined in ``__main__``) is drawn here. Called without a ``path``, or outside a
+block, a figure function draws at once and returns the Figure. An error in a worker is raised
+here with its traceback, after every worker has ended. Files are the same byte for byte
+whichever process draws them.
 """
 
 from __future__ import annotations
@@ -156,36 +155,8 @@ _WORKER = ("import runpy, sys; "
            "runpy.run_path(sys.argv[1], run_name='jaxim_figure_worker')['_worker'](sys.argv[2])")
 
 
-def _package_without_init(name: str, folder: str) -> None:
-    """Put the package ``name`` (in ``folder``) into ``sys.modules`` without running its
-    ``__init__``, so that its submodules import alone. The first name asked of the package that
-    is not a submodule runs the ``__init__`` then (a figure function of the user's that calls
-    ``jaxim.make``, say), so nothing is missing, only later."""
-    import importlib
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(
-        name, os.path.join(folder, "__init__.py"), submodule_search_locations=[folder])
-    module = importlib.util.module_from_spec(spec)
-
-    def __getattr__(attr):
-        if os.path.exists(os.path.join(folder, attr + ".py")) \
-                or os.path.isfile(os.path.join(folder, attr, "__init__.py")):
-            return importlib.import_module(f"{name}.{attr}")
-        del module.__getattr__
-        spec.loader.exec_module(module)
-        return getattr(module, attr)
-
-    module.__getattr__ = __getattr__
-    sys.modules[name] = module
-
-
 def _worker(folder: str) -> None:
-    """A worker's life: jaxim's packages without their ``__init__``, the parent's rcParams and
-    import path, then jobs until none is left."""
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    _package_without_init("jaxim", root)
-    _package_without_init("jaxim.envs", os.path.join(root, "envs"))
+    """A worker's life: the parent's rcParams and import path, then jobs until none is left."""
     import matplotlib
 
     matplotlib.use("Agg")

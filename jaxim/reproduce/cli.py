@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     sizes = sizes_for(args, parser)
     from ..devices import configure_cpu_devices
 
-    configure_cpu_devices()
+    configure_cpu_devices(announce=not args.quiet)
     t0 = time.perf_counter()
     figdir = os.path.join(args.out, "figures")
     os.makedirs(figdir, exist_ok=True)

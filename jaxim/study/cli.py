@@ -365,7 +365,7 @@ def main(argv=None) -> int:
         except ValueError as e:
             parser.exit(2, f"{parser.prog}: error: {e}\n")
     else:
-        configure_cpu_devices()
+        configure_cpu_devices(announce=not args.quiet)
     from ..sweep import ChunkRejected
     from .pipeline import run
 
