@@ -1,4 +1,4 @@
-"""jaxim's worlds as gymnax environments (optional extra ``gymnax``; issue 13, item 1).
+"""jaxim's worlds as gymnax environments (optional extra ``gymnax``).
 
 ``env, params = jaxim.gymnax.make("market")`` gives a
 ``gymnax.environments.environment.Environment`` whose ``reset(key, params) -> (obs, state)`` and

@@ -1,4 +1,4 @@
-"""Results you can keep and query: :class:`GridResult` (issue 13, items 2 and 3).
+"""Results you can keep and query: :class:`GridResult`.
 
 A ``GridResult`` is the engine's :class:`~jaxim.engine.Results` with named grid axes. It is
 queried the NumPy/xarray way -- ``sel`` by value (a scalar drops the axis, a list keeps it),

@@ -4,7 +4,7 @@ Each agent's stream is a pure function of (its seed, its own iteration counter, 
 so an agent draws the same numbers whatever batch, lane, chunk or device it runs in. The mixer
 is Chris Wellons' ``lowbias32`` integer hash (public domain, bias ~0.17 of the ideal); it costs a
 few integer operations, where splitting a threefry key each step was the loop's second-largest
-cost (issue 3). It is not cryptographic, and needs not be.
+cost. It is not cryptographic, and needs not be.
 """
 
 import jax.numpy as jnp

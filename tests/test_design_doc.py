@@ -6,8 +6,10 @@
   clones jaxim has neither.
 * The import rule of docs/design.md §1.3: every import in jaxim/ goes to a layer that the
   importer's row of the section's table allows, and no private name crosses modules.
+* docs/design.md §1.4, where a new thing goes, names only what exists: every backticked dotted
+  name resolves in jaxim, every backticked ``jaxim/...`` path is a file or folder.
 
-Plain text and ``ast`` only; nothing here imports jaxim, so it runs in well under a second.
+Plain text and ``ast``, but for the §1.4 check, which imports the names it resolves.
 """
 
 from __future__ import annotations
@@ -250,3 +252,59 @@ def test_imports_follow_the_layers_of_section_1_3():
     assert len(sources) > 10
     problems = layer_problems(sources, layer_of, allowed)
     assert not problems, "\n".join(problems)
+
+
+# ----------------------------------------------------------------------------- where things go
+DOTTED = re.compile(r"^(jaxim\.\w+(?:\.\w+)*|[A-Za-z_]\w*(?:\.\w+)+)(?:\(.*\))?$")
+
+
+def where_things_go(text: str) -> tuple[list, list]:
+    """From docs/design.md §1.4: the dotted code names (``jaxim.`` dropped) and the ``jaxim/``
+    paths it cites in backticks. Commands, file names and bare words are neither."""
+    part = text[text.index("### 1.4"):text.index("## 2.")]
+    names, paths = [], []
+    for code in re.findall(r"`([^`]+)`", part):
+        if code.startswith("jaxim/"):
+            paths.append(code)
+        elif " " not in code.split("(")[0] and (m := DOTTED.match(code)) \
+                and not re.search(r"\.(py|md|txt|json|png|csv)$", code):
+            names.append(m.group(1).removeprefix("jaxim."))
+    return names, paths
+
+
+def resolves(name: str) -> bool:
+    """``engine.rules.TD_TARGETS`` names a module of jaxim and attributes within it."""
+    import importlib
+
+    parts = name.split(".")
+    for i in range(len(parts), -1, -1):
+        try:
+            obj = importlib.import_module(".".join(["jaxim", *parts[:i]]))
+        except ModuleNotFoundError:
+            continue
+        try:
+            for attr in parts[i:]:
+                obj = getattr(obj, attr)
+        except AttributeError:
+            return False
+        return True
+    return False
+
+
+def test_where_a_new_thing_goes_names_what_exists():
+    names, paths = where_things_go(read(DOC))
+    assert len(names) >= 10 and len(paths) >= 5, (names, paths)  # the parser sees the list
+    assert not [n for n in names if not resolves(n)], [n for n in names if not resolves(n)]
+    assert not [p for p in paths if not (ROOT / p).exists()]
+
+
+def test_the_name_check_finds_a_name_that_is_gone():
+    text = ("### 1.4 Where\n- edit `engine._local_loop`, `jaxim.engine.rules.TD_TARGETS`, "
+            "`plots._METHOD_COLOURS`, `run_grid(env, \"m\")`, `jaxim.sweep.run_grid(env, ...)`,"
+            " `python -m jaxim.study --layout FILE`, `--methods m`, `jaxim/nothing.py`, "
+            "`jaxim/agents/td.py`\n## 2. Next\n")
+    names, paths = where_things_go(text)
+    assert names == ["engine._local_loop", "engine.rules.TD_TARGETS", "plots._METHOD_COLOURS",
+                     "sweep.run_grid"]
+    assert [n for n in names if not resolves(n)] == ["engine._local_loop", "plots._METHOD_COLOURS"]
+    assert [p for p in paths if not (ROOT / p).exists()] == ["jaxim/nothing.py"]

@@ -1,6 +1,6 @@
 """The learning loop: every agent's whole learning life in one compiled ``while_loop``.
 
-Design (docs/design.md §4, issue 3). Episodes last 5 to 5000 steps, so a ``vmap`` over agents of an
+Design (docs/design.md §4). Episodes last 5 to 5000 steps, so a ``vmap`` over agents of an
 episode loop pays, every episode, for the slowest agent. Instead a fixed pool of ``lanes`` runs
 one flat ``while_loop`` over steps: each lane holds one agent, steps it, resets it at episode end,
 and when its agent has done its E episodes loads the next agent from a queue

@@ -1,4 +1,4 @@
-"""The queue order, learned by the run itself (issue 12 item 4).
+"""The queue order, learned by the run itself (docs/design.md §4.2).
 
 Starting the longest agents first keeps the lanes busy to the end (docs/design.md §4): the
 lanes that finish early take the short agents, the long ones do not start last and leave the

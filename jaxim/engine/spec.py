@@ -25,7 +25,7 @@ class Method:
     intrinsic: str = "none"
 
 
-#: The named methods: the thesis's five (§3.2-3.4) and the additions the issues ask for;
+#: The named methods: the thesis's five (§3.2-3.4) and the additions beyond them;
 #: :func:`register_method` adds more.
 METHODS = {
     "sarsa": Method("sarsa", "constant", "none"),

@@ -344,7 +344,7 @@ def policy(layout_: Layout, q: np.ndarray, title: str, path: str | None = None,
         return save_figure(fig, path)
     # The panels share their axes, coordinates on the outer panels only: tight_layout, the tight
     # bounding box and the drawing each measure every text again, and with fewer tick labels a
-    # market policy figure took 2.9 CPU-seconds instead of 3.7 (2026-12-18).
+    # market policy figure takes 2.9 CPU-seconds instead of 3.7.
     fig, axes = plt.subplots(4, 2, figsize=(14, 10.5), sharex=True, sharey=True)
     q5 = q.reshape(n_cells, combos, -1)
     for bits in range(combos):

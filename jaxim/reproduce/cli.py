@@ -15,7 +15,7 @@ from .sections import run_future, run_sensitivity
 from .writer import write_report
 
 #: The full report's sizes: the thesis's seeds, episodes and horizon, and its parameter study
-#: at the comparisons' horizon with the thesis's 20 seeds per setting (issue 11 item 3).
+#: at the comparisons' horizon with the thesis's 20 seeds per setting.
 FULL = dict(seeds=thesis.EVAL_SEEDS["gridworld"], market_seeds=thesis.EVAL_SEEDS["market"],
             sens_seeds=thesis.STUDY_SEEDS, horizon=thesis.HORIZON, study_seeds=thesis.STUDY_SEEDS,
             study_horizon=thesis.HORIZON, episodes=dict(thesis.EPISODES), bands=(0.0, 2.0, 5.0),

@@ -19,7 +19,7 @@ import numpy as np
 
 from .. import stats, thesis
 
-#: The convergence test (issue 11's acceptance): in the final window, at least
+#: The convergence test (docs/design.md §3.9): in the final window, at least
 #: ``CONVERGED_SEEDS`` of the seeds end at least ``CONVERGED_EPISODES`` of their episodes at one
 #: terminal, with median steps (of those episodes) at most ``CONVERGED_SLACK`` x its optimum.
 CONVERGED_SEEDS = 0.8
