@@ -355,6 +355,7 @@ def main(argv=None) -> int:
         check_args(args)
     except StudyError as e:
         parser.error(str(e))  # exit code 2
+    configure_cpu_devices(announce=not args.quiet)  # before JAX starts, and before distributed
     if args.coordinator or args.num_processes or os.environ.get("JAXIM_DISTRIBUTED"):
         from ..distributed import check_same_arguments, initialize
 
@@ -364,8 +365,6 @@ def main(argv=None) -> int:
                                   if k not in ("process_id", "argv")})
         except ValueError as e:
             parser.exit(2, f"{parser.prog}: error: {e}\n")
-    else:
-        configure_cpu_devices(announce=not args.quiet)
     from ..sweep import ChunkRejected
     from .pipeline import run
 
