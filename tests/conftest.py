@@ -27,7 +27,7 @@ import pytest
 # it is. JAX reads the setting when it is imported, so importing it first keeps this process off
 # the cache (in a serial run its programs never repeat: engine.compiled caches them, and writing
 # each entry cost 7% of the fast subset's time). The xdist workers inherit the setting and use
-# it; keeping them off it too changed nothing measurable (7m09 with, 7m10 without, 2026-12-18).
+# it; keeping them off it too changed nothing measurable (7m09 with, 7m10 without).
 import jax  # noqa: E402,F401
 
 _XLA_CACHE = None
