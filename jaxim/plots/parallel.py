@@ -163,5 +163,7 @@ def _worker(folder: str) -> None:
     with open(os.path.join(folder, "jobs.pkl"), "rb") as f:
         rc, path, payloads = pickle.load(f)  # each job pickled once, by _portable
     sys.path[:0] = [p for p in path if p not in sys.path]  # the figure functions' modules
+    # and first the jaxim this file belongs to, wherever the worker's '' and installs point
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
     matplotlib.rcParams.update(rc)
     _take_jobs(folder, [pickle.loads(p) for p in payloads])
