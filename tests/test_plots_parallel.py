@@ -127,8 +127,8 @@ def grid_states(path=None):
 @pytest.mark.slow
 def test_a_worker_draws_without_importing_jax_yet_a_figure_can_use_all_of_jaxim(tmp_path):
     """The worker's own entry point, given the jobs as draw_all gives them: a job that imports
-    only jaxim's figure modules runs without JAX; one that calls ``jaxim.make`` gets jaxim's
-    whole ``__init__`` run then, and the world it asked for."""
+    only jaxim's figure modules runs without JAX; one that calls ``jaxim.make`` imports the
+    worlds (and JAX) then, and gets the world it asked for."""
     import pickle
     import subprocess
     import sys
