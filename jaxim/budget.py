@@ -39,6 +39,18 @@ def per_agent_bytes(env, episodes: int, return_q: bool) -> int:
     return episodes * 6 * 4 + env.num_states * 2 * 4 + q
 
 
+#: Bytes per agent of a call's loop state beyond its results (the lane pool's bookkeeping).
+LOOP_BYTES = 4096
+#: What one compiled call's arrays should take at most when no ``max_batch`` is given.
+CALL_BYTES = 10**9
+
+
+def default_max_batch(env, episodes: int) -> int:
+    """Agents per compiled call so that one call's arrays (results with Q tables and loop
+    state) take about :data:`CALL_BYTES`."""
+    return max(64, int(CALL_BYTES // (per_agent_bytes(env, episodes, True) + LOOP_BYTES)))
+
+
 def need(env, cfg, n_agents: int, max_batch: int | None) -> tuple[int, int]:
     """``(results, working)`` bytes of a run of ``n_agents`` agents under ``cfg`` in calls of at
     most ``max_batch`` agents (None: one call)."""

@@ -21,6 +21,7 @@ from matplotlib.patches import Patch  # noqa: E402
 
 from ..envs.layouts import FRUITS, MOVES, Layout  # noqa: E402
 from ..stats import mean_ci  # noqa: E402
+from ..setting import setting_text  # noqa: E402
 from .parallel import batch, deferrable  # noqa: E402,F401  (plots.batch(): figures on every core)
 
 METHOD_COLOURS = {"sarsa": "tab:blue", "tde": "tab:orange", "im": "tab:green", "cm": "tab:red",
@@ -119,11 +120,6 @@ def comparison(curves: dict, title: str, path: str | None = None, labels: dict |
     return save_figure(fig, path)
 
 
-def _fmt_setting(setting: dict) -> str:
-    sym = {"epsilon": "ε", "alpha": "α", "gamma": "γ"}
-    return ", ".join(f"{sym.get(k, k)}={v:g}" for k, v in setting.items())
-
-
 def _score_panel(ax, scores, axes, chosen, score_name):
     """Criterion scores of the cells over the two longest parameter axes (the others at the
     chosen values), the chosen cell ringed."""
@@ -149,7 +145,7 @@ def _score_panel(ax, scores, axes, chosen, score_name):
             ax.text(j, i, f"{s[i, j]:.3g}", ha="center", va="center", fontsize=6, color="white"
                     if s[i, j] < np.nanmean(s) else "black")
     fixed = [n for n in names if n not in show]
-    ax.set_title(f"{score_name} per cell" + (f" at {_fmt_setting({n: chosen[n] for n in fixed})}"
+    ax.set_title(f"{score_name} per cell" + (f" at {setting_text({n: chosen[n] for n in fixed})}"
                                              if fixed else ""), fontsize=9)
     ax.legend(fontsize=7, loc="upper right")
 
@@ -201,7 +197,7 @@ def parameter_study(returns: np.ndarray, steps: np.ndarray, axes: dict, title: s
     if extra:
         _score_panel(grid[-1, 0], scores, axes, chosen, score_name)
         grid[-1, 1].axis("off")
-        text = "\n".join([f"chosen: {_fmt_setting(chosen)}"] + list(ranking or []))
+        text = "\n".join([f"chosen: {setting_text(chosen)}"] + list(ranking or []))
         grid[-1, 1].text(0, 0.5, text, fontsize=9, va="center", family="monospace")
     fig.suptitle(title)
     fig.tight_layout()

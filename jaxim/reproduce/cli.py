@@ -8,24 +8,27 @@ import sys
 import time
 
 from .. import thesis
-from ..study.cli import QUICK as STUDY_QUICK
+from ..study.spec import Sizes
 from .findings import run_findings
 from .runner import Runner, choose_settings
 from .sections import run_future, run_sensitivity
 from .writer import write_report
 
 #: The full report's sizes: the thesis's seeds, episodes and horizon, and its parameter study
-#: at the comparisons' horizon with the thesis's 20 seeds per setting (issue 11 item 3).
-FULL = dict(seeds=thesis.EVAL_SEEDS["gridworld"], market_seeds=thesis.EVAL_SEEDS["market"],
-            sens_seeds=thesis.STUDY_SEEDS, horizon=thesis.HORIZON, study_seeds=thesis.STUDY_SEEDS,
-            study_horizon=thesis.HORIZON, episodes=dict(thesis.EPISODES), bands=(0.0, 2.0, 5.0),
-            trim=False, grid=None)  # None: the appendix grid (jaxim.thesis.STUDY_*)
+#: at the comparisons' horizon with the thesis's 20 seeds per setting (from :class:`Sizes`).
+_THESIS = Sizes.thesis("gridworld")
+FULL = dict(seeds=_THESIS.eval_seeds, market_seeds=Sizes.thesis("market").eval_seeds,
+            sens_seeds=_THESIS.seeds, horizon=_THESIS.horizon, study_seeds=_THESIS.seeds,
+            study_horizon=_THESIS.horizon,
+            episodes={s: Sizes.thesis(s).episodes for s in thesis.SCENARIOS},
+            bands=(0.0, 2.0, 5.0), trim=False, grid=None)  # None: the appendix grid
 #: ``--quick``: tiny sizes that only check that every section renders. Episodes and horizon are
-#: the quick study's (one home for the smoke sizes; in one process, such as the test suite, the
-#: quick report then reuses the quick study's compiled loops).
-QUICK = dict(seeds=3, market_seeds=3, sens_seeds=2, horizon=STUDY_QUICK["horizon"],
-             study_seeds=2, study_horizon=STUDY_QUICK["horizon"],
-             episodes={s: STUDY_QUICK["episodes"] for s in thesis.SCENARIOS}, bands=(0.0, 5.0),
+#: the quick study's (:meth:`Sizes.quick`; in one process, such as the test suite, the quick
+#: report then reuses the quick study's compiled loops).
+_QUICK = Sizes.quick()
+QUICK = dict(seeds=3, market_seeds=3, sens_seeds=2, horizon=_QUICK.horizon,
+             study_seeds=_QUICK.seeds, study_horizon=_QUICK.horizon,
+             episodes={s: _QUICK.episodes for s in thesis.SCENARIOS}, bands=(0.0, 5.0),
              trim=True, grid=dict(epsilon=[0.01, 0.1], alpha=[0.5], gamma=[0.5, 1.0]))
 
 _SIZE_OPTIONS = ("study_seeds", "study_horizon", "seeds", "market_seeds", "sens_seeds")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import plots, thesis
+from ..setting import Setting
 from ..plots import report as report_plots
 from .findings import FIG47, FIG47_C, LABELS
 from .verdicts import best_cells, cell_means, exploited_relocations, trailing_mean
@@ -25,7 +26,8 @@ WORLD = {"gridworld": "first grid world", "two-goals": "scenario 1 (two goals)",
 
 
 def setting_text(s) -> str:
-    return f"ε={s[0]:g}, α={s[1]:g}, γ={s[2]:g}"
+    """:meth:`jaxim.setting.Setting.text` of a setting tuple ``(epsilon, alpha, gamma, ...)``."""
+    return Setting.of(tuple(s)[:3]).text()
 
 
 def comparison(curves: dict, title: str, path):

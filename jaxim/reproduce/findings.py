@@ -14,6 +14,7 @@ import dataclasses
 from typing import Callable
 
 from .. import thesis
+from ..setting import Setting
 from . import rules
 from .runner import SOURCE_LABEL
 from .verdicts import exploited_relocations, final_mean
@@ -26,7 +27,7 @@ C_SWEEP = (-25.0, -50.0, thesis.C, FIG47_C, -400.0)
 BANANA_WINDOW = 100
 
 LABELS = {**SOURCE_LABEL, "grid": "parameter study arrays",
-          "fig47": "Fig 4.7 setting (ε={:g}, α={:g}, γ={:g})".format(*FIG47)}
+          "fig47": f"Fig 4.7 setting ({Setting.of(tuple(FIG47)[:3]).text()})"}
 
 
 class Evidence:

@@ -60,7 +60,7 @@ class Runner:
              **cfg):
         """:func:`jaxim.sweep.run_grid` of one world and method, memoised on every argument."""
         from .. import sweep
-        from ..study import default_max_batch
+        from ..budget import default_max_batch
 
         env_kw = env_kw or {}
         episodes = self.sizes["episodes"][scenario]
@@ -99,18 +99,23 @@ class Runner:
     def one(self, scenario, method, setting, seeds=None, *, c=thesis.C, **kw):
         """Results of one setting ``(epsilon, alpha, gamma, ...)`` over ``seeds`` comparison
         seeds (TDE's epsilon is its schedule's start, jaxim.thesis.TDE_EPSILON0)."""
+        from ..study.experiment import one_setting
+
         seeds = self.seeds_for(scenario) if seeds is None else seeds
-        e, a, g = setting[:3]
-        if method == "tde":
-            e = thesis.TDE_EPSILON0
+        e, a, g = one_setting(method, setting)
         return self.grid(scenario, method, [e], [a], [g], seeds, c=[c], **kw).results
 
 
-def study_grid(sizes) -> dict:
-    """The parameter study's grid: ``sizes["grid"]`` or the appendix grid (jaxim.thesis)."""
-    if sizes["grid"] is not None:
-        return {k: list(v) for k, v in sizes["grid"].items()}
-    return thesis.study_grid()
+def study_sizes(sizes, scenario):
+    """The parameter study's :class:`jaxim.study.Sizes` of ``scenario`` under the report's
+    ``sizes``: ``study_seeds`` per setting, horizon ``study_horizon``, ``sizes["grid"]`` or the
+    appendix grid (jaxim.thesis)."""
+    from ..study.spec import Sizes
+
+    grid = (thesis.study_grid() if sizes["grid"] is None
+            else {k: list(v) for k, v in sizes["grid"].items()})
+    return Sizes(seeds=sizes["study_seeds"], eval_seeds=sizes["seeds"],
+                 episodes=sizes["episodes"][scenario], horizon=sizes["study_horizon"], grid=grid)
 
 
 def same_settings(scenario) -> dict:
@@ -127,13 +132,22 @@ def _load_summary(args, scen):
         return json.load(f), path
 
 
-def _study_run(runner, sizes, scen, method):
-    grid = study_grid(sizes)
-    if method == "tde":
-        grid["epsilon"] = [thesis.TDE_EPSILON0]
-    return runner.grid(scen, method, grid["epsilon"], grid["alpha"], grid["gamma"],
-                       sizes["study_seeds"], seed=STUDY_SEED, horizon=sizes["study_horizon"],
-                       label="parameter study")
+def _study_run(runner, sizes, scen, methods):
+    """Stages (a) and (b) of :func:`jaxim.study.run_study` for ``methods`` on ``scen`` at the
+    report's study sizes, each grid run (and memoised, and accounted) by ``runner.grid``."""
+    from ..study.experiment import run_study
+    from ..study.progress import Progress
+    from ..study.spec import StudySpec
+
+    def run_grid(env, method, *, epsilon, alpha, gamma, seeds, seed, c, horizon, beta, theta,
+                 tau, band, random_ties, **_):
+        return runner.grid(scen, method, epsilon, alpha, gamma, seeds, c=c, seed=seed,
+                           horizon=horizon, beta=beta, theta=theta, tau=tau, band=band,
+                           random_ties=random_ties, label="parameter study")
+
+    spec = StudySpec(world=runner.env(scen), name=scen, methods=tuple(methods),
+                     sizes=study_sizes(sizes, scen), seed=STUDY_SEED)
+    return run_study(spec, progress=Progress(quiet=True), compare=False, run_grid=run_grid)
 
 
 def _traps_study_from_results(args, loaded):
@@ -152,8 +166,9 @@ def _traps_study_from_results(args, loaded):
 def choose_settings(runner, args, sizes):
     """``settings[scenario][source][method] = (epsilon, alpha, gamma, note)`` for every source of
     :data:`SOURCES`, and the traps SARSA study's ``(returns, axes)`` (for F3c). The
-    "study" settings are :func:`jaxim.study.best_setting` of a study at ``sizes["study_*"]``."""
-    from ..study.select import best_setting, criterion
+    "study" settings are :func:`jaxim.study.run_study`'s chosen settings at the report's
+    ``sizes["study_*"]``."""
+    from ..study.select import criterion
 
     settings, traps_study = {}, None
     for scen in thesis.SCENARIOS:
@@ -161,24 +176,28 @@ def choose_settings(runner, args, sizes):
         settings[scen] = {"thesis": {m: thesis.published_setting(scen, m) for m in methods},
                           "study": {}, "same": same_settings(scen)}
         loaded, path = _load_summary(args, scen)
+        recorded = (loaded or {}).get("chosen_settings", {})
         for m in methods:
-            if loaded and m in loaded.get("chosen_settings", {}):
-                s, size = loaded["chosen_settings"][m], loaded.get("sizes", {})
+            if m in recorded:
+                s, size = recorded[m], loaded.get("sizes", {})
                 settings[scen]["study"][m] = (
                     s["epsilon"], s["alpha"], s["gamma"],
                     f"{path}: {s.get('source', '')} ({size.get('seeds', '?')} seeds, horizon "
                     f"{size.get('horizon', '?')})")
-                continue
-            g = _study_run(runner, sizes, scen, m)
-            best, score, steps = best_setting(g, runner.env(scen))
-            settings[scen]["study"][m] = (best["epsilon"], best["alpha"], best["gamma"],
+        todo = [m for m in methods if m not in recorded]
+        res = _study_run(runner, sizes, scen, todo) if todo else None
+        for m in todo:
+            best, top = res.chosen[m], res.ranked[m][0]
+            settings[scen]["study"][m] = (best.epsilon, best.alpha, best.gamma,
                                           f"parameter study here ({criterion(None).name} "
-                                          f"{score:.2f}, final steps {steps:.0f})")
-            if scen == "traps" and m == "sarsa":
+                                          f"{top['score']:.2f}, final steps {top['steps']:.0f})")
+        if scen == "traps":
+            if res is not None and "sarsa" in res.grids:
+                g = res.grids["sarsa"]
                 traps_study = (g.returns, dict(g.axes))
-        if scen == "traps" and traps_study is None:
-            traps_study = _traps_study_from_results(args, loaded)
+            else:
+                traps_study = _traps_study_from_results(args, loaded)
             if traps_study is None:
-                g = _study_run(runner, sizes, scen, "sarsa")
+                g = _study_run(runner, sizes, scen, ["sarsa"]).grids["sarsa"]
                 traps_study = (g.returns, dict(g.axes))
     return settings, traps_study

@@ -10,11 +10,9 @@ import sys
 from .. import __version__, io, thesis
 from ..devices import configure_cpu_devices
 from .folder import StudyError, check_force_target
+from .spec import resolve_sizes  # noqa: F401 (the sizes of parsed arguments live in spec)
 
 SCENARIOS = thesis.SCENARIOS
-
-QUICK = dict(seeds=2, eval_seeds=3, episodes=8, horizon=150,
-             grid=dict(epsilon=[0.01, 0.1], alpha=[0.5, 1.0], gamma=[0.5, 1.0]))
 
 
 # ----------------------------------------------------------------------------- arguments
@@ -283,28 +281,6 @@ def has_results(out: str) -> bool:
     chunks = os.path.join(out, "chunks")
     return os.path.exists(os.path.join(out, "summary.json")) or (
         os.path.isdir(chunks) and any(n.startswith("chunk-") for n in os.listdir(chunks)))
-
-
-def resolve_sizes(args, episodes: int, eval_seeds: int) -> tuple[dict, list[str]]:
-    """The run's sizes (seeds, eval_seeds, episodes, horizon, grid) from the thesis's defaults
-    (``episodes`` and ``eval_seeds``: the world's), ``--quick``'s, and the explicit flags, which
-    win over both; and notes naming the explicit flags that override ``--quick``."""
-    explicit = {"seeds": args.seeds, "eval_seeds": args.eval_seeds, "episodes": args.episodes,
-                "horizon": args.horizon}
-    sizes = {"seeds": thesis.STUDY_SEEDS, "eval_seeds": eval_seeds, "episodes": episodes,
-             "horizon": thesis.HORIZON, "grid": thesis.study_grid()}
-    notes = []
-    if args.quick:
-        sizes.update({k: v for k, v in QUICK.items() if k != "grid"}, grid=dict(QUICK["grid"]))
-        given = [k for k, v in explicit.items() if v is not None] + (["grid"] if args.grid else [])
-        if given:
-            notes.append("--quick with explicit " + ", ".join("--" + k.replace("_", "-")
-                                                              for k in given)
-                         + ": the explicit values win")
-    sizes.update({k: v for k, v in explicit.items() if v is not None})
-    if args.grid:
-        sizes["grid"].update(args.grid)
-    return sizes, notes
 
 
 def _layout_name(path: str) -> str:

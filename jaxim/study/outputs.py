@@ -6,9 +6,11 @@ import csv
 import io
 import os
 import platform
-from typing import NamedTuple
 
 import numpy as np
+
+from .. import io as jio
+from ..setting import Setting, setting_text
 
 
 def versions() -> dict:
@@ -80,31 +82,12 @@ def curves_csv(compare) -> str:
     return buf.getvalue()
 
 
-def setting_text(s: dict) -> str:
-    """``ε=0.01, α=0.5, γ=1`` of a chosen setting."""
-    return f"ε={s['epsilon']:g}, α={s['alpha']:g}, γ={s['gamma']:g}"
-
-
-class FigureContext(NamedTuple):
-    """What a figure of the study may draw from: the world, its name, the parsed arguments, the
-    comparison's results per method, the parameter study per method (``best``, ``top5``,
-    ``_grid_result``), the chosen settings, and the episodes per run."""
-
-    env: object
-    world: str
-    args: object
-    compare: dict
-    study: dict
-    chosen: dict
-    episodes: int
-
-
 def _layout_figure(ctx, path):
     from .. import plots
 
     env = ctx.env
     opt = ", ".join(f"{k} {v}" for k, v in env.optimal_steps_by_name().items())
-    plots.layout(env.layout, f"{ctx.world}: {env.height}x{env.width} grid; terminals "
+    plots.layout(env.layout, f"{ctx.name}: {env.height}x{env.width} grid; terminals "
                  + ", ".join(f"{n} (reward {r:g})" for n, r in
                              zip(env.terminal_names, env.terminal_rewards.tolist()))
                  + f"\noptimal steps from S: {opt}", path("layout.png"))
@@ -113,9 +96,9 @@ def _layout_figure(ctx, path):
 def _comparison_figure(ctx, path):
     from .. import plots
 
-    labels = {m: f"{plots.method_label(m)} ({setting_text(ctx.chosen[m])})" for m in ctx.compare}
+    labels = {m: f"{plots.method_label(m)} ({ctx.chosen[m].text()})" for m in ctx.compare}
     plots.comparison({m: (r.returns, r.steps) for m, r in ctx.compare.items()},
-                     f"{ctx.world}: method comparison, each at its {chosen_source(ctx.chosen)}",
+                     f"{ctx.name}: method comparison, each at its {chosen_source(ctx.chosen)}",
                      path("comparison.png"), labels=labels)
 
 
@@ -123,18 +106,18 @@ def _study_figures(ctx, path):
     from .. import plots
     from .select import cell_scores, criterion
 
-    crit = criterion(ctx.args.select)
-    for m, d in ctx.study.items():
-        g = d["_grid_result"]
+    crit = criterion(ctx.spec.criterion)
+    for m, g in ctx.grids.items():
+        best, top = ctx.chosen[m], ctx.ranked[m]
         score, _ = cell_scores(g, ctx.env, crit.name)
         plots.parameter_study(g.returns, g.steps, dict(g.axes),
-                              f"{ctx.world}: parameter study of {plots.method_label(m)} "
-                              f"(chosen by {crit.name}: {setting_text(d['best'])})",
-                              path(f"study_{m}.png"), chosen=d["best"],
+                              f"{ctx.name}: parameter study of {plots.method_label(m)} "
+                              f"(chosen by {crit.name}: {best.text()})",
+                              path(f"study_{m}.png"), chosen=best.values(),
                               scores=score.mean(axis=-1), score_name=crit.name,
                               ranking=[f"#{i} {setting_text(t['setting'])}: {t['score']:.3g} ± "
                                        f"{t['score_ci95']:.2g} (n = {t['runs']})"
-                                       for i, t in enumerate(d["top5"], 1)])
+                                       for i, t in enumerate(top, 1)])
 
 
 def _visit_figures(ctx, path):
@@ -144,7 +127,7 @@ def _visit_figures(ctx, path):
     for m, r in ctx.compare.items():
         cells_last = r.last_visit[0].reshape(-1, fs).max(axis=1)
         cells_visits = r.visits.reshape(r.visits.shape[0], -1, fs).sum(axis=2)
-        label = f"{ctx.world}: {plots.method_label(m)} ({setting_text(ctx.chosen[m])})"
+        label = f"{ctx.name}: {plots.method_label(m)} ({ctx.chosen[m].text()})"
         plots.heatmaps(lay, cells_last, cells_visits, ctx.episodes, label,
                        path(f"heatmap_{m}.png"))
         plots.policy(lay, r.q[0], label + ", greedy policy of run 0 after "
@@ -156,12 +139,13 @@ def _relocation_figure(ctx, path):
 
     if ctx.env.relocate_every:
         plots.relocations({m: r.relocations.sum(axis=1) for m, r in ctx.compare.items()},
-                          f"{ctx.world}: target relocations per run over {ctx.episodes} "
+                          f"{ctx.name}: target relocations per run over {ctx.episodes} "
                           "episodes", path("relocations.png"),
                           optimum=ctx.episodes // ctx.env.relocate_every)
 
 
-#: The study's figures, in drawing order: ``draw(ctx, path)`` gets a :class:`FigureContext` and
+#: The study's figures, in drawing order: ``draw(ctx, path)`` gets the
+#: :class:`~jaxim.study.experiment.StudyResult` and
 #: ``path(file_name) -> full path`` (which also records the file in ``summary.json``).
 FIGURES = {"layout": _layout_figure, "comparison": _comparison_figure,
            "parameter-study": _study_figures, "visits-and-policy": _visit_figures,
@@ -170,7 +154,7 @@ FIGURES = {"layout": _layout_figure, "comparison": _comparison_figure,
 
 def register_figure(name: str, draw) -> None:
     """Add a figure to every study: the one place a new figure is added. ``draw(ctx, path)``
-    draws from the :class:`FigureContext` and saves through ``path("my_figure.png")``; the
+    draws from the :class:`~jaxim.study.experiment.StudyResult` and saves through ``path("my_figure.png")``; the
     files it writes are the study's own (listed in ``summary.json``, replaced by ``--force``)."""
     if not isinstance(name, str) or not name:
         raise ValueError(f"a figure needs a non-empty name, got {name!r}")
@@ -181,60 +165,28 @@ def register_figure(name: str, draw) -> None:
     FIGURES[name] = draw
 
 
-def write_figures(env, args, compare, study, chosen, episodes, out):
-    """Every figure of :data:`FIGURES` into ``out``; returns the file names. Titles name the
-    world, the method and its setting; the parameter-study figure rings the chosen cell."""
+def write_figures(result, out) -> list:
+    """Every figure of :data:`FIGURES` of ``result`` into ``out``; returns the file names.
+    Titles name the world, the method and its setting; the parameter-study figure rings the
+    chosen cell."""
+    from .. import plots
+
     files = []
 
     def path(name):
         files.append(name)
         return os.path.join(out, name)
 
-    from .. import plots
-
-    ctx = FigureContext(env, args.scenario, args, compare, study, chosen, episodes)
     with plots.batch():  # drawn at the block's end, on every usable core
         for draw in FIGURES.values():
-            draw(ctx, path)
+            draw(result, path)
     return files
 
 
 def chosen_source(chosen) -> str:
     """How the compared settings were chosen, in words."""
-    sources = {s.get("source", "") for s in chosen.values()}
+    sources = {Setting.of(s).source for s in chosen.values()}
     return "parameter-study setting" if sources == {"parameter study"} else "thesis setting"
-
-
-def format_table(summary) -> str:
-    """The final-performance table as text: per method its setting, final return and steps
-    (mean over n runs, Student-t 95%), terminal fractions, and converged seeds (Wilson 95%)."""
-    names = None
-    first = next(iter(summary["final_performance"].values()))
-    lines = [f"final performance, {summary['scenario']} (last {first['last_episodes']} episodes; "
-             f"mean over n = {first['runs']} runs with Student-t 95% half-width; converged: "
-             f"fraction of runs with Wilson 95% interval)"]
-    if "selection" in summary:
-        lines.append(f"settings chosen by {summary['selection']['criterion']}: "
-                     f"{summary['selection']['formula']}")
-    for m, row in summary["final_performance"].items():
-        if names is None:
-            names = list(row["terminal_fractions"])
-            lines.append(f"{'method':<15} {'setting':<26} {'return':>16} {'steps':>16}  "
-                         + "  ".join(f"{n:>8}" for n in names) + f"  {'converged':>18}"
-                         + ("  relocations" if "relocations_mean" in row else ""))
-        s = summary["chosen_settings"][m]
-        setting = f"e={s['epsilon']:g} a={s['alpha']:g} g={s['gamma']:g}"
-        lo, hi = row["converged_ci95"]
-        line = (f"{m:<15} {setting:<26} {row['final_return_mean']:8.2f} ± "
-                f"{row['final_return_ci95']:5.2f} {row['final_steps_mean']:8.1f} ± "
-                f"{row['final_steps_ci95']:5.1f}  "
-                + "  ".join(f"{row['terminal_fractions'][n]:8.2f}" for n in names)
-                + f"  {row['converged_fraction']:4.2f} [{lo:4.2f}, {hi:4.2f}]")
-        if "relocations_mean" in row:
-            line += f"  {row['relocations_mean']:6.2f} ± {row['relocations_ci95']:.2f}"
-        lines.append(line)
-    return "\n".join(lines)
-
 
 
 def episodes_csv(compare, chosen, terminal_names) -> str:
@@ -250,8 +202,7 @@ def episodes_csv(compare, chosen, terminal_names) -> str:
     w.writerow(["method", "setting", "seed", "episode", "return", "intrinsic", "steps",
                 "terminal"])
     for m, r in compare.items():
-        s = chosen[m]
-        setting = f"epsilon={s['epsilon']:g};alpha={s['alpha']:g};gamma={s['gamma']:g}"
+        setting = Setting.of(chosen[m]).text(names=True, sep=";")
         for seed in range(r.returns.shape[0]):
             for e in range(r.returns.shape[1]):
                 w.writerow([m, setting, seed, e, f"{r.returns[seed, e]:.9g}",
@@ -306,3 +257,37 @@ def arrays_schema(arrays, env, study_axes) -> str:
               "state_index": "x * width + y; in the market (x * width + y) * 8 + fruit bits",
               "shape_hw": [env.height, env.width], "arrays": described}
     return json.dumps(schema, default=json_default)
+
+
+def study_arrays(result) -> dict:
+    """The arrays of ``arrays.npz``: each studied method's grid (returns, steps, terminal) and
+    each compared method's results, under ``<stage>_<method>_<kind>``."""
+    arrays = {}
+    for m, g in result.grids.items():
+        arrays[f"study_{m}_returns"] = g.returns.astype(np.float32)
+        arrays[f"study_{m}_steps"] = g.steps.astype(np.int32)
+        arrays[f"study_{m}_terminal"] = g.terminal.astype(np.int8)
+    for m, r in result.compare.items():
+        for name in ("returns", "intrinsic", "steps", "terminal", "relocations", "visits",
+                     "last_visit", "q"):
+            arrays[f"compare_{m}_{name}"] = getattr(r, name)
+    return arrays
+
+
+def write_files(result, out: str, figures: bool = True) -> tuple[list, list]:
+    """The study's files but ``summary.json``, written atomically into ``out``: arrays.npz,
+    curves.csv, episodes.csv and (``figures``) the figures. Returns the paths written and the
+    figures' file names."""
+    arrays, env = study_arrays(result), result.env
+
+    def write_npz(tmp):
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, **arrays, __schema__=np.array(arrays_schema(
+                arrays, env, {m: g.axes for m, g in result.grids.items()})))
+
+    paths = [os.path.join(out, n) for n in ("arrays.npz", "curves.csv", "episodes.csv")]
+    jio.atomic_write(paths[0], write_npz)
+    jio.atomic_text(paths[1], curves_csv(result.compare))
+    jio.atomic_text(paths[2], episodes_csv(result.compare, result.chosen, env.terminal_names))
+    names = write_figures(result, out) if figures else []
+    return paths + [os.path.join(out, n) for n in names], names

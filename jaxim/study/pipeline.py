@@ -1,4 +1,8 @@
-"""The study's stages: (a) the parameter study, (b) the settings, (c) the comparison."""
+"""The study's folder and files: the lock on ``--out``, the memory check, and
+:func:`write_study`, which turns a :class:`~jaxim.study.experiment.StudyResult` into
+``arrays.npz``, the CSVs, the figures and ``summary.json``. :func:`run` is the command line's
+whole study: parsed arguments -> :class:`~jaxim.study.spec.StudySpec` ->
+:func:`~jaxim.study.experiment.run_study` -> :func:`write_study`."""
 
 from __future__ import annotations
 
@@ -10,116 +14,41 @@ import warnings
 
 import numpy as np
 
-from .. import budget, io, thesis
-from .cli import resolve_sizes
+from .. import budget, io
+from .experiment import StudyResult, run_study
 from .folder import StudyError, remove_own_outputs
-from .outputs import (curves_csv, format_table, json_default, provenance, versions,
-                      write_figures)
-from .select import criterion, final_performance, rank_settings
+from .outputs import json_default, write_files
+from .progress import Progress
+from .spec import StudySpec
+from .summary import format_table, summary_of
 
 
-class Progress:
-    """One line per chunk on stderr: stage, chunk, seconds, agent-steps/s."""
-
-    def __init__(self, stream=None, quiet=False):
-        self.stream = stream or sys.stderr
-        self.quiet = quiet
-
-    def stage(self, text):
-        if not self.quiet:
-            print(f"== {text}", file=self.stream, flush=True)
-
-    def chunk(self, label, done, total, seconds, steps):
-        if self.quiet:
-            return
-        width = 24
-        filled = int(width * done / max(total, 1))
-        rate = steps / seconds / 1e6 if seconds > 0 else float("nan")
-        print(f"   [{'#' * filled}{'.' * (width - filled)}] {label}: {done}/{total} agents, "
-              f"{seconds:6.1f} s (compile included on a first call), {rate:6.2f} M agent-steps/s",
-              file=self.stream, flush=True)
-
-
-def default_max_batch(env, episodes: int) -> int:
-    """Agents per compiled call so that one call's arrays take about 1 GB."""
-    per_agent = env.num_states * env.num_actions * 4 + episodes * 24 + env.num_states * 8 + 4096
-    return max(64, int(1e9 // per_agent))
-
-
-# ----------------------------------------------------------------------------- the study
-def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
-    """Run the study for parsed ``args``; returns the summary dict. ``after_chunk(n)`` is
-    called after the n-th finished chunk (a test uses it to simulate a kill).
-
-    Before any work: the sizes are resolved (explicit flags win over ``--quick``), the memory
-    the study needs is checked (:class:`StudyError` if it would not fit), and ``--out`` is
-    locked for the study's lifetime (:class:`jaxim.io.FolderLocked` if another study holds it).
-    A run that fails before its first chunk leaves no empty ``chunks/`` behind."""
-    from .. import sweep
-    from .world import resolve_world
-
-    progress = progress or Progress(quiet=getattr(args, "quiet", False))
-    env, args.scenario, default_episodes = resolve_world(args)
-    sizes, notes = resolve_sizes(
-        args, episodes=default_episodes,
-        eval_seeds=thesis.EVAL_SEEDS.get(args.scenario, thesis.DEFAULT_EVAL_SEEDS))
-    for note in notes:
-        progress.stage(note)
-    max_batch = args.max_batch or default_max_batch(env, sizes["episodes"])
-    steps = check_memory(env, args, sizes, max_batch)
-    progress.stage(f"estimate: {budget.describe_steps(steps)}")
-    main = io.is_main_process()  # only process 0 writes files
-    chunks = os.path.join(args.out, "chunks")
-    made = not os.path.isdir(chunks)
-    with _locked(args.out, main), warnings.catch_warnings():
-        if args.strict:  # a chunk that does not verify stops the study, left as it is
-            warnings.simplefilter("error", sweep.ChunkRejected)
-        shown = warnings.showwarning
-
-        def show(message, category, *rest, **kw):  # a rejected chunk as one plain line
-            if issubclass(category, sweep.ChunkRejected):
-                print(f"warning: {message}", file=sys.stderr, flush=True)
-            else:
-                shown(message, category, *rest, **kw)
-
-        warnings.showwarning = show
-        try:
-            if args.force and main:
-                remove_own_outputs(args.out)
-            os.makedirs(chunks, exist_ok=True)
-            return _study(args, env, sizes, max_batch, progress, after_chunk)
-        except BaseException:
-            if made and main and os.path.isdir(chunks) and not os.listdir(chunks):
-                os.rmdir(chunks)
-            raise
-
-
-def _stages(env, args, sizes):
+# ----------------------------------------------------------------------------- the estimates
+def _stages(spec: StudySpec):
     """``(engine config, agents)`` of every run the study makes, for the estimates."""
     from .. import engine
 
-    common = dict(episodes=sizes["episodes"], horizon=sizes["horizon"])
-    grid = sizes["grid"]
+    common = dict(episodes=spec.sizes.episodes, horizon=spec.sizes.horizon)
     runs = []
-    if args.params == "study":
-        for m in args.methods:
-            n_eps = 1 if engine.METHODS[m].schedule == "tde" else len(grid["epsilon"])
+    if spec.settings == "study":
+        for m in spec.methods:
+            grid = spec.grid(m)
             runs.append((engine.Config(return_q=False, **common),
-                         n_eps * len(grid["alpha"]) * len(grid["gamma"]) * sizes["seeds"]))
-    runs += [(engine.Config(return_q=True, **common), sizes["eval_seeds"])] * len(args.methods)
+                         int(np.prod([len(v) for v in grid.values()])) * spec.sizes.seeds))
+    runs += [(engine.Config(return_q=True, **common), spec.sizes.eval_seeds)] * len(spec.methods)
     return runs
 
 
-def check_memory(env, args, sizes, max_batch, available: int | None = None) -> int:
+def check_memory(spec: StudySpec, max_batch: int, available: int | None = None) -> int:
     """Raise :class:`StudyError` if the study's results (all stages, kept to the end) and one
     call's working set would not fit in ``available`` memory (default: MemAvailable); returns
     the most agent-steps the study can take."""
-    runs = _stages(env, args, sizes)
-    results = sum(budget.need(env, cfg, n, max_batch)[0] for cfg, n in runs)
-    working = max(budget.need(env, cfg, n, max_batch)[1] for cfg, n in runs)
+    runs = _stages(spec)
+    results = sum(budget.need(spec.world, cfg, n, max_batch)[0] for cfg, n in runs)
+    working = max(budget.need(spec.world, cfg, n, max_batch)[1] for cfg, n in runs)
     try:
         budget.check(results, working, f"this study ({sum(n for _, n in runs):,} agents x "
-                     f"{sizes['episodes']:,} episodes)", available,
+                     f"{spec.sizes.episodes:,} episodes)", available,
                      fixes="Run fewer --seeds, --eval-seeds or --grid values, or fewer "
                            "--episodes, to shrink the results; a smaller --max-batch shrinks "
                            "the per-call working set")
@@ -128,6 +57,7 @@ def check_memory(env, args, sizes, max_batch, available: int | None = None) -> i
     return sum(budget.max_agent_steps(cfg, n) for cfg, n in runs)
 
 
+# ----------------------------------------------------------------------------- the folder
 @contextlib.contextmanager
 def _locked(out: str, main: bool):
     """Process 0 holds ``out``'s lock while the study runs; with several processes its success
@@ -156,151 +86,87 @@ def _locked(out: str, main: bool):
             lock.__exit__(None, None, None)
 
 
-def _parameter_study(args, env, sizes, run_kw, progress, on_chunk, arrays) -> dict:
-    """Stage (a): every method's grid, ranked by the criterion; the arrays kept for the file."""
-    from .. import engine, sweep
-
-    study = {}
-    for m in args.methods:
-        mgrid = dict(sizes["grid"])
-        if engine.METHODS[m].schedule == "tde":
-            mgrid["epsilon"] = [thesis.TDE_EPSILON0]
-        progress.stage(f"(a) parameter study {m}: {len(mgrid['epsilon'])} epsilon x "
-                       f"{len(mgrid['alpha'])} alpha x {len(mgrid['gamma'])} gamma x "
-                       f"{sizes['seeds']} seeds")
-        t0 = time.perf_counter()
-        g = sweep.run_grid(env, m, **mgrid, seeds=sizes["seeds"], seed=args.seed, c=None,
-                           progress=on_chunk(f"study {m}"), return_q=False, **run_kw)
-        secs = time.perf_counter() - t0
-        top = rank_settings(g, env, args.select, top=5)
-        study[m] = {"best": top[0]["setting"], "best_score": top[0]["score"],
-                    "best_steps": top[0]["steps"], "top5": top, "seconds": secs,
-                    "agent_steps": g.agent_steps, "useful_fraction": g.useful_fraction,
-                    "grid": {k: v for k, v in g.axes.items() if k != "seed"}}
-        arrays[f"study_{m}_returns"] = g.returns.astype(np.float32)
-        arrays[f"study_{m}_steps"] = g.steps.astype(np.int32)
-        arrays[f"study_{m}_terminal"] = g.terminal.astype(np.int8)
-        for rank, t in enumerate(top, 1):
-            progress.stage(f"    {'best' if rank == 1 else f'#{rank}  '} {m}: "
-                           + ", ".join(f"{k}={v:g}" for k, v in t["setting"].items())
-                           + f" ({criterion(args.select).name} {t['score']:.3f} ± "
-                           f"{t['score_ci95']:.3f}, n = {t['runs']}; steps {t['steps']:.1f})")
-        study[m]["_grid_result"] = g
-    return study
-
-
-def _chosen_settings(args, study) -> dict:
-    """Stage (b): the setting each method is compared at (the study's best, or the thesis's)."""
-    chosen = {}
-    for m in args.methods:
-        if args.params == "study":
-            b = study[m]["best"]
-            chosen[m] = {"epsilon": b["epsilon"], "alpha": b["alpha"], "gamma": b["gamma"],
-                         "source": "parameter study"}
-        else:
-            e, a, gm, note = thesis.published_setting(args.scenario, m)
-            chosen[m] = {"epsilon": e, "alpha": a, "gamma": gm, "source": note}
-    return chosen
-
-
-def _comparison(args, env, sizes, chosen, run_kw, progress, on_chunk, arrays) -> dict:
-    """Stage (c): every method at its setting over fresh seeds (base seed + 1)."""
+@contextlib.contextmanager
+def study_folder(out: str, *, force: bool = False, strict: bool = False):
+    """Hold ``out`` for a study: its lock (:class:`jaxim.io.FolderLocked` if another study
+    holds it), with ``force`` the earlier study's own files removed, and ``out/chunks`` made;
+    yields that chunk folder. ``strict``: a chunk that does not verify stops the study, left as
+    it is. A study that fails before its first chunk leaves no empty ``chunks/`` behind."""
     from .. import sweep
 
-    compare = {}
-    for m in args.methods:
-        s = chosen[m]
-        progress.stage(f"(c) comparison {m}: epsilon={s['epsilon']:g}, alpha={s['alpha']:g}, "
-                       f"gamma={s['gamma']:g} x {sizes['eval_seeds']} seeds")
-        g = sweep.run_grid(env, m, epsilon=[s["epsilon"]], alpha=[s["alpha"]],
-                           gamma=[s["gamma"]], c=[args.c], seeds=sizes["eval_seeds"],
-                           seed=args.seed + 1, progress=on_chunk(f"compare {m}"),
-                           return_q=True, **run_kw)
-        r = compare[m] = g.results
-        for name in ("returns", "intrinsic", "steps", "terminal", "relocations", "visits",
-                     "last_visit", "q"):
-            arrays[f"compare_{m}_{name}"] = getattr(r, name)
-    return compare
+    main = io.is_main_process()  # only process 0 writes files
+    chunks = os.path.join(out, "chunks")
+    made = not os.path.isdir(chunks)
+    with _locked(out, main), warnings.catch_warnings():
+        if strict:
+            warnings.simplefilter("error", sweep.ChunkRejected)
+        shown = warnings.showwarning
+
+        def show(message, category, *rest, **kw):  # a rejected chunk as one plain line
+            if issubclass(category, sweep.ChunkRejected):
+                print(f"warning: {message}", file=sys.stderr, flush=True)
+            else:
+                shown(message, category, *rest, **kw)
+
+        warnings.showwarning = show
+        try:
+            if force and main:
+                remove_own_outputs(out)
+            os.makedirs(chunks, exist_ok=True)
+            yield chunks
+        except BaseException:
+            if made and main and os.path.isdir(chunks) and not os.listdir(chunks):
+                os.rmdir(chunks)
+            raise
 
 
-def _write_outputs(args, env, summary, arrays, study, compare, chosen, t_start) -> None:
-    """The files, process 0 only: arrays, CSVs, figures, and summary.json last (its presence
-    marks a finished study)."""
+# ----------------------------------------------------------------------------- the files
+def write_study(result: StudyResult, out: str, *, arguments: dict | None = None, argv=None,
+                figures: bool = True, lock: bool = True) -> dict:
+    """Write ``result`` into ``out`` (process 0 only; the others return the summary): the
+    arrays, the CSVs, the figures, then ``summary.json`` (its presence marks a finished
+    study); returns the summary. ``arguments``: what ``summary.json`` records to replay the
+    study (``--config``); ``lock=False`` when the caller holds ``out`` already
+    (:func:`study_folder`)."""
     import json
 
-    from .outputs import arrays_schema, episodes_csv
-
-    out = args.out
-
-    def write_npz(tmp):
-        with open(tmp, "wb") as f:
-            np.savez_compressed(f, **arrays, __schema__=np.array(arrays_schema(
-                arrays, env, {m: d["_grid_result"].axes for m, d in study.items()})))
-
-    io.atomic_write(os.path.join(out, "arrays.npz"), write_npz)
-    io.atomic_text(os.path.join(out, "curves.csv"), curves_csv(compare))
-    io.atomic_text(os.path.join(out, "episodes.csv"),
-                   episodes_csv(compare, chosen, env.terminal_names))
-    if not args.no_figures:
-        summary["figures"] = write_figures(env, args, compare, study, chosen,
-                                           summary["sizes"]["episodes"], out)
-    summary["seconds"] = time.perf_counter() - t_start
-    io.atomic_text(os.path.join(out, "summary.json"),
-                   json.dumps(summary, indent=2, default=json_default))
-
-
-def _study(args, env, sizes, max_batch, progress, after_chunk) -> dict:
-    from .. import distributed, engine
-
     t_start = time.perf_counter()
-    episodes, horizon = sizes["episodes"], sizes["horizon"]
-    devices = engine.default_devices()
-    progress.stage(f"{args.scenario}: {env!r}; {distributed.describe()}; methods "
-                   f"{','.join(args.methods)}; {episodes} episodes, horizon {horizon}")
-    run_kw = dict(episodes=episodes, horizon=horizon, theta=args.theta, tau=args.tau,
-                  band=args.band, random_ties=args.ties == "random", beta=args.beta,
-                  max_batch=max_batch, cache_dir=os.path.join(args.out, "chunks"))
-    chunks_done = [0]
+    summary = summary_of(result, arguments, argv)
+    if not io.is_main_process():
+        return summary
+    with study_folder(out) if lock else contextlib.nullcontext():
+        paths, names = write_files(result, out, figures)
+        if figures:
+            summary["figures"] = names
+        summary["seconds"] = result.seconds + (time.perf_counter() - t_start)
+        paths.append(os.path.join(out, "summary.json"))
+        io.atomic_text(paths[-1], json.dumps(summary, indent=2, default=json_default))
+        # every file of the study is written: ``paths`` lists them all
+    return summary
 
-    def on_chunk(label):
-        def cb(done, total, seconds, steps):
-            progress.chunk(label, done, total, seconds, steps)
-            chunks_done[0] += 1
-            if after_chunk is not None:
-                after_chunk(chunks_done[0])
-        return cb
 
-    arrays = {}
-    study = (_parameter_study(args, env, sizes, run_kw, progress, on_chunk, arrays)
-             if args.params == "study" else {})
-    chosen = _chosen_settings(args, study)
-    compare = _comparison(args, env, sizes, chosen, run_kw, progress, on_chunk, arrays)
-    summary = {
-        "scenario": args.scenario, "world": repr(env),
-        "optimal_steps": env.optimal_steps_by_name(),
-        "arguments": {k: v for k, v in vars(args).items() if k != "argv"},
-        "sizes": {"seeds": sizes["seeds"], "eval_seeds": sizes["eval_seeds"],
-                  "episodes": episodes, "horizon": horizon, "grid": sizes["grid"],
-                  "max_batch": max_batch},
-        "seeds": {"study_base_seed": args.seed, "comparison_base_seed": args.seed + 1,
-                  "agent_seed_rule": "base * 1000003 + index (mod 2**32), see jaxim.sweep"},
-        "selection": {"criterion": criterion(args.select).name,
-                      "formula": criterion(args.select).formula},
-        "parameter_study": {m: {k: v for k, v in d.items() if not k.startswith("_")}
-                            for m, d in study.items()},
-        "chosen_settings": chosen,
-        "final_performance": {m: final_performance(compare[m], env, episodes)
-                              for m in args.methods},
-        "versions": versions(),
-        "provenance": provenance(getattr(args, "argv", None)),
-        "devices": len(devices),
-        "processes": distributed.process_count(),
-        "seconds": None,
-    }
+def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
+    """The study of parsed (and checked) ``args``; returns the summary dict. ``after_chunk(n)``
+    is called after the n-th finished chunk (a test uses it to simulate a kill).
+
+    Before any work: the sizes are resolved (explicit flags win over ``--quick``), the memory
+    the study needs is checked (:class:`StudyError` if it would not fit), and ``--out`` is
+    locked for the study's lifetime (:class:`jaxim.io.FolderLocked` if another study holds it)."""
+    quiet = getattr(args, "quiet", False)
+    progress = progress or Progress(quiet=quiet)
+    spec, notes = StudySpec.from_args(args)
+    args.scenario = spec.name  # recorded in summary.json's arguments under this label
+    for note in notes:
+        progress.stage(note)
+    max_batch = spec.max_batch or budget.default_max_batch(spec.world, spec.sizes.episodes)
+    progress.stage(f"estimate: {budget.describe_steps(check_memory(spec, max_batch))}")
+    with study_folder(args.out, force=args.force, strict=args.strict) as chunks:
+        result = run_study(spec, progress=progress, cache_dir=chunks, after_chunk=after_chunk)
+        summary = write_study(result, args.out, lock=False, figures=not args.no_figures,
+                              arguments={k: v for k, v in vars(args).items() if k != "argv"},
+                              argv=getattr(args, "argv", None))
     if not io.is_main_process():
         progress.stage("done; process 0 writes the results")
-        return summary
-    _write_outputs(args, env, summary, arrays, study, compare, chosen, t_start)
-    if not getattr(args, "quiet", False):
+    elif not quiet:
         print(format_table(summary))
     return summary
