@@ -62,7 +62,7 @@ class StageMeter:
         self.chunks = self.reused = 0
         self.steps = self.ran_steps = 0
         self.ran_agents = self.ran_seconds = 0.0
-        self.last_done = 0
+        self.last_done, self.last_time = 0, self.t0
 
     def chunk(self, done: int, total: int, seconds: float, steps: int) -> None:
         """A chunk finished: ``done`` of ``total`` (unique) agents, this chunk's ``seconds``
@@ -73,7 +73,9 @@ class StageMeter:
         files = _count_chunks(self.cache_dir) if self.watch else 0
         reused = self.watch and files == self.files
         self.files = files
-        compiled = compile_seconds(now - seconds, now)
+        # compile work of this chunk: since it started, not before the last chunk ended
+        compiled = compile_seconds(max(now - seconds, self.last_time), now)
+        self.last_time = now
         if reused:
             self.reused += 1
         else:
@@ -98,7 +100,7 @@ class StageMeter:
         if rate is not None:
             text += f", {rate / 1e6:.3g} M agent-steps/s"
         if compiled >= 0.05:
-            text += f" (compile {_seconds(compiled)} apart)"
+            text += f" (compile {_seconds(compiled)}, not in the rate)"
         return text
 
     def totals(self) -> dict:

@@ -16,13 +16,18 @@ from ..setting import Setting
 SETTINGS_SOURCES = ("study", "thesis")
 
 
-def method_grid(grid: dict, method: str) -> dict:
-    """The grid ``method`` is studied on: ``grid``, except that a method whose epsilon follows
-    TDE's schedule has one epsilon, the schedule's start (its epsilon axis means nothing)."""
+def scheduled_epsilon(method: str) -> bool:
+    """Whether ``method``'s epsilon follows TDE's schedule (so a given epsilon means nothing)."""
     from ..engine import METHODS
 
+    return METHODS[method].schedule == "tde"
+
+
+def method_grid(grid: dict, method: str) -> dict:
+    """The grid ``method`` is studied on: ``grid``, except that a method whose epsilon follows
+    TDE's schedule has one epsilon, the schedule's start."""
     out = {k: list(v) for k, v in grid.items()}
-    if METHODS[method].schedule == "tde":
+    if scheduled_epsilon(method):
         out["epsilon"] = [thesis.TDE_EPSILON0]
     return out
 
