@@ -70,7 +70,12 @@ class StudyResult:
         return self.spec.sizes.episodes
 
     def timing(self, stage: str, method: str) -> StageTiming:
-        return next(t for t in self.timings if (t.stage, t.method) == (stage, method))
+        """The timing of ``stage`` (``"study"`` or ``"compare"``) of ``method``."""
+        for t in self.timings:
+            if (t.stage, t.method) == (stage, method):
+                return t
+        raise KeyError(f"no stage {stage!r} of {method!r} ran; stages: "
+                       + ", ".join(f"{t.stage} {t.method}" for t in self.timings))
 
 
 def run_study(spec: StudySpec, *, progress: Progress | None = None, cache_dir: str | None = None,
@@ -123,8 +128,8 @@ class _Runner:
             if self.after_chunk is not None:
                 self.after_chunk(self.chunks_done)
 
-        g = run_grid(self.spec.world, method, progress=on_chunk,
-                           cache_dir=self.cache_dir, **self.kw, **kw)
+        g = run_grid(self.spec.world, method, progress=on_chunk, cache_dir=self.cache_dir,
+                     **self.kw, **kw)
         self.result.timings.append(StageTiming(
             stage=stage, method=method, agents=agents, **meter.totals(),
             agent_steps=int(g.results.agent_steps), lane_steps=int(g.results.lane_steps),
