@@ -303,3 +303,31 @@ def test_default_max_batch_is_the_budget_model_of_one_call():
     assert budget.per_agent_bytes(env, 300, True) == per_agent
     assert budget.default_max_batch(env, 300) == 10**9 // (per_agent + 4096)
     assert budget.default_max_batch(env, 10**7) == 64  # never fewer than 64
+
+
+def test_the_study_package_imports_in_one_direction():
+    """No circle among the study's modules (imports inside functions included): the command
+    line builds a spec and calls the pipeline; nothing below imports the command line."""
+    import ast
+
+    folder = os.path.join(ROOT, "jaxim", "study")
+    graph = {}
+    for f in os.listdir(folder):
+        if f.endswith(".py"):
+            tree = ast.parse(open(os.path.join(folder, f), encoding="utf-8").read())
+            graph[f[:-3]] = {n.module.split(".")[0] for n in ast.walk(tree)
+                             if isinstance(n, ast.ImportFrom) and n.level == 1 and n.module}
+    del graph["__init__"], graph["__main__"]
+
+    def reach(start):
+        seen, todo = set(), [start]
+        while todo:
+            for nxt in graph.get(todo.pop(), ()):
+                if nxt not in seen:
+                    seen.add(nxt)
+                    todo.append(nxt)
+        return seen
+
+    circles = sorted(m for m in graph if m in reach(m))
+    assert circles == []
+    assert "cli" not in set().union(*(reach(m) for m in graph if m != "cli"))
