@@ -331,3 +331,19 @@ def test_the_study_package_imports_in_one_direction():
     circles = sorted(m for m in graph if m in reach(m))
     assert circles == []
     assert "cli" not in set().union(*(reach(m) for m in graph if m != "cli"))
+
+
+def test_the_stage_table_shows_compile_apart_and_sums_the_stages():
+    from jaxim.study.summary import format_stages
+
+    stages = [dict(stage="study", method="im", agents=40, chunks=2, reused=1,
+                   compile_seconds=3.0, run_seconds=2.0, agent_steps=4_000_000,
+                   lane_steps=5_000_000),
+              dict(stage="compare", method="im", agents=20, chunks=1, reused=0,
+                   compile_seconds=0.0, run_seconds=0.0, agent_steps=0, lane_steps=0)]
+    lines = format_stages(stages).splitlines()
+    study, compare, total = lines[2:]
+    assert study.split() == ["study", "im", "40", "2", "(1)", "3.0", "2.0", "4,000,000", "2",
+                             "0.80"]
+    assert compare.split()[-2:] == ["-", "-"]  # no run time, no lanes: no rate, no fraction
+    assert total.split() == ["all", "60", "3", "(1)", "3.0", "2.0", "4,000,000", "2", "0.80"]

@@ -20,7 +20,7 @@ from .folder import StudyError, remove_own_outputs
 from .outputs import json_default, write_files
 from .progress import Progress
 from .spec import StudySpec
-from .summary import format_table, summary_of
+from .summary import format_stages, format_table, summary_of
 
 
 # ----------------------------------------------------------------------------- the estimates
@@ -169,4 +169,5 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
         progress.stage("done; process 0 writes the results")
     elif not quiet:
         print(format_table(summary))
+        print(format_stages(summary["stages"]))
     return summary
