@@ -347,3 +347,29 @@ def test_the_stage_table_shows_compile_apart_and_sums_the_stages():
                              "0.80"]
     assert compare.split()[-2:] == ["-", "-"]  # no run time, no lanes: no rate, no fraction
     assert total.split() == ["all", "60", "3", "(1)", "3.0", "2.0", "4,000,000", "2", "0.80"]
+
+
+def test_on_a_terminal_a_stage_is_one_line_rewritten_in_place(tmp_path):
+    class Tty(_Lines):
+        def __init__(self):
+            super().__init__()
+            self.raw = ""
+
+        def write(self, text):
+            self.raw += text
+
+        def isatty(self):
+            return True
+
+    out = Tty()
+    p = jaxim.study.Progress(stream=out)
+    meter = p.meter("study im", 20)
+    progress_mod._listen("/jax/core/compile/backend_compile_duration", 1.0)
+    meter.chunk(10, 20, 1.5, 1000)
+    meter.chunk(20, 20, 0.5, 1000)
+    p.stage("next")
+    first, second = out.raw.split("\r")
+    assert "\n" not in first and "10/20 agents" in first and "compile 1.0 s" in first
+    line, header = second.rstrip("\n").split("\n")
+    assert "20/20 agents" in line and "compile 1.0 s" in line  # the stage's, still shown
+    assert len(line) >= len(first) and header == "== next"

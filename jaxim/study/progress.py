@@ -1,11 +1,12 @@
 """The study's progress lines and its time accounting.
 
-Each stage (one method's parameter study or comparison) prints one line per finished chunk
-saying where the stage stands: agents done, agent-steps done, seconds elapsed and an ETA from
-the measured rate. Compile time is measured apart (JAX reports every trace, lowering and XLA
-compile through :mod:`jax.monitoring`), shown once on the line of the chunk that compiled and
-never folded into the rate; a chunk loaded from a finished chunk file is marked ``reused`` and
-has no rate.
+Each stage (one method's parameter study or comparison) has one line, rewritten on a terminal
+after every finished chunk (a log keeps one line per chunk), saying where the stage stands:
+agents done, agent-steps done, seconds elapsed and an ETA from the measured rate. Compile time
+is measured apart (JAX reports every trace, lowering and XLA compile through
+:mod:`jax.monitoring`) and never folded into the rate: a log shows it once, on the line of the
+chunk that compiled; a terminal's one line shows the stage's compile time so far. A chunk
+loaded from a finished chunk file is marked ``reused`` and has no rate.
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ class StageMeter:
         self.chunks = self.reused = 0
         self.steps = self.ran_steps = 0
         self.ran_agents = self.ran_seconds = 0.0
-        self.last_done, self.last_time = 0, self.t0
+        self.last_done, self.last_time, self.compiled = 0, self.t0, 0.0
 
     def chunk(self, done: int, total: int, seconds: float, steps: int) -> None:
         """A chunk finished: ``done`` of ``total`` (unique) agents, this chunk's ``seconds``
@@ -83,7 +84,10 @@ class StageMeter:
             self.ran_agents += done - self.last_done
             self.ran_steps += int(steps)
         self.last_done = done
-        self.progress.line(self._line(done, total, now, reused, compiled))
+        self.compiled += compiled
+        if self.progress.tty:  # one line per stage: the stage's compile time so far
+            compiled = self.compiled
+        self.progress.line(self._line(done, total, now, reused, compiled), final=done >= total)
 
     def _line(self, done, total, now, reused, compiled) -> str:
         width = 24
@@ -113,18 +117,30 @@ class StageMeter:
 
 class Progress:
     """The study's lines on stderr: stage headers and each stage's chunk lines; ``quiet``:
-    none."""
+    none. On a terminal a stage's chunk lines rewrite one line in place (one line per stage);
+    in a log every chunk keeps its line."""
 
     def __init__(self, stream=None, quiet=False):
         self.stream = stream or sys.stderr
         self.quiet = quiet
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._open = 0  # width of a line left open for rewriting (terminals only)
 
     def stage(self, text):
         self.line(f"== {text}")
 
-    def line(self, text):
-        if not self.quiet:
+    def line(self, text, final: bool = True):
+        """Print ``text``; ``final=False``: on a terminal, the next line replaces it."""
+        if self.quiet:
+            return
+        if self.tty and self._open:
+            text = "\r" + text.ljust(self._open)
+        if self.tty and not final:
+            print(text, end="", file=self.stream, flush=True)
+            self._open = len(text.lstrip("\r"))
+        else:
             print(text, file=self.stream, flush=True)
+            self._open = 0
 
     def meter(self, label: str, agents: int, cache_dir: str | None = None) -> StageMeter:
         """The meter of a stage of ``agents`` agents whose chunks are kept in ``cache_dir``."""
