@@ -10,6 +10,8 @@ import time
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.early(10)
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 GRID = dict(epsilon=[0.01, 0.1], alpha=[0.0, 0.5, 1.0], gamma=[0.5, 1.0], seeds=3, episodes=6,
             horizon=300)
@@ -25,7 +27,7 @@ def _env():
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES")}
     env["JAX_PLATFORMS"] = "cpu"
     # one device per process: two processes share this 2-core machine (without it each would
-    # take one device per usable core, jaxim's import-time default)
+    # take one device per usable core, jaxim's default)
     env["JAX_NUM_CPU_DEVICES"] = "1"
     env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
     return env
@@ -60,6 +62,7 @@ WORKER = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_two_processes_equal_one(tmp_path):
     import jaxim
     from jaxim.sweep import run_grid
@@ -80,6 +83,7 @@ def test_two_processes_equal_one(tmp_path):
                 np.testing.assert_array_equal(z[k], getattr(ref, k), err_msg=f"process {i} {k}")
 
 
+@pytest.mark.slow
 def test_two_process_quick_study_equals_one(tmp_path):
     from jaxim import study
 
@@ -100,6 +104,7 @@ def test_two_process_quick_study_equals_one(tmp_path):
             np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
+@pytest.mark.slow
 def test_unreachable_coordinator_fails_fast_and_clearly():
     addr = f"127.0.0.1:{_free_port()}"  # nobody listens there
     code = ("from jaxim import distributed; "

@@ -122,11 +122,18 @@ def test_a_cpm_window_counts_in_the_estimate_and_the_working_set():
 def test_a_long_cpm_window_is_in_the_study_estimate(tmp_path, capsys, monkeypatch):
     from jaxim.study import pipeline
 
-    monkeypatch.setattr(pipeline, "_study", lambda *a, **k: {})  # the estimate, not the run
+    class Estimated(Exception):
+        pass
+
+    def stop(*a, **k):  # the estimate, not the run
+        raise Estimated
+
+    monkeypatch.setattr(pipeline, "study_folder", stop)
     args = study.build_parser().parse_args(FAST + ["--methods", "cpm", "--theta", "500000",
                                                    "--episodes", "200", "--horizon", "5000",
                                                    "--out", str(tmp_path / "o")])
-    pipeline.run(args)
+    with pytest.raises(Estimated):
+        pipeline.run(args)
     line = next(x for x in capsys.readouterr().err.splitlines() if "estimate" in x)
     import re
 

@@ -8,17 +8,14 @@ import argparse
 import math
 
 from .. import __version__, thesis
+from .spec import Sizes, quick_text
 
 SCENARIOS = thesis.SCENARIOS
 PROG = "python -m jaxim.study"
 
-QUICK = dict(seeds=2, eval_seeds=3, episodes=8, horizon=150,
-             grid=dict(epsilon=[0.01, 0.1], alpha=[0.5, 1.0], gamma=[0.5, 1.0]))
+QUICK = Sizes.quick().as_dict()
 #: --quick's sizes in words (its help and its note when run say them).
-QUICK_TEXT = (f"{QUICK['seeds']} seeds, {QUICK['eval_seeds']} eval seeds, {QUICK['episodes']} "
-              f"episodes, horizon {QUICK['horizon']}, grid "
-              + "; ".join(f"{k}=" + ",".join(f"{v:g}" for v in vals)
-                          for k, vals in QUICK["grid"].items()))
+QUICK_TEXT = quick_text()
 INT32_MAX = 2**31 - 1
 FLOAT32_MAX = 3.4028234663852886e38
 #: The largest base seed: the comparison runs on base + 1, which must be a uint32 too.
@@ -65,7 +62,8 @@ def _grid(text: str):
         if not part.strip():
             continue
         if "=" not in part:
-            raise argparse.ArgumentTypeError(f"--grid part {part.strip()!r} is not NAME=VALUES")
+            raise argparse.ArgumentTypeError(
+                f"--grid part {part!r} is not NAME=V1,V2 (NAME one of epsilon, alpha, gamma)")
         name, vals = part.split("=", 1)
         name = name.strip()
         if name not in ("epsilon", "alpha", "gamma"):

@@ -12,6 +12,7 @@ from .. import io, thesis
 from ..devices import configure_cpu_devices
 from .args import QUICK, QUICK_TEXT, SCENARIOS, SEED_MAX, Parser, build_parser  # noqa: F401
 from .folder import StudyError, check_force_target
+from .spec import resolve_sizes  # noqa: F401 (the sizes of parsed arguments live in spec)
 
 
 def check_args(args) -> None:
@@ -209,29 +210,6 @@ def has_results(out: str) -> bool:
         os.path.isdir(chunks) and any(n.startswith("chunk-") for n in os.listdir(chunks)))
 
 
-def resolve_sizes(args, episodes: int, eval_seeds: int) -> tuple[dict, list[str]]:
-    """The run's sizes (seeds, eval_seeds, episodes, horizon, grid) from the thesis's defaults
-    (``episodes`` and ``eval_seeds``: the world's), ``--quick``'s, and the explicit flags, which
-    win over both; and notes naming the explicit flags that override ``--quick``."""
-    explicit = {"seeds": args.seeds, "eval_seeds": args.eval_seeds, "episodes": args.episodes,
-                "horizon": args.horizon}
-    sizes = {"seeds": thesis.STUDY_SEEDS, "eval_seeds": eval_seeds, "episodes": episodes,
-             "horizon": thesis.HORIZON, "grid": thesis.study_grid()}
-    notes = []
-    if args.quick:
-        notes.append(f"--quick: {QUICK_TEXT}")
-        sizes.update({k: v for k, v in QUICK.items() if k != "grid"}, grid=dict(QUICK["grid"]))
-        given = [k for k, v in explicit.items() if v is not None] + (["grid"] if args.grid else [])
-        if given:
-            notes.append("--quick with explicit " + ", ".join("--" + k.replace("_", "-")
-                                                              for k in given)
-                         + ": the explicit values win")
-    sizes.update({k: v for k, v in explicit.items() if v is not None})
-    if args.grid:
-        sizes["grid"].update(args.grid)
-    return sizes, notes
-
-
 def _layout_name(path: str) -> str:
     return os.path.splitext(os.path.basename(path))[0] or "custom"
 
@@ -262,10 +240,10 @@ def main(argv=None) -> int:
 
 
 def _start(parser, args) -> None:
-    """Join the other processes (a failure to is one line naming the process and the fix), or
-    set up this machine's CPU devices."""
+    """Choose this machine's CPU device layout, then join the other processes, if any (a
+    failure to is one line naming the process and the fix)."""
+    configure_cpu_devices(announce=not args.quiet)  # before JAX starts, and before distributed
     if not (args.coordinator or args.num_processes or os.environ.get("JAXIM_DISTRIBUTED")):
-        configure_cpu_devices()
         return
     from ..distributed import check_same_arguments, initialize
 
