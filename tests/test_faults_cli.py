@@ -150,18 +150,41 @@ def test_failed_run_leaves_no_empty_chunks_folder(tmp_path, monkeypatch, full_ru
     _assert_same_arrays(full_run, str(out))
 
 
-def test_a_write_that_fails_mid_run_is_an_error_and_resumable(tmp_path, capsys, full_run):
+def test_a_write_that_fails_mid_run_is_an_error_and_resumable(tmp_path, capsys, full_run,
+                                                             monkeypatch):
+    import errno
+
     out = tmp_path / "o"
-    (out / "arrays.npz").mkdir(parents=True)  # a user's folder where the study writes a file
-    (out / "arrays.npz" / "mine.txt").write_text("keep")
+    write = io.atomic_write
+
+    def full_disk(path, fn):  # the disk fills up when the arrays are written
+        if path.endswith("arrays.npz"):
+            raise OSError(errno.ENOSPC, "No space left on device", path)
+        write(path, fn)
+
+    monkeypatch.setattr(io, "atomic_write", full_disk)
     with pytest.raises(SystemExit) as e:
         study.main(ARGS + ["--out", str(out)])
     assert e.value.code == 1
     err = capsys.readouterr().err
     assert "error: cannot write" in err and "arrays.npz" in err and "--resume" in err
-    assert (out / "arrays.npz" / "mine.txt").read_text() == "keep"
     assert not (out / "summary.json").exists() and not (out / io.LOCK_NAME).exists()
     assert _chunks(str(out / "chunks"))  # the finished chunks stay for --resume
+    monkeypatch.setattr(io, "atomic_write", write)
+    assert study.main(ARGS + ["--out", str(out), "--resume", "--quiet"]) == 0
+
+
+def test_a_fresh_study_never_overwrites_files_under_its_names(tmp_path, capsys):
+    out = tmp_path / "o"
+    (out / "arrays.npz").mkdir(parents=True)  # a user's folder where the study writes a file
+    (out / "arrays.npz" / "mine.txt").write_text("keep")
+    (out / "curves.csv").write_text("my curves")
+    with pytest.raises(SystemExit) as e:
+        study.main(ARGS + ["--out", str(out)])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "'arrays.npz', 'curves.csv'" in err and "overwrite" in err
+    assert (out / "arrays.npz" / "mine.txt").read_text() == "keep"
+    assert (out / "curves.csv").read_text() == "my curves"
 
 
 def test_quick_with_explicit_sizes_keeps_them_and_says_so(tmp_path, capsys, full_run):

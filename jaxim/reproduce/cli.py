@@ -59,7 +59,7 @@ def build_parser():
     g.add_argument("--quick", action="store_true", help="tiny sizes (a few minutes): checks that "
                    f"the report renders, its numbers mean nothing: {QUICK['seeds']} seeds "
                    f"({QUICK['market_seeds']} on the market, {QUICK['sens_seeds']} for the "
-                   f"sensitivity runs), {STUDY_QUICK['episodes']} episodes, horizon "
+                   f"sensitivity runs), {_QUICK.episodes} episodes, horizon "
                    f"{QUICK['horizon']}, a parameter study of {QUICK['study_seeds']} seeds over "
                    + "; ".join(f"{k}=" + ",".join(f"{v:g}" for v in vals)
                                for k, vals in QUICK["grid"].items()))

@@ -11,7 +11,7 @@ import sys
 from .. import io, thesis
 from ..devices import configure_cpu_devices
 from .args import QUICK, QUICK_TEXT, SCENARIOS, SEED_MAX, Parser, build_parser  # noqa: F401
-from .folder import StudyError, check_force_target
+from .folder import StudyError, check_force_target, own_name
 from .spec import resolve_sizes  # noqa: F401 (the sizes of parsed arguments live in spec)
 
 
@@ -179,6 +179,13 @@ def check_out(args) -> None:
     if os.path.isdir(out) and not (args.resume or args.force) and has_results(out):
         raise StudyError(f"--out {out!r} already holds results; pass --resume to continue "
                          "them or --force to overwrite them")
+    if os.path.isdir(out) and not (args.resume or args.force):
+        taken = sorted(n for n in os.listdir(out) if own_name(n) and n != "chunks")
+        if taken:
+            raise StudyError(f"--out {out!r} holds files under names a study writes "
+                             f"({', '.join(map(repr, taken[:5]))}) but no finished study; a "
+                             "study would overwrite them: move them away or choose another "
+                             "--out")
 
 
 #: The longest name a study writes inside --out (chunks/chunk-<20 hex>.npz.rejected), rounded up.

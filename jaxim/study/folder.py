@@ -40,7 +40,7 @@ _LISTED = re.compile(r"(chunks/)?[^/\\]+")
 _MANIFEST_MAX = 16 << 20
 
 
-def _own_name(name: str) -> bool:
+def own_name(name: str) -> bool:
     """Whether ``name`` (in --out) is one a study writes."""
     if name in OWN_FILES or name in OWN_DIRS or name in OWN_FIGURES:
         return True
@@ -159,7 +159,7 @@ def force_plan(out: str) -> list[str]:
             _chunk_entries(out, proven, foreign)
         elif name.startswith(io.TMP_PREFIX) and _regular(path):
             proven.add(name)
-        elif _own_name(name):
+        elif own_name(name):
             foreign.append(name)
     foreign = sorted(set(foreign) - proven)
     if foreign:
