@@ -1,19 +1,21 @@
-"""Results you can keep and query: :class:`GridResult` (issue 13, items 2 and 3).
+"""Results you can keep and query: :class:`GridResult`.
 
-A ``GridResult`` is the engine's :class:`~jaxim.engine.Results` with named grid axes. It is
-queried the NumPy/xarray way -- ``sel`` by value (a scalar drops the axis, a list keeps it),
-``isel`` by index, the arrays listed by ``dir()`` -- and kept with ``save``/``load`` (one
-``.npz``, every array, the axes, the method and the terminal names, verified on load) or as a
-long-format table with ``to_dataframe()`` (pandas, an optional extra).
+A ``GridResult`` is the engine's :class:`~jaxim.engine.Results` with named grid axes, and says
+what produced it: the world (name and layout text), every config value, the base seed and the
+versions. It is queried the NumPy/xarray way -- ``sel`` by value (a scalar drops the axis, a
+list keeps it), ``isel`` by index, the arrays listed by ``dir()`` -- and kept with
+``save``/``load`` (one verified array file, :func:`jaxim.io.write_arrays`), as a long-format
+table (``to_dataframe()``, pandas; :func:`to_dataframe` for several methods) or as an xarray
+``Dataset`` (``to_xarray()``). A study's ``arrays.npz`` loads back as results with
+:func:`load_study`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import os
-import zipfile
+import platform
 
 import numpy as np
 
@@ -25,22 +27,38 @@ TOTALS = ("useful_fraction", "agent_steps", "useful_steps", "lane_steps")
 #: The name of terminal index -1 (the episode reached the horizon).
 TIMEOUT = "time-out"
 
-FORMAT = "jaxim.GridResult"
-VERSION = 1
-_META = "__gridresult__"
+#: The ``kind`` a GridResult file's record carries (:func:`jaxim.io.write_arrays`).
+KIND = "GridResult/2"
+#: Per-episode arrays are float or int: the kind each must have in a file.
+_KINDS = {"returns": "f", "intrinsic": "f", "epsilon": "f", "q": "f", "steps": "i",
+          "terminal": "i", "relocations": "i", "visits": "i", "last_visit": "i"}
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(repr=False)
 class GridResult:
     """Engine results with named grid axes: ``axes`` maps each axis name (``epsilon``,
     ``alpha``, ``gamma``, ``c``, ``seed``; only the ones given) to its values; the per-episode
     arrays come back shaped ``[*axes, episode]``, the per-agent ones ``[*axes, ...]``.
-    ``terminal_names`` name the values of ``terminal`` (-1 is a time-out)."""
+    ``terminal_names`` name the values of ``terminal`` (-1 is a time-out). What produced it:
+    ``world`` (its name) and ``layout`` (its layout text), ``config`` (every
+    :class:`~jaxim.engine.Config` value, the method's rules, and the per-agent constants that
+    are not axes), ``seed`` (the base seed) and ``versions`` (jaxim, jax, numpy, Python)."""
 
     axes: dict
     results: engine.Results
     method: str = ""
     terminal_names: tuple = ()
+    world: str = ""
+    layout: str = ""
+    config: dict = dataclasses.field(default_factory=dict)
+    seed: int | None = None
+    versions: dict = dataclasses.field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        sizes = ", ".join(f"{k}: {len(v)}" for k, v in self.axes.items())
+        e = self.results.returns.shape[1] if self.results.returns.ndim > 1 else 0
+        return (f"GridResult(method={self.method!r}, world={self.world!r}, axes={{{sizes}}}, "
+                f"agents={self.results.num_agents}, episodes={e}, seed={self.seed})")
 
     @property
     def shape(self) -> tuple:
@@ -133,89 +151,236 @@ class GridResult:
 
     # ------------------------------------------------------------------ keeping
     def to_dataframe(self):
-        """One row per agent and episode: the axis values, ``episode``, ``return``,
+        """One row per agent and episode: ``method``, the axis values, ``episode``, ``return``,
         ``intrinsic``, ``steps``, ``terminal`` (its name), ``episode_epsilon`` (the epsilon
-        used) and ``relocations``. Needs pandas (``pip install 'jaxim[pandas]'``)."""
-        try:
-            import pandas as pd
-        except ImportError as err:
-            raise ImportError("GridResult.to_dataframe needs pandas, an optional extra: "
-                              "pip install 'jaxim[pandas]' (or pip install pandas)") from err
+        used) and ``relocations``; arrays a study did not record are left out. Needs pandas
+        (``pip install 'jaxim[pandas]'``). Several methods: :func:`to_dataframe`."""
+        pd = _optional("pandas", "GridResult.to_dataframe")
         r = self.results
         agents, episodes = r.returns.shape
-        cols = {}
+        cols = {"method": np.full(agents * episodes, self.method, dtype=object)}
         mesh = np.meshgrid(*[np.asarray(v) for v in self.axes.values()], indexing="ij")
         for name, m in zip(self.axes, mesh):
             cols[name] = np.repeat(m.ravel(), episodes)
         cols["episode"] = np.tile(np.arange(episodes), agents)
-        cols["return"] = r.returns.ravel()
-        cols["intrinsic"] = r.intrinsic.ravel()
-        cols["steps"] = r.steps.ravel()
-        terminal = r.terminal.ravel()
-        cols["terminal"] = (self.terminal_name(terminal) if self.terminal_names else terminal)
-        cols["episode_epsilon"] = r.epsilon.ravel()
-        cols["relocations"] = r.relocations.ravel()
+        for col, name in (("return", "returns"), ("intrinsic", "intrinsic"), ("steps", "steps"),
+                          ("terminal", "terminal"), ("episode_epsilon", "epsilon"),
+                          ("relocations", "relocations")):
+            arr = getattr(r, name)
+            if arr is not None:
+                cols[col] = arr.ravel()
+        if self.terminal_names:
+            cols["terminal"] = self.terminal_name(cols["terminal"])
         return pd.DataFrame(cols)
 
+    def to_xarray(self):
+        """An ``xarray.Dataset``: every array with its named dims (the axes, then ``episode``,
+        ``state``, ``action``; the per-episode epsilon as ``episode_epsilon``) and coordinates, and the provenance (method, world, layout,
+        config as JSON, seed, versions) in ``attrs``. Needs xarray (``pip install
+        'jaxim[xarray]'``)."""
+        xr = _optional("xarray", "GridResult.to_xarray")
+        axes = list(self.axes)
+        tails = {"episode": PER_EPISODE, "state": ("visits", "last_visit")}
+        data = {}
+        for tail, names in tails.items():
+            for name in names:
+                arr = getattr(self, name)
+                if arr is not None:  # the per-episode epsilon would clash with the axis
+                    data["episode_epsilon" if name == "epsilon" else name] = (axes + [tail], arr)
+        if self.results.q is not None:
+            data["q"] = (axes + ["state", "action"], self.q)
+        attrs = {"method": self.method, "world": self.world, "layout": self.layout,
+                 "terminal_names": json.dumps(list(self.terminal_names)),
+                 "config": json.dumps(self.config, default=_json_number),
+                 "seed": -1 if self.seed is None else int(self.seed),
+                 "versions": json.dumps(self.versions)}
+        return xr.Dataset(data, coords={k: list(v) for k, v in self.axes.items()}, attrs=attrs)
+
     def save(self, path: str) -> None:
-        """Write every array, the axes, the method and the terminal names to one ``.npz``
-        (atomically; :meth:`load` reads it back and verifies it)."""
+        """Every array, the axes, the method, the terminal names and the provenance in one
+        verified array file (:func:`jaxim.io.write_arrays`: atomic, a checksum over it all);
+        :meth:`load` reads it back."""
         arrays = {f.name: getattr(self.results, f.name) for f in dataclasses.fields(self.results)
                   if isinstance(getattr(self.results, f.name), np.ndarray)}
-        meta = {"format": FORMAT, "version": VERSION, "axes": self.axes, "method": self.method,
-                "terminal_names": list(self.terminal_names),
-                "useful_steps": int(self.results.useful_steps),
-                "lane_steps": int(self.results.lane_steps),
-                "arrays": {k: {"shape": list(a.shape), "dtype": a.dtype.str, "sha256": _digest(a)}
-                           for k, a in arrays.items()}}
-        text = json.dumps(meta, default=_json_number)
-
-        def write(tmp):
-            with open(tmp, "wb") as f:
-                np.savez(f, **{_META: np.array(text)}, **arrays)
-
-        io.atomic_write(path, write)
+        meta = {"kind": KIND, "axes": self.axes, "method": self.method,
+                "terminal_names": list(self.terminal_names), "world": self.world,
+                "layout": self.layout, "config": self.config, "seed": self.seed,
+                "versions": self.versions, "useful_steps": int(self.results.useful_steps),
+                "lane_steps": int(self.results.lane_steps)}
+        json.dumps(meta, default=_json_number)  # refuse what cannot be written, before writing
+        io.write_arrays(path, arrays, json.loads(json.dumps(meta, default=_json_number)))
 
     @classmethod
-    def load(cls, path: str) -> "GridResult":
-        """Read what :meth:`save` wrote; ``ValueError`` naming the file if it is not one, or if
-        an array is missing or differs from what was written."""
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"no GridResult file at {path!r}")
-        if not zipfile.is_zipfile(path):
-            raise ValueError(f"{path} is not a readable GridResult file (not an .npz archive)")
+    def load(cls, path: str, max_bytes: int | None = None) -> "GridResult":
+        """Read what :meth:`save` wrote, verified before it is trusted: the file's size first
+        (at most ``max_bytes``, default half the machine's memory, and no entry larger than the
+        file records), then the checksum, then every record field's type and every array's
+        shape against the axes. Anything else raises :class:`jaxim.io.FileCheckError` (a
+        ``ValueError``) naming the file and what is wrong."""
+        arrays, meta = io.read_arrays(path, max_bytes)
+        return _from_record(path, arrays, meta)
+
+
+def _optional(name: str, what: str):
+    try:
+        return __import__(name)
+    except ImportError as err:
+        raise ImportError(f"{what} needs {name}, an optional extra: pip install "
+                          f"'jaxim[{name}]' (or pip install {name})") from err
+
+
+def _from_record(path: str, arrays: dict, meta: dict) -> GridResult:
+    """A :class:`GridResult` from a verified file's arrays and record; FileCheckError for any
+    field of the wrong type or any array that does not fit the axes."""
+    def bad(reason):
+        raise io.FileCheckError(path, f"is not a usable GridResult file: {reason}")
+
+    if meta.get("kind") != KIND:
+        bad(f"its record's kind is {meta.get('kind')!r}, not {KIND!r}")
+    types = {"axes": dict, "method": str, "terminal_names": list, "world": str, "layout": str,
+             "config": dict, "versions": dict, "useful_steps": int, "lane_steps": int}
+    for k, t in types.items():
+        if not isinstance(meta.get(k), t) or isinstance(meta.get(k), bool):
+            bad(f"record field {k!r} is {meta.get(k)!r}, not a {t.__name__}")
+    if meta.get("seed") is not None and (not isinstance(meta["seed"], int)
+                                         or isinstance(meta["seed"], bool)):
+        bad(f"record field 'seed' is {meta['seed']!r}, not an int")
+    for k, v in meta["axes"].items():
+        if not isinstance(v, list) or not v or not all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+            bad(f"axis {k!r} is {v!r}, not a non-empty list of numbers")
+    if not all(isinstance(n, str) for n in meta["terminal_names"]):
+        bad(f"terminal_names {meta['terminal_names']!r} are not all strings")
+    names = [f.name for f in dataclasses.fields(engine.Results)
+             if f.name not in ("useful_steps", "lane_steps")]
+    missing = [n for n in names if n != "q" and n not in arrays]
+    if missing or set(arrays) - set(names):
+        bad(f"arrays missing {missing}, unexpected {sorted(set(arrays) - set(names))}")
+    n = int(np.prod([len(v) for v in meta["axes"].values()]))
+    ref = arrays["returns"]
+    if ref.ndim != 2 or ref.shape[0] != n:
+        bad(f"returns has shape {list(ref.shape)}; the axes make {n} agents")
+    states = arrays["visits"].shape[-1]
+    for k, a in arrays.items():
+        per_episode = k in PER_EPISODE
+        lead = ref.shape if per_episode else (n, states)
+        if a.ndim != (3 if k == "q" else 2) or a.shape[:2] != tuple(lead) \
+                or a.dtype.kind != _KINDS[k]:
+            fits = f"{ref.shape[1]} episodes" if per_episode else f"{states} states (visits)"
+            bad(f"array {k!r} is {a.dtype.str}{list(a.shape)}, which does not fit {n} agents x "
+                f"{fits} (a {'float' if _KINDS[k] == 'f' else 'integer'} array)")
+    term = arrays["terminal"]
+    if term.size and (term.min() < -1 or term.max() >= len(meta["terminal_names"])):
+        bad(f"terminal values outside -1..{len(meta['terminal_names']) - 1}")
+    res = engine.Results(**{k: arrays.get(k) for k in names}, useful_steps=meta["useful_steps"],
+                         lane_steps=meta["lane_steps"])
+    return GridResult(axes=meta["axes"], results=res, method=meta["method"],
+                      terminal_names=tuple(meta["terminal_names"]), world=meta["world"],
+                      layout=meta["layout"], config=meta["config"], seed=meta.get("seed"),
+                      versions=meta["versions"])
+
+
+def provenance(env, cfg, *, seed: int, **constants) -> dict:
+    """The description :func:`jaxim.sweep.run_grid` attaches to its :class:`GridResult`: the
+    world's name and layout text, every ``cfg`` value (the method as its rules) with the
+    per-agent ``constants`` that are not grid axes, the base seed and the versions."""
+    import jax
+
+    from . import __version__
+    config = dataclasses.asdict(cfg)
+    config.update({k: v for k, v in constants.items() if v is not None})
+    return {"world": env.name, "layout": env.layout.text, "config": config, "seed": int(seed),
+            "versions": {"jaxim": __version__, "jax": jax.__version__,
+                         "numpy": np.__version__, "python": platform.python_version()}}
+
+
+def to_dataframe(results):
+    """One long table of several results: a list of :class:`GridResult` (each row's ``method``
+    its own) or a dict ``{label: GridResult}`` (the label as ``method``). Axes one result has
+    and another lacks are empty (NaN) where missing."""
+    pd = _optional("pandas", "jaxim.results.to_dataframe")
+    items = results.items() if isinstance(results, dict) else ((None, r) for r in results)
+    frames = []
+    for label, r in items:
+        if not isinstance(r, GridResult):
+            raise TypeError(f"to_dataframe takes GridResults, got {type(r).__name__}")
+        df = r.to_dataframe()
+        if label is not None:
+            df["method"] = label
+        frames.append(df)
+    if not frames:
+        raise ValueError("to_dataframe needs at least one GridResult")
+    return pd.concat(frames, ignore_index=True)
+
+
+def load_study_arrays(path: str, max_bytes: int | None = None) -> tuple[dict, dict]:
+    """A study's ``arrays.npz`` as ``(arrays, schema)``: the arrays by name, and the schema
+    the study wrote beside them (every array's dims, coordinates, units; the terminal names).
+    Read through :func:`jaxim.io.load_npz` (sizes checked before anything is read); every
+    array must be the shape and dtype its schema entry says. Raises
+    :class:`jaxim.io.FileCheckError`."""
+    arrays = io.load_npz(path, max_bytes)
+    if "__schema__" not in arrays:
+        raise io.FileCheckError(path, "has no __schema__ entry: it was written by a jaxim older "
+                                      "than the self-describing arrays.npz, or is not a study's "
+                                      "file")
+    try:
+        schema = json.loads(str(arrays.pop("__schema__")))
+        described = schema["arrays"]
+        ok = set(described) == set(arrays) and all(
+            described[k]["shape"] == list(a.shape) and described[k]["dtype"] == a.dtype.str
+            for k, a in arrays.items())
+    except (ValueError, KeyError, TypeError) as e:
+        raise io.FileCheckError(path, f"its __schema__ is malformed ({e!r})") from None
+    if not ok:
+        raise io.FileCheckError(path, "its arrays do not match the shapes and dtypes its "
+                                      "__schema__ records")
+    return arrays, schema
+
+
+def load_study(path: str, max_bytes: int | None = None) -> dict:
+    """A study's ``arrays.npz`` (or its folder) as results: ``{"study": {method: GridResult},
+    "compare": {method: GridResult}}``, the parameter study's grids and the comparison runs
+    (axis ``seed``). The arrays a study does not write stay None (the parameter study keeps
+    returns, steps and terminals; no stage keeps the per-episode epsilon). ``world`` is the
+    schema's description of the world, ``config`` the study's ``summary.json`` beside it when
+    there is one (its sizes, settings and arguments)."""
+    if os.path.isdir(path):
+        path = os.path.join(path, "arrays.npz")
+    arrays, schema = load_study_arrays(path, max_bytes)
+    summary = {}
+    beside = os.path.join(os.path.dirname(path), "summary.json")
+    if os.path.exists(beside):
         try:
-            with np.load(path, allow_pickle=False) as z:
-                if _META not in z.files:
-                    raise ValueError(f"{path} is not a saved GridResult (no {_META} entry; "
-                                     f"entries: {sorted(z.files)[:8]})")
-                meta = json.loads(str(z[_META]))
-                arrays = {k: z[k] for k in meta.get("arrays", {}) if k in z.files}
-        except (zipfile.BadZipFile, OSError, EOFError, json.JSONDecodeError) as err:
-            raise ValueError(f"{path} is not a readable GridResult file: {err}") from err
-        if meta.get("format") != FORMAT or meta.get("version") != VERSION:
-            raise ValueError(f"{path}: format {meta.get('format')!r} version "
-                             f"{meta.get('version')!r}; this jaxim reads {FORMAT!r} {VERSION}")
-        for k, want in meta["arrays"].items():
-            if k not in arrays:
-                raise ValueError(f"{path}: array {k!r} is missing")
-            a = arrays[k]
-            if list(a.shape) != want["shape"] or a.dtype.str != want["dtype"] \
-                    or _digest(a) != want["sha256"]:
-                raise ValueError(f"{path}: array {k!r} differs from what was saved "
-                                 f"(shape {list(a.shape)}, dtype {a.dtype.str}); the file is "
-                                 "corrupt")
-        fields = {f.name: arrays.get(f.name) for f in dataclasses.fields(engine.Results)
+            with open(beside) as f:
+                summary = json.load(f)
+        except ValueError as e:
+            raise io.FileCheckError(beside, f"is not JSON ({e})") from None
+    out = {"study": {}, "compare": {}}
+    groups: dict = {}
+    for key, info in schema["arrays"].items():
+        stage = "study" if info["stage"] == "parameter study" else "compare"
+        kind = key[len(stage) + 2 + len(info["method"]):]
+        groups.setdefault((stage, info["method"]), {})[kind] = (arrays[key], info)
+    for (stage, method), got in groups.items():
+        ref, info = got["returns"]
+        dims = info["dims"][:-1]
+        axes = {d: (list(info["coords"][d]) if d in info["coords"] else list(range(n)))
+                for d, n in zip(dims, ref.shape)}
+        if stage == "compare":
+            axes = {"seed": axes.pop("run")}
+        n = int(np.prod(ref.shape[:-1]))
+        fields = {f.name: None for f in dataclasses.fields(engine.Results)
                   if f.name not in ("useful_steps", "lane_steps")}
-        res = engine.Results(**fields, useful_steps=meta["useful_steps"],
-                             lane_steps=meta["lane_steps"])
-        out = cls(axes=meta["axes"], results=res, method=meta["method"],
-                  terminal_names=tuple(meta["terminal_names"]))
-        if res.returns.shape[0] != int(np.prod(out.shape)):
-            raise ValueError(f"{path}: {res.returns.shape[0]} agents but the axes "
-                             f"{ {k: len(v) for k, v in out.axes.items()} } make "
-                             f"{int(np.prod(out.shape))}")
-        return out
+        for kind, (a, _) in got.items():
+            fields[kind] = a.reshape((n,) + a.shape[len(dims):]).astype(
+                np.int32 if kind == "terminal" else a.dtype)
+        res = engine.Results(**fields)
+        out[stage][method] = GridResult(
+            axes=axes, results=res, method=method,
+            terminal_names=tuple(schema.get("terminal_names", ())),
+            world=str(schema.get("world", "")), config=summary, seed=summary.get("seed"))
+    return out
 
 
 def _number(axis, v) -> float:
@@ -224,25 +389,13 @@ def _number(axis, v) -> float:
     return float(v)
 
 
-def _digest(a: np.ndarray) -> str:
-    return hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
-
-
 def _json_number(o):
     if isinstance(o, np.integer):
         return int(o)
     if isinstance(o, np.floating):
         return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, tuple):
+        return list(o)
     raise TypeError(f"cannot write {o!r} ({type(o).__name__}) into a GridResult file")
-
-
-def load_study_arrays(path: str) -> tuple[dict, dict]:
-    """A study's ``arrays.npz`` as ``(arrays, schema)``: the arrays by name, and the schema
-    the study wrote beside them (every array's dims, coordinates, units; the terminal names)."""
-    with np.load(path, allow_pickle=False) as z:
-        if "__schema__" not in z.files:
-            raise ValueError(f"{path} has no __schema__ entry: it was written by a jaxim older "
-                             "than the self-describing arrays.npz, or is not a study's file")
-        schema = json.loads(str(z["__schema__"]))
-        arrays = {k: z[k] for k in z.files if k != "__schema__"}
-    return arrays, schema

@@ -24,7 +24,7 @@ import numpy as np
 
 from . import engine, io
 from .envs.grid import GridWorld
-from .results import GridResult  # noqa: F401  (its home is jaxim.results; kept importable here)
+from .results import GridResult, provenance  # noqa: F401  (GridResult's home is jaxim.results; kept importable here)
 
 
 def agent_seeds(base_seed: int, n: int) -> np.ndarray:
@@ -97,7 +97,9 @@ def run_grid(env: GridWorld, method: str = "sarsa", *, epsilon=(0.1,), alpha=(0.
     res = run_agents(env, cfg, params, max_batch=max_batch, devices=devices,
                      cache_dir=cache_dir, progress=progress)
     return GridResult(axes=axes, results=res, method=method if isinstance(method, str) else "",
-                      terminal_names=tuple(env.terminal_names))
+                      terminal_names=tuple(env.terminal_names),
+                      **provenance(env, cfg, seed=seed, beta=beta, c=None if c is not None
+                                   else float(engine.make_params(1).c[0])))
 
 
 def _dedupe(params: engine.Params):
