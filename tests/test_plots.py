@@ -1,12 +1,16 @@
 """Figure content, read back from the figures' own objects: curve values against the arrays,
-colours per method, arrows against the Q argmax, heat maps against visit counts, the chosen
-cell, the layout legend (issue 16 item 3, issue 11 item 5)."""
+colours per method (distinguishable under simulated colour-blindness), legends off the data,
+arrows against the Q argmax, heat maps against visit counts, the chosen cell framed with its
+number readable, the layout legend."""
+
+import itertools
 
 import matplotlib.colors as mcolors
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from matplotlib.collections import PathCollection
+from matplotlib.patches import Rectangle
 from matplotlib.quiver import Quiver
 
 import jaxim
@@ -24,6 +28,52 @@ def _lines(ax):
     return {ln.get_label(): ln for ln in ax.get_lines()}
 
 
+def _legend_off_the_axes(fig):
+    """Every legend of ``fig`` drawn where it covers no axes' plotting area."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    assert legends
+    for leg in legends:
+        box = leg.get_window_extent(renderer)
+        for ax in fig.axes:
+            if ax.get_label() == "<colorbar>" or not ax.axison:
+                continue
+            assert not box.overlaps(ax.get_window_extent(renderer)), (leg, ax)
+
+
+# Machado, Oliveira & Fernandes (2009) simulation matrices, severity 1, on linear RGB.
+_CVD = {"deuteranopia": [[0.367322, 0.860646, -0.227968], [0.280085, 0.672501, 0.047413],
+                         [-0.011820, 0.042940, 0.968881]],
+        "protanopia": [[0.152286, 1.052583, -0.204868], [0.114503, 0.786281, 0.099216],
+                       [-0.003882, -0.048116, 1.051998]],
+        "tritanopia": [[1.255528, -0.076749, -0.178779], [-0.078411, 0.930809, 0.147602],
+                       [0.004733, 0.691367, 0.303900]]}
+
+
+def _seen(colour, kind):
+    c = _rgb(colour)
+    lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    out = np.clip(np.asarray(_CVD[kind]) @ lin, 0, 1)
+    return np.where(out <= 0.0031308, 12.92 * out, 1.055 * out ** (1 / 2.4) - 0.055)
+
+
+def _closest_pair(palette, kind):
+    return min(np.linalg.norm(_seen(a, kind) - _seen(b, kind))
+               for a, b in itertools.combinations(palette, 2))
+
+
+def test_method_colours_stay_apart_for_colour_blind_readers():
+    palette = list(plots.METHOD_COLOURS.values())
+    assert len(set(palette)) == len(palette)
+    for kind in _CVD:
+        assert _closest_pair(palette, kind) > 0.11, kind
+    # matplotlib's default cycle, which the figures used before, does not
+    tab = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
+           "tab:pink", "tab:olive"]
+    assert min(_closest_pair(tab, k) for k in _CVD) < 0.06
+
+
 def test_comparison_curves_bands_and_colours():
     ret = {m: RNG.normal(size=(4, 12)) for m in ("sarsa", "cm", "mine")}
     steps = {m: RNG.integers(1, 300, size=(4, 12)) for m in ret}
@@ -33,11 +83,10 @@ def test_comparison_curves_bands_and_colours():
     for ax, data in ((a, ret), (b, steps)):
         lines = _lines(ax)
         assert set(lines) == {"SARSA", "CM custom", "my variant"}
-        assert ax.get_legend() is not None
         for m, label in (("sarsa", "SARSA"), ("cm", "CM custom"), ("mine", "my variant")):
             np.testing.assert_allclose(lines[label].get_ydata(), np.mean(data[m], axis=0))
-        assert np.allclose(_rgb(lines["SARSA"].get_color()), _rgb("tab:blue"))
-        assert np.allclose(_rgb(lines["CM custom"].get_color()), _rgb("tab:red"))
+        assert np.allclose(_rgb(lines["SARSA"].get_color()), _rgb(plots.METHOD_COLOURS["sarsa"]))
+        assert np.allclose(_rgb(lines["CM custom"].get_color()), _rgb(plots.METHOD_COLOURS["cm"]))
         # each band has its line's colour
         bands = ax.collections
         assert len(bands) == 3
@@ -50,6 +99,9 @@ def test_comparison_curves_bands_and_colours():
     assert b.get_yscale() == "log"
     low = b.collections[0].get_paths()[0].vertices[:, 1]
     assert low.min() > 0
+    (legend,) = fig.legends  # one legend, under the panels
+    assert [t.get_text() for t in legend.get_texts()] == ["SARSA", "CM custom", "my variant"]
+    _legend_off_the_axes(fig)
     plt.close(fig)
 
 
@@ -63,6 +115,9 @@ def test_identical_curves_are_labelled_so():
     # per panel: TDE's steps equal SARSA's, its returns do not
     assert set(_lines(fig.axes[1])) == {"SARSA", "CM (identical to SARSA)",
                                         "TDE (identical to SARSA)"}
+    # the one legend says which panel a curve is identical in
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == [
+        "SARSA", "CM (identical to SARSA)", "TDE (steps identical to SARSA)"]
     plt.close(fig)
 
 
@@ -151,8 +206,18 @@ def test_parameter_study_curves_chosen_value_and_cell():
     assert lines["epsilon = 0.1 (chosen)"].get_linewidth() > lines["epsilon = 0.01"].get_linewidth()
     score_ax = fig.axes[4]
     np.testing.assert_allclose(np.asarray(score_ax.images[0].get_array()), scores[:, :, 0])
-    ring = _lines(score_ax)["chosen cell"]
-    assert (ring.get_xdata()[0], ring.get_ydata()[0]) == (1, 1)  # alpha index 1, epsilon 1
+    # the chosen cell (alpha index 1, epsilon index 1) framed, its number drawn above the frame
+    frames = [p for p in score_ax.patches if isinstance(p, Rectangle)]
+    assert {p.get_xy() for p in frames} == {(0.5, 0.5)}
+    assert all((p.get_width(), p.get_height()) == (1, 1) for p in frames)
+    texts = {t.get_position(): t for t in score_ax.texts}
+    assert set(texts) == {(j, i) for i in range(2) for j in range(3)}
+    chosen_text = texts[(1, 1)]
+    assert chosen_text.get_text() == f"{scores[1, 1, 0]:.3g}"
+    assert chosen_text.get_zorder() > max(p.get_zorder() for p in frames)
+    assert min(t.get_fontsize() for t in texts.values()) >= 9
+    assert "chosen cell framed" in score_ax.get_title()
+    _legend_off_the_axes(fig)
     plt.close(fig)
 
 
@@ -169,6 +234,6 @@ def test_parameter_study_says_when_two_values_give_identical_curves():
 def test_relocation_boxes_take_the_method_colours():
     fig = plots.relocations({"sarsa": [1, 2, 3], "cpm": [4, 5, 6]}, "t", optimum=20)
     boxes = fig.axes[0].patches
-    assert np.allclose(boxes[0].get_facecolor()[:3], _rgb("tab:blue"))
-    assert np.allclose(boxes[1].get_facecolor()[:3], _rgb("tab:purple"))
+    assert np.allclose(boxes[0].get_facecolor()[:3], _rgb(plots.METHOD_COLOURS["sarsa"]))
+    assert np.allclose(boxes[1].get_facecolor()[:3], _rgb(plots.METHOD_COLOURS["cpm"]))
     plt.close(fig)

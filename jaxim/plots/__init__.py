@@ -17,17 +17,21 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import Patch  # noqa: E402
+from matplotlib.patches import Patch, Rectangle  # noqa: E402
 
 from ..envs.layouts import FRUITS, MOVES, Layout  # noqa: E402
 from ..stats import mean_ci  # noqa: E402
 from .parallel import batch, deferrable  # noqa: E402,F401  (plots.batch(): figures on every core)
 
-METHOD_COLOURS = {"sarsa": "tab:blue", "tde": "tab:orange", "im": "tab:green", "cm": "tab:red",
-                  "cpm": "tab:purple", "qlearning": "tab:brown", "expected-sarsa": "tab:pink",
-                  "count": "tab:olive"}
-#: Colours for curves that are not a method (custom keys), in order of appearance.
-_OTHER_COLOURS = ("black", "tab:cyan", "tab:gray", "goldenrod", "teal", "navy")
+#: One colour per method, safe for colour-blind readers: the Okabe-Ito palette (Okabe & Ito,
+#: "Color Universal Design", 2008) without its yellow (too pale on white), then Paul Tol's
+#: wine and olive for the two methods beyond its seven.
+METHOD_COLOURS = {"sarsa": "#0072B2", "tde": "#E69F00", "im": "#009E73", "cm": "#D55E00",
+                  "cpm": "#CC79A7", "qlearning": "#56B4E9", "expected-sarsa": "#882255",
+                  "count": "#999933"}
+#: Colours for curves that are not a method (custom keys), in order of appearance (black, then
+#: the rest of Paul Tol's colour-blind-safe palettes).
+_OTHER_COLOURS = ("#000000", "#777777", "#44AA99", "#332288", "#DDCC77", "#117733")
 #: Walls: a mid grey, hatched, that neither ``magma_r`` nor ``viridis`` (the heat maps) contains.
 WALL_COLOUR = "#9a9a9a"
 _METHOD_NAMES = {"sarsa": "SARSA", "tde": "TDE", "im": "IM", "cm": "CM", "cpm": "CPM",
@@ -94,28 +98,47 @@ def comparison(curves: dict, title: str, path: str | None = None, labels: dict |
     """Fig 4.2-4.5: external reward and steps per episode for each method, mean over runs with a
     Student-t 95% band. ``curves``: method -> (returns [runs, E], steps [runs, E]); ``labels``:
     method -> legend text (default the method's name). A curve identical to an earlier one in
-    its panel is drawn dashed and its label says so."""
+    its panel is drawn dashed and its label says so; one legend under both panels names each
+    curve, and in which panel it is identical to another when it is in one only."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.2))
     labels = labels or {}
     others: list = []
-    for k, (ax, log) in enumerate(((a, False), (b, True))):
-        same = identical_to({m: (c[k],) for m, c in curves.items()})  # per panel
-        for m, c in curves.items():
+    panels = ("return", "steps")
+    same = [identical_to({m: (c[k],) for m, c in curves.items()}) for k in range(2)]
+    handles = []
+    for m, c in curves.items():
+        for k, (ax, log) in enumerate(((a, False), (b, True))):
             label = labels.get(m, method_label(m))
-            if m in same:
-                label += f" (identical to {method_label(same[m])})"
-            _band(ax, c[k], label, method_colour(m, others), log=log,
-                  ls="--" if m in same else "-")
+            if m in same[k]:
+                label += f" (identical to {method_label(same[k][m])})"
+            line = _band(ax, c[k], label, method_colour(m, others), log=log,
+                         ls="--" if m in same[k] else "-")
+            if k == 0:
+                handles.append(line)
+    # One legend for both panels, under them (never on the data); a curve identical to an
+    # earlier one is dashed where it is, and the legend says in which panel.
+    texts = []
+    for m in curves:
+        label = labels.get(m, method_label(m))
+        twins = [same[k].get(m) for k in range(2)]
+        if twins[0] and twins[0] == twins[1]:
+            label += f" (identical to {method_label(twins[0])})"
+        else:
+            for k in range(2):
+                if twins[k]:
+                    label += f" ({panels[k]} identical to {method_label(twins[k])})"
+        texts.append(label)
     n = {r.shape[0] for r, _ in curves.values()}
     n_text = ", ".join(str(v) for v in sorted(n))
     a.set(xlabel="episode", ylabel="external return per episode",
           title=f"return (mean of n = {n_text} runs, 95% t-interval)")
     b.set(xlabel="episode", ylabel="steps per episode (log scale)", yscale="log",
           title=f"steps to terminate (mean of n = {n_text} runs, 95% t-interval)")
-    for ax in (a, b):
-        ax.legend(fontsize=7)
+    ncol = min(len(texts), 3)
+    rows = -(-len(texts) // ncol)
+    fig.legend(handles, texts, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
     fig.suptitle(title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.045 * rows + 0.01, 1, 1))
     return save_figure(fig, path)
 
 
@@ -143,15 +166,22 @@ def _score_panel(ax, scores, axes, chosen, score_name):
     ax.set(ylabel=row or "", xlabel=col)
     r = axes[row].index(chosen[row]) if row is not None else 0
     c = axes[col].index(chosen[col])
-    ax.plot(c, r, "o", ms=14, mfc="none", mec="red", mew=2, label="chosen cell")
+    # The chosen cell framed (black outside, white inside: visible on any colour of the map),
+    # so its number stays readable; numbers in bold, dark on the light half of the map.
+    for colour, lw in (("black", 4.0), ("white", 1.6)):
+        ax.add_patch(Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False, ec=colour, lw=lw,
+                               zorder=4))
+    lo, hi = np.nanmin(s), np.nanmax(s)
     for i in range(s.shape[0]):
         for j in range(s.shape[1]):
-            ax.text(j, i, f"{s[i, j]:.3g}", ha="center", va="center", fontsize=6, color="white"
-                    if s[i, j] < np.nanmean(s) else "black")
+            light = (s[i, j] - lo) / (hi - lo) > 0.5 if hi > lo else True
+            ax.text(j, i, f"{s[i, j]:.3g}", ha="center", va="center", zorder=5,
+                    fontsize=9 if s.size <= 36 else 7, fontweight="bold",
+                    color="black" if light else "white")
     fixed = [n for n in names if n not in show]
     ax.set_title(f"{score_name} per cell" + (f" at {_fmt_setting({n: chosen[n] for n in fixed})}"
-                                             if fixed else ""), fontsize=9)
-    ax.legend(fontsize=7, loc="upper right")
+                                             if fixed else "") + " (chosen cell framed)",
+                 fontsize=9)
 
 
 @deferrable
@@ -196,8 +226,9 @@ def parameter_study(returns: np.ndarray, steps: np.ndarray, axes: dict, title: s
                                f"({n_seeds} seeds x the other parameters)")
         grid[row, 1].set(xlabel="episode", ylabel="steps per episode (log scale)", yscale="log",
                          title=f"{name}: steps")
-        grid[row, 0].legend(fontsize=7, ncol=2)
-        grid[row, 1].legend(fontsize=7, ncol=2)
+        # one legend per row, right of its two panels (off the data)
+        grid[row, 1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0),
+                            frameon=False)
     if extra:
         _score_panel(grid[-1, 0], scores, axes, chosen, score_name)
         grid[-1, 1].axis("off")
