@@ -3,7 +3,10 @@
 The PureJaxRL shape: one agent's whole training is a ``lax.scan`` over environment steps, and
 ``vmap`` runs many agents (seeds, and here also learning rates) at once in one compiled call.
 The environment resets itself at each episode's end (gymnax's auto-reset), so the loop never
-branches. Run it as ``python examples/gymnax_q_learning.py``.
+branches. Run it as ``python examples/gymnax_q_learning.py``: it trains 8 agents (seeds, with
+learning rates 0.3 to 0.7) for 50,000 steps each on the first grid world and prints each one's
+greedy path length from S to T0. With these defaults they are 19 or 20 steps, by seed (the BFS
+optimum is 19; tests/test_gymnax.py holds every seed to at most 1.5 times it).
 """
 
 from __future__ import annotations
