@@ -37,7 +37,7 @@ try:
     from flax import struct
     from gymnax.environments import environment, spaces
 except ImportError as err:  # pragma: no cover - exercised only without the extra
-    raise ImportError("jaxim.gymnax needs the gymnax package (gymnax>=1.0): "
+    raise ImportError("jaxim.gymnax needs the gymnax package (gymnax>=1.1): "
                       "pip install 'jaxim[gymnax]'") from err
 from jax.experimental import checkify
 
@@ -168,6 +168,25 @@ class GridEnv(environment.Environment):
                "invalid_action": invalid}
         return (self.observe(key, new, action, params), new, reward.astype(jnp.float32),
                 terminated, out)
+
+    def is_terminated(self, state: EnvState, params: EnvParams | None = None) -> jax.Array:
+        """Whether ``state`` is one an episode ends in (gymnax's legacy ``is_terminal`` and
+        ``discount`` read it): on a terminal cell; in the market on a merchant's cell holding
+        that merchant's fruit; in the relocating world on the target's current cell (so the
+        state a relocating visit leaves, whose target has already moved, reads as not terminal:
+        ``step``'s ``terminated`` is the flag to use there). The time limit is
+        :meth:`is_truncated`'s. ``step`` returns the next episode's start after a terminal, so
+        this is for states of :meth:`step_env`."""
+        w = self.world
+        pos = state.pos
+        if w.relocate_every:
+            return jnp.all(pos == state.target)
+        terminal = jnp.asarray(w.terminal_map)[pos[0], pos[1]] >= 0
+        if w.is_market:
+            at_merchant = jnp.all(jnp.asarray(w.layout.merchants) == pos, axis=1)
+            held = (state.fruit & jnp.array([1, 2, 4], jnp.int32)) > 0
+            terminal = terminal | jnp.any(at_merchant & held)
+        return terminal
 
     def step(self, key: jax.Array, state: EnvState, action, params: EnvParams | None = None):
         """gymnax's ``step``: a transition, then a new episode in the same world when it

@@ -277,3 +277,35 @@ def test_q_learning_example_untrained_does_not_reach_the_target():
     env, params = jg.make("gridworld")
     q = jnp.zeros((env.world.num_states, env.world.num_actions))
     assert int(example.greedy_path_length(env, params, q, max_steps=50)) == 50
+
+
+@pytest.mark.parametrize("name", WORLDS)
+def test_legacy_is_terminal_and_discount_agree_with_step(name):
+    env, params = jg.make(name)
+    rng = np.random.default_rng(4)
+    _, state, actions = all_pairs(env.world, rng)
+    keys = jax.random.split(jax.random.key(2), actions.shape[0])
+    _, new, _, term, info = jax.jit(jax.vmap(env.step_env, in_axes=(0, 0, 0, None)))(
+        keys, state, actions, params)
+    is_term = jax.vmap(env.is_terminal, in_axes=(0, None))(new, params)
+    discount = jax.vmap(env.discount, in_axes=(0, None))(new, params)
+    keep = ~np.asarray(info["relocated"])  # a relocating visit leaves the target elsewhere
+    np.testing.assert_array_equal(np.asarray(is_term)[keep], np.asarray(term)[keep])
+    np.testing.assert_array_equal(np.asarray(discount)[keep], 1.0 - np.asarray(term)[keep])
+    assert np.asarray(term).any() and not np.asarray(term).all()
+    # is_terminal does not include the time limit; is_truncated does
+    late = new.replace(time=jnp.full_like(new.time, params.max_steps_in_episode))
+    assert not np.asarray(jax.vmap(env.is_terminal, in_axes=(0, None))(late, params))[
+        ~np.asarray(term)].any()
+
+
+def test_one_gymnax_floor_everywhere():
+    import re
+    root = Path(__file__).resolve().parent.parent
+    floors = set(re.findall(r'"gymnax>=([\d.]+)"', (root / "pyproject.toml").read_text()))
+    assert len(floors) == 1, floors
+    (floor,) = floors
+    assert f"gymnax>={floor}" in (root / "jaxim" / "gymnax.py").read_text()
+    api = (root / "docs" / "api.md").read_text()
+    assert f"gymnax >= {floor}" in api
+    assert set(re.findall(r"gymnax ?>= ?([\d.]+)", api)) == {floor}
