@@ -37,11 +37,12 @@ from .agents import intrinsic
 class Transition(NamedTuple):
     """What an intrinsic reward reads from one environment step: ``goal`` the competence goal
     reached (int, -1 for none), ``steps`` ``p_g``, the actions taken this episode including this
-    one, and ``state`` the index of the state entered (the count bonus's ``s'``; -1 if unknown)."""
+    one, and ``state`` the index of the state entered (the count bonus's ``s'``; -1 or None
+    where unknown: None is an empty pytree, so a ``Transition`` without it scans and vmaps)."""
 
     goal: Any
     steps: Any
-    state: Any = -1
+    state: Any = None
 
 
 class RewardState(NamedTuple):
@@ -135,6 +136,8 @@ def count(rs: RewardState, tr: Transition):
     if rs.visits.shape[-1] == 0:
         raise ValueError("count needs the visit table: build the state with "
                          "rewards.init(..., num_states=N)")
+    if tr.state is None:
+        raise ValueError("count needs the state entered: Transition(goal, steps, state=s')")
     s = jnp.asarray(tr.state, jnp.int32)
     known = s >= 0
     idx = jnp.maximum(s, 0)

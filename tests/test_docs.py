@@ -50,6 +50,8 @@ def test_doc_example_runs(code, line, capsys, registries):
         pytest.importorskip("gymnax")
     if "to_dataframe" in code:
         pytest.importorskip("pandas")
+    if "to_xarray" in code:
+        pytest.importorskip("xarray")
     # Compile against the doc's own line numbers so a failure points into docs/api.md.
     compiled = compile("\n" * (line - 1) + code, str(DOC), "exec")
     exec(compiled, {"__name__": "__docs__"})
