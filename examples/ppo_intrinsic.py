@@ -234,17 +234,22 @@ def plot(metrics, rows, cfg: Config, path: str):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from jaxim.plots import method_colour, save_figure
+    from jaxim.plots import identical_to, method_colour, save_figure
     c = curves(metrics)
     t0 = metrics["t0"] / np.maximum(metrics["episodes"], 1)
     x = (np.arange(c.shape[-1]) + 1) * cfg.num_envs * cfg.num_steps
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    means = {m: (c[i].mean(0), t0[i].mean(0)) for i, (m, _, _) in enumerate(rows)}
+    same = identical_to(means)  # drawn dashed over the earlier one, and named in the legend
     for i, (m, ret, reach) in enumerate(rows):
         colour = method_colour(m if m != "none" else "ppo")
-        a.plot(x, c[i].mean(0), color=colour,
-               label=f"{m}: final {ret.value:.1f}, greedy reaches T0 in "
-                     f"{round(reach.value * reach.n)}/{reach.n} seeds")
-        b.plot(x, t0[i].mean(0), color=colour)
+        # later curves thinner and on top: curves that end on the same value stay visible
+        kw = dict(color=colour, ls="--" if m in same else "-", lw=3.2 - 0.5 * i, zorder=2 + i)
+        label = (f"{m}: final {ret.value:.1f}, greedy reaches T0 in "
+                 f"{round(reach.value * reach.n)}/{reach.n} seeds"
+                 + (f" (curves identical to {same[m]})" if m in same else ""))
+        a.plot(x, means[m][0], label=label, **kw)
+        b.plot(x, means[m][1], **kw)
     a.set(xlabel="environment steps per agent", ylabel="external return per episode",
           title=f"return (mean of {c.shape[1]} seeds)")
     b.set(xlabel="environment steps per agent", ylabel="fraction of episodes ending at T0",

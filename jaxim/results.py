@@ -356,6 +356,18 @@ def load_study(path: str, max_bytes: int | None = None) -> dict:
                 summary = json.load(f)
         except ValueError as e:
             raise io.FileCheckError(beside, f"is not JSON ({e})") from None
+        if not isinstance(summary, dict):
+            raise io.FileCheckError(beside, "is not a study's summary (not a JSON object)")
+    try:
+        return _study_results(path, arrays, schema, summary)
+    except (KeyError, TypeError, ValueError, IndexError) as e:
+        if isinstance(e, io.FileCheckError):
+            raise
+        raise io.FileCheckError(path, f"its __schema__ does not describe its arrays ({e!r})") \
+            from None
+
+
+def _study_results(path, arrays, schema, summary) -> dict:
     out = {"study": {}, "compare": {}}
     groups: dict = {}
     for key, info in schema["arrays"].items():
@@ -363,6 +375,9 @@ def load_study(path: str, max_bytes: int | None = None) -> dict:
         kind = key[len(stage) + 2 + len(info["method"]):]
         groups.setdefault((stage, info["method"]), {})[kind] = (arrays[key], info)
     for (stage, method), got in groups.items():
+        if "returns" not in got:
+            raise io.FileCheckError(path, f"the {stage} of {method!r} has no returns array "
+                                          f"(it has {sorted(got)})")
         ref, info = got["returns"]
         dims = info["dims"][:-1]
         axes = {d: (list(info["coords"][d]) if d in info["coords"] else list(range(n)))
@@ -379,7 +394,8 @@ def load_study(path: str, max_bytes: int | None = None) -> dict:
         out[stage][method] = GridResult(
             axes=axes, results=res, method=method,
             terminal_names=tuple(schema.get("terminal_names", ())),
-            world=str(schema.get("world", "")), config=summary, seed=summary.get("seed"))
+            world=str(schema.get("world", "")), config=summary,
+            seed=summary.get("seed") if isinstance(summary.get("seed"), int) else None)
     return out
 
 
