@@ -141,6 +141,8 @@ def test_bad_input_is_refused_with_the_value():
         rewards.get("icm")
     with pytest.raises(ValueError, match="num_states"):
         rewards.count(rewards.init([4.0]), rewards.Transition(-1, 1, 0))
+    with pytest.raises(ValueError, match="count needs the state entered"):
+        rewards.count(rewards.init([4.0], num_states=3), rewards.Transition(-1, 1))
 
 
 # ------------------------------------------------------------------ the gymnax wrapper
