@@ -21,6 +21,7 @@ from matplotlib.patches import Patch, Rectangle  # noqa: E402
 
 from ..envs.layouts import FRUITS, MOVES, Layout  # noqa: E402
 from ..stats import mean_ci  # noqa: E402
+from ..setting import setting_text  # noqa: E402
 from .parallel import batch, deferrable  # noqa: E402,F401  (plots.batch(): figures on every core)
 
 #: One colour per method, safe for colour-blind readers: the Okabe-Ito palette (Okabe & Ito,
@@ -142,14 +143,9 @@ def comparison(curves: dict, title: str, path: str | None = None, labels: dict |
     return save_figure(fig, path)
 
 
-def _fmt_setting(setting: dict) -> str:
-    sym = {"epsilon": "ε", "alpha": "α", "gamma": "γ"}
-    return ", ".join(f"{sym.get(k, k)}={v:g}" for k, v in setting.items())
-
-
 def _score_panel(ax, scores, axes, chosen, score_name):
     """Criterion scores of the cells over the two longest parameter axes (the others at the
-    chosen values), the chosen cell ringed."""
+    chosen values), the chosen cell framed."""
     names = [n for n in axes if n != "seed"]
     show = sorted(names, key=lambda n: -len(axes[n]))[:2]
     index = tuple(slice(None) if n in show else axes[n].index(chosen[n]) for n in names)
@@ -179,7 +175,7 @@ def _score_panel(ax, scores, axes, chosen, score_name):
                     fontsize=9 if s.size <= 36 else 7, fontweight="bold",
                     color="black" if light else "white")
     fixed = [n for n in names if n not in show]
-    ax.set_title(f"{score_name} per cell" + (f" at {_fmt_setting({n: chosen[n] for n in fixed})}"
+    ax.set_title(f"{score_name} per cell" + (f" at {setting_text({n: chosen[n] for n in fixed})}"
                                              if fixed else "") + " (chosen cell framed)",
                  fontsize=9)
 
@@ -193,7 +189,7 @@ def parameter_study(returns: np.ndarray, steps: np.ndarray, axes: dict, title: s
     averaged over the other parameters and the seeds. ``returns``, ``steps``: [*axes, E] with
     ``axes`` an ordered dict of axis name -> values, its last axis ``seed``. ``chosen``: the
     selected cell (its values' curves drawn thick and labelled); ``scores`` ``[*axes without
-    seed]``: the criterion's cell scores, drawn as a last panel with the chosen cell ringed,
+    seed]``: the criterion's cell scores, drawn as a last panel with the chosen cell framed,
     beside ``ranking`` (lines of text, e.g. the top 5). A curve identical to another value's is
     dashed and labelled so."""
     names = [n for n in axes if n != "seed" and len(axes[n]) > 1]
@@ -232,7 +228,7 @@ def parameter_study(returns: np.ndarray, steps: np.ndarray, axes: dict, title: s
     if extra:
         _score_panel(grid[-1, 0], scores, axes, chosen, score_name)
         grid[-1, 1].axis("off")
-        text = "\n".join([f"chosen: {_fmt_setting(chosen)}"] + list(ranking or []))
+        text = "\n".join([f"chosen: {setting_text(chosen)}"] + list(ranking or []))
         grid[-1, 1].text(0, 0.5, text, fontsize=9, va="center", family="monospace")
     fig.suptitle(title)
     fig.tight_layout()
@@ -375,7 +371,7 @@ def policy(layout_: Layout, q: np.ndarray, title: str, path: str | None = None,
         return save_figure(fig, path)
     # The panels share their axes, coordinates on the outer panels only: tight_layout, the tight
     # bounding box and the drawing each measure every text again, and with fewer tick labels a
-    # market policy figure took 2.9 CPU-seconds instead of 3.7 (2026-12-18).
+    # market policy figure takes 2.9 CPU-seconds instead of 3.7.
     fig, axes = plt.subplots(4, 2, figsize=(14, 10.5), sharex=True, sharey=True)
     q5 = q.reshape(n_cells, combos, -1)
     for bits in range(combos):
