@@ -19,7 +19,8 @@ import numpy as np
 
 from . import engine, io
 
-PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocations")
+PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocations",
+               "target_cell")
 PER_AGENT = ("visits", "last_visit", "q")
 TOTALS = ("useful_fraction", "agent_steps", "useful_steps", "lane_steps")
 #: The name of terminal index -1 (the episode reached the horizon).

@@ -218,8 +218,10 @@ def _slots(n: int) -> int:
 
 
 #: Bump when what a chunk holds changes: old chunk files then get other names and are not used.
-CHUNK_FORMAT = "chunk/2"
-_COUNTS = ("steps", "terminal", "relocations", "visits", "last_visit")
+CHUNK_FORMAT = "chunk/3"
+#: Results fields a file may leave out (``target_cell``: files written before it existed).
+_OPTIONAL = ("q", "target_cell")
+_COUNTS = ("steps", "terminal", "relocations", "target_cell", "visits", "last_visit")
 
 
 def _fingerprint(env, cfg, params, idx) -> str:
@@ -248,10 +250,11 @@ def _results_arrays(res: engine.Results, where: str) -> tuple[dict, dict]:
     arrays = {}
     for f in dataclasses.fields(res):
         v = getattr(res, f.name)
-        if f.name in ("useful_steps", "lane_steps") or (f.name == "q" and v is None):
+        if f.name in ("useful_steps", "lane_steps") or (f.name in _OPTIONAL and v is None):
             continue
         if v is None:
-            raise ValueError(f"{where}: Results.{f.name} is None; only q may be left out")
+            raise ValueError(f"{where}: Results.{f.name} is None; only "
+                             f"{' and '.join(_OPTIONAL)} may be left out")
         arrays[f.name] = np.asarray(v)
     scalars = {"useful_steps": int(res.useful_steps), "lane_steps": int(res.lane_steps)}
     return arrays, scalars
@@ -274,7 +277,7 @@ def _read_results(path: str):
     arrays, meta = io.read_arrays(path)
     names = [f.name for f in dataclasses.fields(engine.Results)
              if f.name not in ("useful_steps", "lane_steps")]
-    need = [n for n in names if n != "q" or meta.get("has_q", True)]
+    need = [n for n in names if n not in _OPTIONAL or (n == "q" and meta.get("has_q", True))]
     missing = [n for n in need if n not in arrays]
     if missing:
         raise io.FileCheckError(path, f"is not a saved Results: arrays {missing} are missing")
@@ -314,7 +317,8 @@ def load_chunk(path: str, env, cfg: engine.Config, params: engine.Params, idx,
         bad("Q tables " + ("missing" if cfg.return_q else "present") + " against the config")
     n, e = len(idx), cfg.episodes
     shapes = {"returns": (n, e), "intrinsic": (n, e), "steps": (n, e), "terminal": (n, e),
-              "epsilon": (n, e), "relocations": (n, e), "visits": (n, env.num_states),
+              "epsilon": (n, e), "relocations": (n, e), "target_cell": (n, e),
+              "visits": (n, env.num_states),
               "last_visit": (n, env.num_states), "q": (n, env.num_states, env.num_actions)}
     for k, shape in shapes.items():
         a = getattr(res, k)

@@ -34,8 +34,9 @@ Semantics (docs/design.md §3, §4; the engine module docstring):
   ``floor(u2 * m)``-th of the m free cells (row-major) other than S and the current target. The
   competence goal is the target's cell; its p*_g is the BFS distance from S to that cell.
 * Results per episode: external return, intrinsic return, steps, terminal index (-1: time-out),
-  epsilon of the episode, relocations. Per state: visits (every step's arrival, plus each
-  episode's start on S) and the last episode the state was occupied.
+  epsilon of the episode, relocations, the target's cell (-1 without one). Per state: visits
+  (every step's arrival, plus each episode's start on S) and the last episode the state was
+  occupied.
 
 Arithmetic is float32 (``np.float32`` scalars) like the engine's, so that Q tables agree to
 rounding and, in practice, bit for bit.
@@ -215,7 +216,8 @@ def run_agent(world: RefWorld, stream, *, episodes, horizon, epsilon=0.1, alpha=
     Q = np.zeros((S, A), np.float32)
     out = dict(returns=np.zeros(E, np.float32), intrinsic=np.zeros(E, np.float32),
                steps=np.zeros(E, np.int32), terminal=np.zeros(E, np.int32),
-               epsilon=np.zeros(E, np.float32), relocations=np.zeros(E, np.int32))
+               epsilon=np.zeros(E, np.float32), relocations=np.zeros(E, np.int32),
+               target_cell=np.full(E, -1, np.int32))
     arrivals = np.zeros(S, np.int64)      # steps into each state (the count bonus's n)
     last = np.full(S, -1, np.int64)
     history = defaultdict(lambda: deque(maxlen=theta))  # CPM: l_g of the previous visits to g
@@ -231,6 +233,7 @@ def run_agent(world: RefWorld, stream, *, episodes, horizon, epsilon=0.1, alpha=
     for e in range(E):
         s, t = world.start, 0
         ret, iret, nreloc = F(0), F(0), 0
+        episode_target = target  # the target stands still within an episode
         while True:
             u = stream.next()
             s2, r, tid = world.step(s, a)
@@ -292,6 +295,7 @@ def run_agent(world: RefWorld, stream, *, episodes, horizon, epsilon=0.1, alpha=
                 out["terminal"][e] = tid if terminated else -1
                 out["epsilon"][e] = eps_of(e)
                 out["relocations"][e] = nreloc
+                out["target_cell"][e] = episode_target
                 if truncated and e + 1 < E:   # a restart step: choose the first action at S
                     a = pick(world.start, e + 1, stream.next())
                 else:

@@ -30,7 +30,8 @@ import np_sarsa
 from np_sarsa import CounterStream, NumpyStream, RefWorld
 
 HERE = Path(__file__).resolve()
-PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocations")
+PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocations",
+               "target_cell")
 PER_STATE = ("visits", "last_visit")
 FIELDS = PER_EPISODE + PER_STATE + ("q",)
 Q_TOL = dict(rtol=1e-6, atol=1e-6)

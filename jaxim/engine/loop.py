@@ -279,7 +279,9 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
                                   jnp.where(terminated, tid, -1).astype(jnp.float32),
                                   schedule(P_["eps"], L["e"], cfg, values)
                                   * jnp.ones((W,), jnp.float32),
-                                  nreloc.astype(jnp.float32)], axis=-1)
+                                  nreloc.astype(jnp.float32),
+                                  (L["target_r"] * env.width + L["target_c"]).astype(jnp.float32)
+                                  if reloc else jnp.full((W,), -1.0, jnp.float32)], axis=-1)
             stats = cs.stats.at[aid, jnp.where(ended, L["e"], C)].set(stat_row)
 
             # --- advance the lanes; a lane whose agent is done loads the next from the queue

@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 
 # Column layout of the loop's per-episode statistics array [agents, E, NSTAT].
-RET, IRET, STEPS, TERM, EPS, RELOC = range(6)
-NSTAT = 6
+RET, IRET, STEPS, TERM, EPS, RELOC, TCELL = range(7)
+NSTAT = 7
 
 
 @dataclasses.dataclass
@@ -17,7 +17,9 @@ class Results:
 
     Per episode ``[agents, E]``: ``returns`` (external), ``intrinsic``, ``steps``, ``terminal``
     (index into the world's ``terminal_names``; -1 for a time-out), ``epsilon`` (used in that
-    episode), ``relocations`` (target moves in that episode, scenario 3). Per state
+    episode), ``relocations`` (target moves in that episode, scenario 3), ``target_cell`` (the
+    flat cell ``row * width + col`` the relocating target stood on during that episode, so its
+    optimum ``env.optimal_steps[target_cell]`` is the episode's own; -1 in other worlds). Per state
     ``[agents, S]``: ``visits`` (count, each episode's start included) and ``last_visit`` (the
     last episode the state was occupied; -1 never). ``q``: final Q tables ``[agents, S, A]`` (None
     if not asked for). ``useful_steps`` / ``lane_steps``: real agent-steps and lanes x loop
@@ -33,6 +35,7 @@ class Results:
     visits: np.ndarray
     last_visit: np.ndarray
     q: np.ndarray | None
+    target_cell: np.ndarray | None = None
     useful_steps: int = 0
     lane_steps: int = 0
 
@@ -66,6 +69,7 @@ def from_outputs(out: dict, sel: np.ndarray, return_q: bool, episodes: int) -> R
         epsilon=stats[..., EPS], relocations=stats[..., RELOC].astype(np.int32),
         visits=out["visits"][sel], last_visit=out["last"][sel],
         q=out["q"][sel] if return_q else None,
+        target_cell=stats[..., TCELL].astype(np.int32),
         # Every real step belongs to a finished episode: the useful steps are the steps column
         # (summed here in int64; a device-side int32 sum overflows on big studies).
         useful_steps=int(stats[..., STEPS].astype(np.int64).sum()),
