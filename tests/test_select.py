@@ -192,3 +192,90 @@ def test_chosen_settings_converge_on_a_reduced_study(tmp_path, scenario, episode
         summary, z = _reduced_study(tmp_path, scenario, "mean-return", episodes)
         ok = select.converged_runs(z["compare_sarsa_steps"], z["compare_sarsa_terminal"], opt)
         assert ok.mean() < select.CONVERGED_SEEDS
+
+
+class _Relocating:
+    """What the criteria read of a relocating world: a near cell (p* = 5, the initial target)
+    and a far one (p* = 30); cells are flat indices."""
+
+    relocate_every = 10
+    terminal_names = ("T0",)
+    optimal_steps = np.array([0, 5, 30])  # cell 0: S, cell 1: near, cell 2: far
+    NEAR, FAR = 1, 2
+
+    def optimal_steps_by_name(self):
+        return {"T0": 5}
+
+
+def _relocating_grid(seeds=3, episodes=10):
+    """Two settings on a relocating world whose target alternates near / far every episode:
+    "lucky" reaches the near target in 5 steps and times out at the far one; "learner" needs
+    10 steps (2 x p*) near and 40 (1.33 x p*) far."""
+    lucky = {_Relocating.NEAR: (10.0, 5, 0), _Relocating.FAR: (0.0, 5000, -1)}
+    learner = {_Relocating.NEAR: (10.0, 10, 0), _Relocating.FAR: (10.0, 40, 0)}
+    r, s, t, c = (np.zeros((2, seeds, episodes)) for _ in range(4))
+    for i, cell in enumerate((lucky, learner)):
+        for e in range(episodes):
+            tc = _Relocating.NEAR if e % 2 == 0 else _Relocating.FAR
+            r[i, :, e], s[i, :, e], t[i, :, e] = cell[tc]
+            c[i, :, e] = tc
+    n = 2 * seeds
+    z = np.zeros((n, episodes), np.float32)
+    res = engine.Results(returns=r.reshape(n, -1).astype(np.float32), intrinsic=z,
+                         steps=s.reshape(n, -1).astype(np.int32),
+                         terminal=t.reshape(n, -1).astype(np.int32), epsilon=z,
+                         relocations=np.zeros((n, episodes), np.int32), visits=np.zeros((n, 3)),
+                         last_visit=np.zeros((n, 3)), q=None,
+                         target_cell=c.reshape(n, -1).astype(np.int32))
+    axes = {"epsilon": [0.01], "alpha": [0.25, 0.5], "gamma": [0.5], "seed": list(range(seeds))}
+    return GridResult(axes=axes, results=res, method="sarsa")
+
+
+def test_relocating_world_is_judged_against_each_episodes_own_target():
+    """Measured against the initial (near) target's optimum for every episode, the lucky agent,
+    which times out at every far target, scores higher than the agent that reaches every target
+    near its optimum; measured against each episode's own target, the learner wins, and it is
+    the one that converges."""
+    g = _relocating_grid()
+    env = _Relocating()
+    last = select.final_slice(10)
+    old = select.efficient_returns(g.returns[..., last], g.steps[..., last],
+                                   g.terminal[..., last], select.reference_steps(env))
+    old_cell = old.mean(axis=(-1, -2)).ravel()  # per alpha
+    assert old_cell[0] > old_cell[1]  # the old criterion would pick the lucky agent
+    best, score, _ = select.best_setting(g, env)
+    assert best["alpha"] == 0.5
+    # learner, final window (episodes 8, 9): near 10 * 5/10, far 10 * 30/40
+    assert score == pytest.approx((5.0 + 7.5) / 2)
+    p = select.episode_optimum(env, g.terminal, g.target_cell)
+    assert p[0, 0, 0, 0, :2].tolist() == [5.0, 30.0]
+    lucky, learner = (g.sel(alpha=a).results for a in (0.25, 0.5))
+    assert select.convergence(learner, env)["converges"]
+    assert not select.convergence(lucky, env)["converges"]
+    # judged against the initial target, the learner's far episodes (8 x p*) look unconverged
+    assert not select.converged_runs(learner.steps, learner.terminal,
+                                     select.reference_steps(env)).any()
+    with pytest.raises(ValueError, match="target cells"):
+        select.episode_optimum(env, g.terminal, None)
+
+
+def test_the_engine_records_each_episodes_target_cell():
+    """Results.target_cell: the initial target until the first move, then where the target went
+    (its optimum is the BFS distance, never 0 for a reached target); -1 in other worlds."""
+    env = jaxim.make_from_layout("S...\n.#..\n...T", relocate_every=2)
+    params, _ = jaxim.sweep.grid_params((0.1,), (0.5,), (0.5,), 3)
+    res = engine.learn(env, engine.Config(method=engine.METHODS["sarsa"], episodes=12,
+                                          horizon=200), params)
+    t0 = env.initial_target[0] * env.width + env.initial_target[1]
+    assert (res.target_cell[:, 0] == t0).all()
+    moved = res.relocations[:, :-1] > 0
+    changed = res.target_cell[:, 1:] != res.target_cell[:, :-1]
+    np.testing.assert_array_equal(changed, moved)
+    assert moved.any()
+    reached = res.terminal >= 0
+    assert (res.steps[reached] >= env.optimal_steps[res.target_cell[reached]]).all()
+    assert (env.optimal_steps[res.target_cell] > 0).all()
+    two = jaxim.make("two-goals")
+    r2 = engine.learn(two, engine.Config(method=engine.METHODS["sarsa"], episodes=3,
+                                         horizon=50), params)
+    assert (r2.target_cell == -1).all()

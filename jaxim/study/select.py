@@ -19,9 +19,10 @@ import numpy as np
 
 from .. import stats, thesis
 
-#: The convergence test (issue 11's acceptance): in the final window, at least
-#: ``CONVERGED_SEEDS`` of the seeds end at least ``CONVERGED_EPISODES`` of their episodes at one
-#: terminal, with median steps (of those episodes) at most ``CONVERGED_SLACK`` x its optimum.
+#: The convergence test: in the final window, at least ``CONVERGED_SEEDS`` of the seeds end at
+#: least ``CONVERGED_EPISODES`` of their episodes at one terminal, with median steps (of those
+#: episodes) at most ``CONVERGED_SLACK`` x the optimum of the goal each episode had (in the
+#: relocating world the target's cell during that episode, so a run is judged per target).
 CONVERGED_SEEDS = 0.8
 CONVERGED_EPISODES = 0.8
 CONVERGED_SLACK = 3.0
@@ -29,13 +30,38 @@ CONVERGED_SLACK = 3.0
 
 def reference_steps(env) -> np.ndarray:
     """``p*_g`` per terminal index (§3.4's BFS optimum from S); in the relocating world the
-    initial target's, for every episode (the engine does not record where the target was)."""
+    initial target's (use :func:`episode_optimum` there: the target moves)."""
     return np.asarray(list(env.optimal_steps_by_name().values()), np.float64)
+
+
+def episode_optimum(env, terminal, target_cell=None) -> np.ndarray:
+    """``[..., E]``: the BFS optimum ``p*`` of the goal each episode had. In the relocating world
+    the goal is where the target stood during that episode (``Results.target_cell``), so an
+    episode is measured against its own target, not the first one; elsewhere the terminal it
+    reached (a time-out: terminal 0's, which never matters, its score being its return)."""
+    terminal = np.asarray(terminal)
+    if getattr(env, "relocate_every", 0):
+        if target_cell is None:
+            raise ValueError("the relocating world needs the episodes' target cells "
+                             "(Results.target_cell) to know each episode's optimum")
+        opt = np.asarray(env.optimal_steps, np.float64)
+        return opt[np.maximum(np.asarray(target_cell), 0)]
+    return reference_steps(env)[np.maximum(terminal, 0)]
 
 
 def final_slice(episodes: int) -> slice:
     """The final window: the last 20% of the episodes (``thesis.final_window``)."""
     return slice(episodes - thesis.final_window(episodes), episodes)
+
+
+def weighted_returns(returns, steps, terminal, p) -> np.ndarray:
+    """Per episode ``G * min(1, p / T)`` with ``p`` the episode's own optimum ``[..., E]`` (see
+    :func:`efficient_returns`)."""
+    terminal = np.asarray(terminal)
+    weight = np.minimum(1.0, np.asarray(p, np.float64)
+                        / np.maximum(np.asarray(steps, np.float64), 1.0))
+    g = np.asarray(returns, np.float64)
+    return np.where((terminal >= 0) & (g >= 0), g * weight, g)
 
 
 def efficient_returns(returns, steps, terminal, optimal) -> np.ndarray:
@@ -47,31 +73,31 @@ def efficient_returns(returns, steps, terminal, optimal) -> np.ndarray:
     Shapes ``[..., E]``; ``optimal`` ``[terminals]``."""
     terminal = np.asarray(terminal)
     p = np.asarray(optimal, np.float64)[np.maximum(terminal, 0)]
-    weight = np.minimum(1.0, p / np.maximum(np.asarray(steps, np.float64), 1.0))
-    g = np.asarray(returns, np.float64)
-    return np.where((terminal >= 0) & (g >= 0), g * weight, g)
+    return weighted_returns(returns, steps, terminal, p)
 
 
-def _efficient(returns, steps, terminal, optimal):
+def _efficient(returns, steps, terminal, p):
     last = final_slice(returns.shape[-1])
-    score = efficient_returns(returns[..., last], steps[..., last], terminal[..., last], optimal)
+    score = weighted_returns(returns[..., last], steps[..., last], terminal[..., last],
+                             p[..., last])
     return score.mean(axis=-1), np.asarray(steps[..., last], np.float64).mean(axis=-1)
 
 
-def _final_return(returns, steps, terminal, optimal):
+def _final_return(returns, steps, terminal, p):
     last = final_slice(returns.shape[-1])
     return (np.asarray(returns[..., last], np.float64).mean(axis=-1),
             np.asarray(steps[..., last], np.float64).mean(axis=-1))
 
 
-def _mean_return(returns, steps, terminal, optimal):
+def _mean_return(returns, steps, terminal, p):
     return (np.asarray(returns, np.float64).mean(axis=-1),
             np.asarray(steps, np.float64).mean(axis=-1))
 
 
 class Criterion(NamedTuple):
-    """A selection rule: ``per_run(returns, steps, terminal, optimal)`` maps ``[..., E]`` arrays
-    to per-run ``(score, steps)`` ``[...]``; ``needs_world``: whether it uses ``optimal``."""
+    """A selection rule: ``per_run(returns, steps, terminal, p)`` maps ``[..., E]`` arrays (``p``:
+    each episode's own optimum, :func:`episode_optimum`) to per-run ``(score, steps)`` ``[...]``;
+    ``needs_world``: whether it uses ``p``."""
 
     name: str
     formula: str
@@ -83,8 +109,8 @@ CRITERIA = {c.name: c for c in (
     Criterion("efficient-return",
               "mean over seeds of the mean over the last 20% of episodes of "
               "G * min(1, p*_g / T) (G external return, T steps, p*_g the BFS optimum of the "
-              "terminal reached; a negative G or a time-out scores its G); ties to fewer mean "
-              "final steps",
+              "terminal reached, in the relocating world of the target's cell in that episode; "
+              "a negative G or a time-out scores its G); ties to fewer mean final steps",
               _efficient, True),
     Criterion("final-return",
               "mean over seeds of the mean external return over the last 20% of episodes; "
@@ -114,8 +140,9 @@ def cell_scores(grid_result, env=None, criterion_name: str | None = None):
     axes = list(grid_result.axes)
     if axes[-1] != "seed":
         raise ValueError(f"the grid's last axis must be 'seed', got axes {axes}")
-    optimal = reference_steps(env) if env is not None else None
-    return crit.per_run(grid_result.returns, grid_result.steps, grid_result.terminal, optimal)
+    p = (episode_optimum(env, grid_result.terminal, grid_result.target_cell)
+         if env is not None else None)
+    return crit.per_run(grid_result.returns, grid_result.steps, grid_result.terminal, p)
 
 
 def rank_settings(grid_result, env=None, criterion_name: str | None = None, top: int = 5):
@@ -141,12 +168,16 @@ def best_setting(grid_result, env=None, criterion_name: str | None = None):
 
 def converged_runs(steps, terminal, optimal) -> np.ndarray:
     """Per run ``[runs]``: whether, in the final window, at least ``CONVERGED_EPISODES`` of its
-    episodes end at one terminal with median steps (of those) at most ``CONVERGED_SLACK`` x that
-    terminal's optimum. ``steps``, ``terminal``: ``[runs, E]``."""
+    episodes end at one terminal with median ``T / p*`` (of those) at most ``CONVERGED_SLACK``.
+    ``steps``, ``terminal``: ``[runs, E]``; ``optimal``: ``p*`` per terminal ``[terminals]``, or
+    each episode's own ``[runs, E]`` (:func:`episode_optimum`; the relocating world's, where
+    the target, and so the optimum, changes between episodes)."""
     last = final_slice(np.shape(terminal)[-1])
     t = np.asarray(terminal)[:, last]
-    s = np.asarray(steps)[:, last]
+    s = np.asarray(steps, np.float64)[:, last]
     optimal = np.asarray(optimal, np.float64)
+    p = (optimal[:, last] if optimal.ndim == 2 else optimal[np.maximum(t, 0)])
+    ratio = s / np.maximum(p, 1.0)
     out = np.zeros(t.shape[0], bool)
     for r in range(t.shape[0]):
         hit = t[r][t[r] >= 0]
@@ -155,14 +186,15 @@ def converged_runs(steps, terminal, optimal) -> np.ndarray:
         g = int(np.bincount(hit).argmax())
         at = t[r] == g
         out[r] = (at.mean() >= CONVERGED_EPISODES
-                  and np.median(s[r][at]) <= CONVERGED_SLACK * optimal[g])
+                  and np.median(ratio[r][at]) <= CONVERGED_SLACK)
     return out
 
 
 def convergence(res, env) -> dict:
     """The convergence test of one method's runs: the fraction of converged seeds with its
     Wilson interval and ``n``, and whether it reaches ``CONVERGED_SEEDS``."""
-    ok = converged_runs(res.steps, res.terminal, reference_steps(env))
+    p = episode_optimum(env, res.terminal, getattr(res, "target_cell", None))
+    ok = converged_runs(res.steps, res.terminal, p)
     iv = stats.fraction_interval(ok)
     return {"converged_fraction": iv.value, "converged_ci95": [iv.low, iv.high], "runs": iv.n,
             "converges": bool(iv.value >= CONVERGED_SEEDS)}
