@@ -1,10 +1,20 @@
-"""Intervals for the study, the figures and the report: one home for the statistics.
+"""Intervals and aggregates for the study, the figures and the report: one home for the statistics.
 
-Means over runs get Student-t intervals (runs are few: 3 to 50), proportions get Wilson score
-intervals (never outside [0, 1]), and a claim that one method beats another rests on the paired
-difference over common seeds (the sweep gives seed index i the same random stream in every cell,
-so pairing removes the seed's share of the variance). Every interval carries its ``n``.
-No SciPy: the t quantile comes from the regularised incomplete beta function below.
+Means over runs get Student-t intervals (``scipy.stats.t``), proportions Wilson score intervals
+(never outside [0, 1]), skewed or bounded quantities such as steps bootstrap intervals (BCa, from
+``scipy.stats.bootstrap``: inside the range of the data, so never a negative step count), and a
+claim that one method beats another rests on the paired difference over common seeds (the sweep
+gives seed index i the same random stream in every cell, so pairing removes the seed's share of
+the variance). An interval never has zero width by accident: runs that are all equal say so
+(:attr:`Interval.constant`), and all-0 or all-1 fractions get the Wilson interval of their count.
+Every interval carries its ``n``.
+
+Across worlds (Agarwal et al. 2021, "Deep RL at the edge of the statistical precipice"): the
+interquartile mean (IQM) of normalised scores with stratified bootstrap intervals
+(:func:`aggregate_iqm`), the probability of improvement of every pair of methods with
+Holm-corrected decisions (:func:`improvement_table`) and performance profiles
+(:func:`performance_profile`). :func:`final_scores` turns any ``GridResult`` (or engine
+``Results``) into the per-run normalised final returns they take.
 """
 
 from __future__ import annotations
@@ -13,76 +23,27 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from scipy import stats as _sp
 
 #: Two-sided confidence level of every interval jaxim reports.
 LEVEL = 0.95
-
-
-def _betacf(a: float, b: float, x: float) -> float:
-    """Continued fraction of the incomplete beta function (modified Lentz)."""
-    tiny, eps = 1e-300, 3e-16
-    qab, qap, qam = a + b, a + 1.0, a - 1.0
-    c, d = 1.0, 1.0 - qab * x / qap
-    d = 1.0 / (d if abs(d) > tiny else tiny)
-    h = d
-    for m in range(1, 400):
-        m2 = 2 * m
-        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
-        d = 1.0 + aa * d
-        d = 1.0 / (d if abs(d) > tiny else tiny)
-        c = 1.0 + aa / c if abs(1.0 + aa / c) > tiny else tiny
-        h *= d * c
-        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
-        d = 1.0 + aa * d
-        d = 1.0 / (d if abs(d) > tiny else tiny)
-        c = 1.0 + aa / c if abs(1.0 + aa / c) > tiny else tiny
-        delta = d * c
-        h *= delta
-        if abs(delta - 1.0) < eps:
-            break
-    return h
-
-
-def _betainc(a: float, b: float, x: float) -> float:
-    """The regularised incomplete beta function I_x(a, b)."""
-    if x <= 0.0:
-        return 0.0
-    if x >= 1.0:
-        return 1.0
-    ln = (math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b)
-          + a * math.log(x) + b * math.log1p(-x))
-    if x < (a + 1.0) / (a + b + 2.0):
-        return math.exp(ln) * _betacf(a, b, x) / a
-    return 1.0 - math.exp(ln) * _betacf(b, a, 1.0 - x) / b
+#: Bootstrap resamples of every bootstrap interval (fixed seed: same data, same interval).
+BOOTSTRAP_REPS = 2000
+BOOTSTRAP_SEED = 0
 
 
 def t_cdf(t: float, df: float) -> float:
-    """P(T <= t) for Student's t with ``df`` degrees of freedom."""
-    x = df / (df + t * t)
-    tail = 0.5 * _betainc(df / 2.0, 0.5, x)
-    return 1.0 - tail if t >= 0 else tail
+    """P(T <= t) for Student's t with ``df`` degrees of freedom (``scipy.stats.t``)."""
+    return float(_sp.t.cdf(t, df))
 
 
 def t_quantile(p: float, df: float) -> float:
-    """The ``p`` quantile of Student's t (bisection on :func:`t_cdf`, to 1e-12)."""
+    """The ``p`` quantile of Student's t (``scipy.stats.t.ppf``)."""
     if not 0.0 < p < 1.0:
         raise ValueError(f"p must be in (0, 1), got {p!r}")
     if not df > 0:
         raise ValueError(f"df must be positive, got {df!r}")
-    if p < 0.5:
-        return -t_quantile(1.0 - p, df)
-    lo, hi = 0.0, 1.0
-    while t_cdf(hi, df) < p:
-        hi *= 2.0
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if t_cdf(mid, df) < p:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo < 1e-12:
-            break
-    return 0.5 * (lo + hi)
+    return float(_sp.t.ppf(p, df))
 
 
 class Interval(NamedTuple):
@@ -95,16 +56,30 @@ class Interval(NamedTuple):
 
     @property
     def half(self) -> float:
-        """Half the interval's width (for ``value ± half``; Wilson intervals are asymmetric)."""
+        """Half the interval's width (for ``value ± half``; Wilson and bootstrap intervals are
+        asymmetric)."""
         return 0.5 * (self.high - self.low)
 
+    @property
+    def constant(self) -> bool:
+        """Whether every run had the same value (an interval of zero width, which says no
+        variation was seen, not that the value is known exactly)."""
+        return bool(self.n > 1 and self.low == self.high)
+
     def excludes(self, x: float = 0.0) -> bool:
-        """Whether ``x`` lies outside the interval."""
+        """Whether ``x`` lies outside the interval (a constant sample excludes nothing: no
+        variation in n runs is no evidence of a difference from ``x`` beyond the n runs)."""
+        if self.constant:
+            return bool(self.value != x)
         return bool(x < self.low or x > self.high)
 
     def text(self, digits: int = 2) -> str:
-        """``"m [lo, hi] (n = N)"``."""
+        """``"m [lo, hi] (n = N)"``; ``"m (no variation in N runs)"`` for a constant sample."""
         f = f"{{:.{digits}f}}"
+        if self.constant:
+            return f"{f.format(self.value)} (no variation in {self.n} runs)"
+        if not np.isfinite(self.low):
+            return f"{f.format(self.value)} (n = {self.n}, no interval)"
         return (f"{f.format(self.value)} [{f.format(self.low)}, {f.format(self.high)}] "
                 f"(n = {self.n})")
 
@@ -123,13 +98,55 @@ def mean_ci(x, axis: int = 0, level: float = LEVEL):
     return m, half
 
 
-def mean_interval(x, level: float = LEVEL) -> Interval:
-    """:func:`mean_ci` of a 1-D sample as an :class:`Interval`."""
+def _constant(x: np.ndarray, unit: bool):
+    """The Interval of an all-equal sample: with ``unit`` (values in [0, 1]) all-0 or all-1 gets
+    the Wilson interval of the share of runs at that bound, which bounds the mean too; else zero
+    width (``Interval.constant``)."""
+    v = float(x[0])
+    if unit and v in (0.0, 1.0) and x.size > 1:
+        w = wilson(int(v) * x.size, x.size)
+        return Interval(v, w.low, w.high, int(x.size))
+    return Interval(v, v, v, int(x.size))
+
+
+def mean_interval(x, level: float = LEVEL, unit: bool = False) -> Interval:
+    """:func:`mean_ci` of a 1-D sample as an :class:`Interval`. An all-equal sample is
+    :attr:`Interval.constant`; with ``unit`` (per-run fractions, in [0, 1]) all-0 or all-1 gets
+    Wilson's interval instead, and the t interval is clipped to [0, 1]."""
     x = np.asarray(x, np.float64).ravel()
     if x.size == 0:
         raise ValueError("mean_interval needs at least one value")
+    if x.size > 1 and np.all(x == x[0]):
+        return _constant(x, unit)
     m, half = mean_ci(x, level=level)
-    return Interval(float(m), float(m - half), float(m + half), int(x.size))
+    lo, hi = float(m - half), float(m + half)
+    if unit:
+        lo, hi = max(0.0, lo), min(1.0, hi)
+    return Interval(float(m), lo, hi, int(x.size))
+
+
+def bootstrap_interval(x, statistic=np.mean, level: float = LEVEL, method: str = "BCa",
+                       reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> Interval:
+    """``statistic`` of a 1-D sample with its bootstrap interval (``scipy.stats.bootstrap``;
+    BCa, or ``"percentile"``): for skewed or bounded quantities (steps, episodes), whose
+    intervals then stay inside the data's range. An all-equal sample is
+    :attr:`Interval.constant`."""
+    x = np.asarray(x, np.float64).ravel()
+    if x.size == 0:
+        raise ValueError("bootstrap_interval needs at least one value")
+    v = float(statistic(x))
+    if x.size == 1:
+        return Interval(v, float("nan"), float("nan"), 1)
+    if np.all(x == x[0]):
+        return _constant(x, False)
+    res = _sp.bootstrap((x,), statistic, confidence_level=level, n_resamples=reps,
+                        method=method, random_state=np.random.default_rng(seed),
+                        vectorized=False)
+    lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    if not (np.isfinite(lo) and np.isfinite(hi)):  # BCa undefined (e.g. one odd value)
+        lo, hi = np.percentile(res.bootstrap_distribution, [50 * (1 - level),
+                                                            50 * (1 + level)])
+    return Interval(v, float(lo), float(hi), int(x.size))
 
 
 def wilson(k: int, n: int, level: float = LEVEL) -> Interval:
@@ -138,12 +155,14 @@ def wilson(k: int, n: int, level: float = LEVEL) -> Interval:
         raise ValueError(f"wilson needs 0 <= k <= n, got k={k!r}, n={n!r}")
     if n == 0:
         return Interval(float("nan"), 0.0, 1.0, 0)
-    z = -t_quantile((1.0 - level) / 2.0, 1e9)  # the normal quantile (t with df -> inf)
+    z = float(_sp.norm.ppf(0.5 + level / 2.0))
     p = k / n
     d = 1.0 + z * z / n
     centre = (p + z * z / (2.0 * n)) / d
     half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n)) / d
-    return Interval(p, max(0.0, centre - half), min(1.0, centre + half), int(n))
+    low = 0.0 if k == 0 else max(0.0, centre - half)
+    high = 1.0 if k == n else min(1.0, centre + half)
+    return Interval(p, low, high, int(n))
 
 
 def fraction_interval(ok, level: float = LEVEL) -> Interval:
@@ -156,9 +175,123 @@ def paired_difference(a, b, level: float = LEVEL) -> Interval:
     """Mean of ``a - b`` over paired runs (same seeds) with its Student-t interval.
 
     ``a`` and ``b`` are per-run values ``[runs]`` of two methods (or settings) on the same seeds;
-    the claim "a > b" holds at this level when the interval lies above 0."""
+    the claim "a > b" holds at this level when the interval lies above 0 (identical runs give a
+    constant difference, which excludes nothing)."""
     a = np.asarray(a, np.float64).ravel()
     b = np.asarray(b, np.float64).ravel()
     if a.shape != b.shape:
         raise ValueError(f"paired samples need equal lengths, got {a.size} and {b.size}")
     return mean_interval(a - b, level)
+
+
+def detectable_difference(sd: float, n: int, level: float = LEVEL, power: float = 0.8) -> float:
+    """The smallest mean difference a paired comparison of ``n`` runs with per-pair standard
+    deviation ``sd`` detects with probability ``power`` at ``level`` (two-sided t, normal
+    approximation of the power: ``(t_{1-a/2, n-1} + z_power) sd / sqrt(n)``)."""
+    if n < 2:
+        return float("inf")
+    return float((t_quantile(0.5 + level / 2.0, n - 1) + _sp.norm.ppf(power))
+                 * sd / math.sqrt(n))
+
+
+# ----------------------------------------------------------------------------- across worlds
+def iqm(x) -> float:
+    """Interquartile mean: the mean of the middle 50% (``scipy.stats.trim_mean(x, 0.25)``)."""
+    return float(_sp.trim_mean(np.asarray(x, np.float64).ravel(), 0.25))
+
+
+def final_scores(result, top: float, bottom: float = 0.0, *, window: int) -> np.ndarray:
+    """Per run, the mean external return of the last ``window`` episodes normalised so that
+    ``bottom`` is 0 and ``top`` 1 (the report: 0 and the world's largest terminal reward).
+    ``result``: a ``GridResult`` or engine ``Results`` (anything with ``.returns [..., E]``);
+    runs are flattened over every axis but the episodes."""
+    r = np.asarray(result.returns, np.float64)
+    r = r.reshape(-1, r.shape[-1])[:, -window:].mean(axis=1)
+    return (r - bottom) / (top - bottom)
+
+
+def _stratified(scores: dict, rng) -> dict:
+    """One stratified bootstrap resample: runs resampled within each world."""
+    return {w: x[rng.integers(0, x.size, x.size)] for w, x in scores.items()}
+
+
+def aggregate_iqm(scores: dict, level: float = LEVEL, reps: int = BOOTSTRAP_REPS,
+                  seed: int = BOOTSTRAP_SEED) -> Interval:
+    """IQM of one method's runs pooled over worlds (``scores``: world -> per-run normalised
+    scores) with its stratified bootstrap percentile interval (runs resampled within each
+    world); ``n`` is the number of runs pooled."""
+    scores = {w: np.asarray(x, np.float64).ravel() for w, x in scores.items()}
+    pooled = np.concatenate(list(scores.values()))
+    rng = np.random.default_rng(seed)
+    boot = [iqm(np.concatenate(list(_stratified(scores, rng).values()))) for _ in range(reps)]
+    lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)])
+    return Interval(iqm(pooled), float(lo), float(hi), int(pooled.size))
+
+
+def probability_of_improvement(x: dict, y: dict) -> float:
+    """P(X > Y): over worlds, the mean of the chance that a random run of X scores above a
+    random run of Y in that world (ties count half; the Mann-Whitney U over n m)."""
+    vals = []
+    for w in x:
+        a, b = np.asarray(x[w], np.float64).ravel(), np.asarray(y[w], np.float64).ravel()
+        d = a[:, None] - b[None, :]
+        vals.append((d > 0).mean() + 0.5 * (d == 0).mean())
+    return float(np.mean(vals))
+
+
+def holm(pvalues, alpha: float = 1.0 - LEVEL) -> np.ndarray:
+    """Holm's step-down decisions: which of the hypotheses with these p-values are rejected at
+    family-wise level ``alpha`` (the i-th smallest against alpha / (m - i), stopping at the
+    first that fails)."""
+    p = np.asarray(pvalues, np.float64).ravel()
+    order = np.argsort(p, kind="stable")
+    reject = np.zeros(p.size, bool)
+    for i, j in enumerate(order):
+        if p[j] > alpha / (p.size - i):
+            break
+        reject[j] = True
+    return reject
+
+
+def improvement_table(scores: dict, level: float = LEVEL, reps: int = BOOTSTRAP_REPS,
+                      seed: int = BOOTSTRAP_SEED) -> list:
+    """Every pair of methods (``scores``: method -> world -> per-run scores): P(X > Y) with its
+    stratified bootstrap interval and a bootstrap p-value for P = 0.5 (twice the smaller share
+    of resamples on either side of 0.5), and the Holm-corrected decision over all pairs. Rows
+    ``dict(x, y, poi: Interval, p, better: bool)``; ``better``: X above Y after correction."""
+    methods = list(scores)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for i, mx in enumerate(methods):
+        for my in methods[i + 1:]:
+            sx = {w: np.asarray(v, np.float64).ravel() for w, v in scores[mx].items()}
+            sy = {w: np.asarray(v, np.float64).ravel() for w, v in scores[my].items()}
+            boot = np.array([probability_of_improvement(_stratified(sx, rng),
+                                                        _stratified(sy, rng))
+                             for _ in range(reps)])
+            lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)])
+            p = min(1.0, 2.0 * min((boot <= 0.5).mean(), (boot >= 0.5).mean()))
+            n = min(v.size for v in sx.values())
+            rows.append(dict(x=mx, y=my, poi=Interval(probability_of_improvement(sx, sy),
+                                                      float(lo), float(hi), int(n)), p=float(p)))
+    decisions = holm([r["p"] for r in rows], 1.0 - level)
+    for r, d in zip(rows, decisions):
+        r["better"] = bool(d and r["poi"].value > 0.5)
+        r["worse"] = bool(d and r["poi"].value < 0.5)
+    return rows
+
+
+def performance_profile(scores: dict, taus) -> tuple:
+    """The fraction of runs (pooled over worlds, each world weighted equally) with a normalised
+    score above each ``tau``: ``(profile [taus], low, high)`` with the stratified bootstrap
+    percentile band."""
+    taus = np.asarray(taus, np.float64)
+    scores = {w: np.asarray(x, np.float64).ravel() for w, x in scores.items()}
+
+    def prof(s):
+        return np.mean([(x[:, None] > taus[None]).mean(axis=0) for x in s.values()], axis=0)
+
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    boot = np.array([prof(_stratified(scores, rng)) for _ in range(BOOTSTRAP_REPS // 4)])
+    lo, hi = np.percentile(boot, [50 * (1 - LEVEL), 50 * (1 + LEVEL)], axis=0)
+    return prof(scores), lo, hi

@@ -75,3 +75,123 @@ def test_paired_difference_uses_the_pairs():
 
 def test_interval_text_says_its_n():
     assert stats.mean_interval([1.0, 2.0, 3.0]).text().endswith("(n = 3)")
+
+
+def test_t_and_wilson_are_scipy_s():
+    from scipy import stats as sp
+
+    for df in (2, 7, 30):
+        assert stats.t_quantile(0.9, df) == pytest.approx(sp.t.ppf(0.9, df), rel=1e-12)
+    # Wilson against its closed form through scipy's normal quantile
+    w = stats.wilson(7, 20)
+    z = sp.norm.ppf(0.975)
+    lo = (0.35 + z * z / 40 - z * math.sqrt(0.35 * 0.65 / 20 + z * z / 1600)) / (1 + z * z / 20)
+    assert w.low == pytest.approx(lo, rel=1e-12)
+
+
+def test_all_equal_runs_have_no_zero_width_interval_by_accident():
+    iv = stats.mean_interval([3.0] * 5)
+    assert iv.constant and iv.text() == "3.00 (no variation in 5 runs)"
+    assert not iv.excludes(3.0) and iv.excludes(2.0)
+    # per-run fractions all at a bound: the Wilson interval of that count (it bounds the mean)
+    ones = stats.mean_interval([1.0] * 50, unit=True)
+    w = stats.wilson(50, 50)
+    assert (ones.low, ones.high) == (w.low, w.high) and 0.9 < ones.low < 1.0
+    zeros = stats.mean_interval([0.0] * 50, unit=True)
+    assert zeros.low == 0.0 and zeros.high == pytest.approx(stats.wilson(0, 50).high)
+    # a fraction's t interval stays inside [0, 1]
+    f = stats.mean_interval([0.0] * 7 + [1.0], unit=True)
+    assert f.low == 0.0 and 0.125 < f.high < 1.0
+    # a paired difference of identical runs is constant zero and excludes nothing
+    d = stats.paired_difference([2.0, 5.0, 7.0], [2.0, 5.0, 7.0])
+    assert d.constant and d.value == 0.0 and not d.excludes(0.0)
+
+
+def test_bootstrap_interval_is_scipy_s_and_never_negative_for_steps():
+    from scipy import stats as sp
+
+    rng = np.random.default_rng(3)
+    steps = np.concatenate([np.full(45, 20.0), rng.integers(2000, 5000, 5).astype(float)])
+    iv = stats.bootstrap_interval(steps)
+    ref = sp.bootstrap((steps,), np.mean, n_resamples=stats.BOOTSTRAP_REPS, method="BCa",
+                       random_state=np.random.default_rng(stats.BOOTSTRAP_SEED),
+                       vectorized=False).confidence_interval
+    assert (iv.low, iv.high) == pytest.approx((ref.low, ref.high))
+    assert iv.low > 0 and iv.low < steps.mean() < iv.high and iv.n == 50
+    t = stats.mean_interval(steps)
+    assert t.low < iv.low  # the t interval reaches further down on this skewed sample
+    assert stats.bootstrap_interval([4.0, 4.0, 4.0]).constant
+
+
+def test_detectable_difference_has_its_power():
+    from scipy import stats as sp
+
+    n, sd = 100, 2.0
+    d = stats.detectable_difference(sd, n)
+    crit = sp.t.ppf(0.975, n - 1)
+    nc = d / (sd / math.sqrt(n))
+    power = 1 - sp.nct.cdf(crit, n - 1, nc) + sp.nct.cdf(-crit, n - 1, nc)
+    assert 0.78 < power < 0.82
+
+
+def test_iqm_and_probability_of_improvement_by_hand():
+    assert stats.iqm([1, 2, 3, 4, 5, 6, 7, 8]) == pytest.approx(4.5)  # mean of 3, 4, 5, 6
+    assert stats.iqm([0, 0, 1, 1, 1, 1, 100, -100]) == pytest.approx(0.75)  # 0, 1, 1, 1
+    # pairs: 1>0, 1<2, 2>0, 2=2 -> (1 + 0 + 1 + 0.5) / 4
+    x, y = {"w": [1.0, 2.0]}, {"w": [0.0, 2.0]}
+    assert stats.probability_of_improvement(x, y) == pytest.approx(0.625)
+    # averaged over worlds, each world weighted equally
+    x2, y2 = {"a": [1.0, 1.0], "b": [0.0]}, {"a": [0.0], "b": [5.0, 6.0, 7.0]}
+    assert stats.probability_of_improvement(x2, y2) == pytest.approx(0.5)
+    # the same as scipy's Mann-Whitney U / (n m)
+    from scipy import stats as sp
+
+    rng = np.random.default_rng(2)
+    a, b = rng.integers(0, 5, 13).astype(float), rng.integers(0, 5, 9).astype(float)
+    u = sp.mannwhitneyu(a, b).statistic
+    assert stats.probability_of_improvement({"w": a}, {"w": b}) == pytest.approx(u / (13 * 9))
+
+
+def test_holm_by_hand():
+    assert stats.holm([0.01, 0.04, 0.03, 0.2]).tolist() == [True, False, False, False]
+    assert stats.holm([0.001, 0.01, 0.02]).tolist() == [True, True, True]
+    assert stats.holm([0.04, 0.04]).tolist() == [False, False]  # 0.04 > 0.05 / 2
+    # Holm rejects more than Bonferroni: 0.024 > 0.05 / 2 fails Bonferroni, passes Holm's
+    # second step (0.05 / 1) once 0.001 is rejected
+    assert stats.holm([0.001, 0.024]).tolist() == [True, True]
+
+
+def test_aggregates_across_worlds():
+    rng = np.random.default_rng(0)
+    good = {"a": rng.normal(0.9, 0.05, 30), "b": rng.normal(0.8, 0.05, 30)}
+    bad = {"a": rng.normal(0.2, 0.05, 30), "b": rng.normal(0.1, 0.05, 30)}
+    same = {"a": good["a"] + rng.normal(0, 0.001, 30), "b": good["b"] + rng.normal(0, 0.001, 30)}
+    iv = stats.aggregate_iqm(good)
+    assert iv.low < iv.value < iv.high and iv.n == 60
+    assert iv.value == pytest.approx(stats.iqm(np.concatenate(list(good.values()))))
+    # a world of constant scores: every stratified resample has the same IQM
+    flat = stats.aggregate_iqm({"a": np.ones(10), "b": np.ones(10)})
+    assert flat.low == flat.high == 1.0
+    rows = {(r["x"], r["y"]): r for r in stats.improvement_table(
+        {"good": good, "bad": bad, "same": same}, reps=400)}
+    assert rows[("good", "bad")]["poi"].value == 1.0 and rows[("good", "bad")]["better"]
+    assert rows[("bad", "same")]["worse"] and not rows[("bad", "same")]["better"]
+    r = rows[("good", "same")]
+    assert 0.3 < r["poi"].value < 0.7 and not r["better"] and not r["worse"]
+    assert r["poi"].low < 0.5 < r["poi"].high
+
+
+def test_performance_profile_by_hand():
+    prof, lo, hi = stats.performance_profile({"a": [0.0, 1.0], "b": [0.5, 0.5, 0.5, 1.0]},
+                                             [0.25, 0.75])
+    # tau 0.25: a 1/2, b 4/4 -> 0.75; tau 0.75: a 1/2, b 1/4 -> 0.375
+    np.testing.assert_allclose(prof, [0.75, 0.375])
+    assert (lo <= prof).all() and (prof <= hi).all()
+
+
+def test_final_scores_normalise_any_results():
+    class R:
+        returns = np.array([[[0.0, 0.0, 10.0, 30.0]], [[0.0, 0.0, 100.0, 100.0]]])
+
+    np.testing.assert_allclose(stats.final_scores(R, 100.0, window=2), [0.2, 1.0])
+    np.testing.assert_allclose(stats.final_scores(R, 100.0, -100.0, window=1), [0.65, 1.0])
