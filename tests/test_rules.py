@@ -175,29 +175,42 @@ def test_rule_study_preference_needs_the_advantage_beyond_seed_noise():
 
 
 # ----------------------------------------------------------------------------- F4
-def _reloc_case(runs=20, others=19, tde=3, steps=600.0, all_extra=1, low=None):
+def _reloc_case(runs=20, others=19, tde=3, steps=600.0, all_extra=1, low=None, tde_ret=-15.0,
+                other_ret=8.0):
     methods = ("sarsa", "tde", "im", "cm", "cpm")
     rel = {m: np.full(runs, float(tde if m == "tde" else others)) + RNG.integers(0, 2, runs) * (
         m == "tde") for m in methods}
     if low:
         rel[low] = np.full(runs, 10.0)
     allm = {m: rel[m] + all_extra for m in methods}
-    st = {m: np.full((runs, 200), steps) for m in methods}
-    return rel, allm, st
+    st = {m: np.full((runs, 200), steps) + RNG.integers(0, 5, (runs, 200)) for m in methods}
+    ret = {m: np.full((runs, 200), tde_ret if m == "tde" else other_ret)
+           + RNG.normal(0, 1, (runs, 200)) for m in methods}
+    return rel, allm, st, ret
 
 
 def test_rule_relocations_each_condition():
     assert r.rule_relocations(*_reloc_case(), optimum=19).verdict == REPRODUCED
     assert r.rule_relocations(*_reloc_case(steps=60.0), optimum=19).verdict == PARTLY
     assert r.rule_relocations(*_reloc_case(tde=19), optimum=19).verdict == PARTLY  # TDE as good
-    assert r.rule_relocations(*_reloc_case(others=10), optimum=19).verdict == NOT
-    assert r.rule_relocations(*_reloc_case(low="cpm"), optimum=19).verdict == NOT  # one falls
+    # TDE relocates less but earns as much: not "surprisingly bad" on the whole sentence
+    j = r.rule_relocations(*_reloc_case(tde_ret=8.0), optimum=19)
+    assert j.verdict == PARTLY and "lower return than each (paired): no" in j.reason
+    # only TDE's badness holds (others short of the optimum, few steps): partly, from intervals
+    assert r.rule_relocations(*_reloc_case(others=10, steps=60.0, tde=3),
+                              optimum=19).verdict == PARTLY
+    # nothing holds
+    assert r.rule_relocations(*_reloc_case(others=10, tde=19, tde_ret=8.0),
+                              optimum=19).verdict == NOT
+    j = r.rule_relocations(*_reloc_case(low="cpm", tde=12), optimum=19)  # one falls below TDE
+    assert "fewer relocations than each other (paired): no" in j.reason
+    assert j.verdict == NOT and "(n = 20)" in j.primary
 
 
 def test_rule_relocations_counts_as_the_thesis():
     # 17 exploited moves (18 with the final episode's): short of 19 - 1 by the thesis's count
-    rel, allm, st = _reloc_case(others=17)
-    j = r.rule_relocations(rel, allm, st, optimum=19)
+    rel, allm, st, ret = _reloc_case(others=17, tde=17, tde_ret=8.0)
+    j = r.rule_relocations(rel, allm, st, ret, optimum=19)
     assert j.verdict == NOT and "all moves 18.00" in j.lines[0]
 
 
@@ -242,8 +255,11 @@ def test_rule_higher_around_pairs_by_seed():
 # ----------------------------------------------------------------------------- F5c
 def test_rule_sometimes_and_its_wilson_interval():
     assert r.rule_sometimes([True, False, False]).verdict == REPRODUCED
-    assert r.rule_sometimes([True, True]).verdict == PARTLY
+    assert r.rule_sometimes([True] * 20).verdict == REPRODUCED  # every run: the strongest case
+    assert r.rule_sometimes([True] + [False] * 19).verdict == REPRODUCED  # Wilson low > 0
+    assert r.rule_sometimes([False] * 20, [True] + [False] * 19).verdict == PARTLY  # lost
     assert r.rule_sometimes([False, False]).verdict == NOT
+    assert r.rule_sometimes([False, False], [False, False]).verdict == NOT
     k, n = 5, 20
     p, z2 = k / n, Z975 ** 2
     centre = (p + z2 / (2 * n)) / (1 + z2 / n)
@@ -261,13 +277,29 @@ def test_rule_push_unstable_each_condition():
     steady = base.copy()
     steady[:10, 130:] = True  # pushed, but the banana phases last
     assert r.rule_push_unstable(base, steady).verdict == PARTLY
-    assert r.rule_push_unstable(phase, phase).verdict == PARTLY  # unstable, not pushed
+    assert r.rule_push_unstable(phase, phase).verdict == NOT  # unstable, but no push
     assert r.rule_push_unstable(base, base).verdict == NOT
     some_lost = steady.copy()
     some_lost[:3, 230:] = False  # 3 of 10 banana-phase runs lose it (>= 25%)
     assert r.rule_push_unstable(base, some_lost).verdict == REPRODUCED
     some_lost[2, 230:] = True  # 2 of 10 (< 25%)
     assert r.rule_push_unstable(base, some_lost).verdict == PARTLY
+
+
+def test_rule_push_unstable_partly_needs_an_interval_that_excludes_0():
+    """A positive mean difference whose interval includes 0 is no push: 'partly' needs the
+    interval above 0, at its edge too."""
+    E, runs = 300, 20
+    base = np.zeros((runs, E), bool)
+    more = base.copy()
+    more[0, :5] = True  # one run gains 5 banana episodes: mean > 0, interval includes 0
+    j = r.rule_push_unstable(base, more)
+    assert j.verdict == NOT and "push (paired difference CI above 0): no" in j.reason
+    assert "(n = 20)" in j.primary
+    more[:, :5] = True  # every run gains exactly 5: constant, excludes 0
+    more[0, :5] = True
+    j = r.rule_push_unstable(base, more)
+    assert j.verdict == PARTLY  # pushed; no banana phase, so not unstably
 
 
 def test_rule_push_unstable_pairs_by_seed():

@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 
 from .. import thesis
-from ..stats import Interval, mean_interval
+from ..stats import Interval, bootstrap_interval, mean_interval
 
 REPRODUCED, PARTLY, NOT = "reproduced", "partly", "not reproduced"
 VERDICTS = (REPRODUCED, PARTLY, NOT)
@@ -19,12 +19,14 @@ VERDICTS = (REPRODUCED, PARTLY, NOT)
 
 @dataclasses.dataclass
 class Judgement:
-    """A rule's verdict, the one-line reason naming each condition, and the numbers behind it
-    (markdown lines)."""
+    """A rule's verdict, the one-line reason naming each condition, the numbers behind it
+    (markdown lines), and ``primary``: the interval the verdict rests on most, with its n (the
+    verdict table prints it)."""
 
     verdict: str
     reason: str
     lines: list
+    primary: str = ""
 
 
 def combine(verdicts) -> str:
@@ -144,15 +146,21 @@ def best_cells(cells, names, axes, name) -> dict:
 
 
 # ----------------------------------------------------------------------------- text
-def interval(x) -> Interval:
-    """Student-t interval of per-run values (jaxim.stats.mean_interval)."""
-    return mean_interval(np.asarray(x, float))
+def interval(x, unit: bool = False) -> Interval:
+    """Student-t interval of per-run values (jaxim.stats.mean_interval; ``unit``: per-run
+    fractions, so all-0 / all-1 runs get a Wilson interval and the bounds stay in [0, 1])."""
+    return mean_interval(np.asarray(x, float), unit=unit)
+
+
+def steps_interval(x) -> Interval:
+    """Bootstrap (BCa) interval of per-run steps: skewed and >= 0, so never a negative bound
+    (jaxim.stats.bootstrap_interval)."""
+    return bootstrap_interval(np.asarray(x, float))
 
 
 def itext(iv: Interval, digits: int = 2) -> str:
-    """``m [lo, hi] (n = N)``; with one run ``m (n = 1, no interval)``."""
-    if not np.isfinite(iv.low):
-        return f"{iv.value:.{digits}f} (n = {iv.n}, no interval)"
+    """``m [lo, hi] (n = N)``; one run: ``m (n = 1, no interval)``; equal runs: ``m (no
+    variation in N runs)`` (jaxim.stats.Interval.text)."""
     return iv.text(digits)
 
 
