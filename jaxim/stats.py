@@ -127,8 +127,8 @@ def mean_interval(x, level: float = LEVEL, unit: bool = False) -> Interval:
 
 def bootstrap_interval(x, statistic=np.mean, level: float = LEVEL, method: str = "BCa",
                        reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> Interval:
-    """``statistic`` of a 1-D sample with its bootstrap interval (``scipy.stats.bootstrap``;
-    BCa, or ``"percentile"``): for skewed or bounded quantities (steps, episodes), whose
+    """``statistic`` (a NumPy reduction taking ``axis``, e.g. ``np.mean``) of a 1-D sample with
+    its bootstrap interval (``scipy.stats.bootstrap``; BCa, or ``"percentile"``): for skewed or bounded quantities (steps, episodes), whose
     intervals then stay inside the data's range. An all-equal sample is
     :attr:`Interval.constant`."""
     x = np.asarray(x, np.float64).ravel()
@@ -139,9 +139,9 @@ def bootstrap_interval(x, statistic=np.mean, level: float = LEVEL, method: str =
         return Interval(v, float("nan"), float("nan"), 1)
     if np.all(x == x[0]):
         return _constant(x, False)
-    res = _sp.bootstrap((x,), statistic, confidence_level=level, n_resamples=reps,
-                        method=method, random_state=np.random.default_rng(seed),
-                        vectorized=False)
+    res = _sp.bootstrap((x,), lambda v, axis=-1: statistic(v, axis=axis),
+                        confidence_level=level, n_resamples=reps, method=method,
+                        random_state=np.random.default_rng(seed), vectorized=True)
     lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
     if not (np.isfinite(lo) and np.isfinite(hi)):  # BCa undefined (e.g. one odd value)
         lo, hi = np.percentile(res.bootstrap_distribution, [50 * (1 - level),
@@ -210,9 +210,14 @@ def final_scores(result, top: float, bottom: float = 0.0, *, window: int) -> np.
     return (r - bottom) / (top - bottom)
 
 
-def _stratified(scores: dict, rng) -> dict:
-    """One stratified bootstrap resample: runs resampled within each world."""
-    return {w: x[rng.integers(0, x.size, x.size)] for w, x in scores.items()}
+def _resample(scores: dict, reps: int, rng) -> dict:
+    """Stratified bootstrap resamples: for each world, ``[reps, n_world]`` runs drawn with
+    replacement from that world's runs (never across worlds)."""
+    return {w: x[rng.integers(0, x.size, (reps, x.size))] for w, x in scores.items()}
+
+
+def _as_arrays(scores: dict) -> dict:
+    return {w: np.asarray(x, np.float64).ravel() for w, x in scores.items()}
 
 
 def aggregate_iqm(scores: dict, level: float = LEVEL, reps: int = BOOTSTRAP_REPS,
@@ -220,23 +225,28 @@ def aggregate_iqm(scores: dict, level: float = LEVEL, reps: int = BOOTSTRAP_REPS
     """IQM of one method's runs pooled over worlds (``scores``: world -> per-run normalised
     scores) with its stratified bootstrap percentile interval (runs resampled within each
     world); ``n`` is the number of runs pooled."""
-    scores = {w: np.asarray(x, np.float64).ravel() for w, x in scores.items()}
+    scores = _as_arrays(scores)
     pooled = np.concatenate(list(scores.values()))
-    rng = np.random.default_rng(seed)
-    boot = [iqm(np.concatenate(list(_stratified(scores, rng).values()))) for _ in range(reps)]
-    lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)])
+    boot = np.concatenate(list(_resample(scores, reps, np.random.default_rng(seed)).values()),
+                          axis=1)
+    lo, hi = np.percentile(_sp.trim_mean(boot, 0.25, axis=1), [50 * (1 - level),
+                                                               50 * (1 + level)])
     return Interval(iqm(pooled), float(lo), float(hi), int(pooled.size))
+
+
+def _poi(x: dict, y: dict):
+    """P(X > Y) averaged over worlds; arrays ``[..., n]`` (leading axes: resamples)."""
+    vals = []
+    for w in x:
+        d = x[w][..., :, None] - y[w][..., None, :]
+        vals.append((d > 0).mean(axis=(-1, -2)) + 0.5 * (d == 0).mean(axis=(-1, -2)))
+    return np.mean(vals, axis=0)
 
 
 def probability_of_improvement(x: dict, y: dict) -> float:
     """P(X > Y): over worlds, the mean of the chance that a random run of X scores above a
     random run of Y in that world (ties count half; the Mann-Whitney U over n m)."""
-    vals = []
-    for w in x:
-        a, b = np.asarray(x[w], np.float64).ravel(), np.asarray(y[w], np.float64).ravel()
-        d = a[:, None] - b[None, :]
-        vals.append((d > 0).mean() + 0.5 * (d == 0).mean())
-    return float(np.mean(vals))
+    return float(_poi(_as_arrays(x), _as_arrays(y)))
 
 
 def holm(pvalues, alpha: float = 1.0 - LEVEL) -> np.ndarray:
@@ -258,22 +268,20 @@ def improvement_table(scores: dict, level: float = LEVEL, reps: int = BOOTSTRAP_
     """Every pair of methods (``scores``: method -> world -> per-run scores): P(X > Y) with its
     stratified bootstrap interval and a bootstrap p-value for P = 0.5 (twice the smaller share
     of resamples on either side of 0.5), and the Holm-corrected decision over all pairs. Rows
-    ``dict(x, y, poi: Interval, p, better: bool)``; ``better``: X above Y after correction."""
+    ``dict(x, y, poi: Interval, p, better, worse)``; ``better`` / ``worse``: X above / below Y
+    after correction; the interval's ``n`` is the smallest number of runs per world."""
     methods = list(scores)
     rng = np.random.default_rng(seed)
     rows = []
     for i, mx in enumerate(methods):
         for my in methods[i + 1:]:
-            sx = {w: np.asarray(v, np.float64).ravel() for w, v in scores[mx].items()}
-            sy = {w: np.asarray(v, np.float64).ravel() for w, v in scores[my].items()}
-            boot = np.array([probability_of_improvement(_stratified(sx, rng),
-                                                        _stratified(sy, rng))
-                             for _ in range(reps)])
+            sx, sy = _as_arrays(scores[mx]), _as_arrays(scores[my])
+            boot = _poi(_resample(sx, reps, rng), _resample(sy, reps, rng))
             lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)])
             p = min(1.0, 2.0 * min((boot <= 0.5).mean(), (boot >= 0.5).mean()))
-            n = min(v.size for v in sx.values())
-            rows.append(dict(x=mx, y=my, poi=Interval(probability_of_improvement(sx, sy),
-                                                      float(lo), float(hi), int(n)), p=float(p)))
+            n = min(v.size for v in list(sx.values()) + list(sy.values()))
+            rows.append(dict(x=mx, y=my, poi=Interval(float(_poi(sx, sy)), float(lo), float(hi),
+                                                      int(n)), p=float(p)))
     decisions = holm([r["p"] for r in rows], 1.0 - level)
     for r, d in zip(rows, decisions):
         r["better"] = bool(d and r["poi"].value > 0.5)
@@ -286,12 +294,11 @@ def performance_profile(scores: dict, taus) -> tuple:
     score above each ``tau``: ``(profile [taus], low, high)`` with the stratified bootstrap
     percentile band."""
     taus = np.asarray(taus, np.float64)
-    scores = {w: np.asarray(x, np.float64).ravel() for w, x in scores.items()}
+    scores = _as_arrays(scores)
 
-    def prof(s):
-        return np.mean([(x[:, None] > taus[None]).mean(axis=0) for x in s.values()], axis=0)
+    def prof(s):  # arrays [..., n] -> [..., taus]
+        return np.mean([(x[..., :, None] > taus).mean(axis=-2) for x in s.values()], axis=0)
 
-    rng = np.random.default_rng(BOOTSTRAP_SEED)
-    boot = np.array([prof(_stratified(scores, rng)) for _ in range(BOOTSTRAP_REPS // 4)])
+    boot = prof(_resample(scores, BOOTSTRAP_REPS, np.random.default_rng(BOOTSTRAP_SEED)))
     lo, hi = np.percentile(boot, [50 * (1 - LEVEL), 50 * (1 + LEVEL)], axis=0)
     return prof(scores), lo, hi

@@ -114,8 +114,8 @@ def test_bootstrap_interval_is_scipy_s_and_never_negative_for_steps():
     steps = np.concatenate([np.full(45, 20.0), rng.integers(2000, 5000, 5).astype(float)])
     iv = stats.bootstrap_interval(steps)
     ref = sp.bootstrap((steps,), np.mean, n_resamples=stats.BOOTSTRAP_REPS, method="BCa",
-                       random_state=np.random.default_rng(stats.BOOTSTRAP_SEED),
-                       vectorized=False).confidence_interval
+                       random_state=np.random.default_rng(stats.BOOTSTRAP_SEED)
+                       ).confidence_interval
     assert (iv.low, iv.high) == pytest.approx((ref.low, ref.high))
     assert iv.low > 0 and iv.low < steps.mean() < iv.high and iv.n == 50
     t = stats.mean_interval(steps)
