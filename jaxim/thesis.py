@@ -87,6 +87,11 @@ PUBLISHED = {
                "cm": (0.01, 0.25, 0.5), "cpm": (0.01, 0.75, 0.75)},
 }
 
+#: CPM's second published setting on scenario 1 (Fig 3.17 and A.26: "With a set of
+#: epsilon = 0.001, alpha = 0.75, gamma = 0.5 ... a much stronger state-action-function pushing
+#: the agent towards T0"); the first, gamma = 0, is PUBLISHED's (Fig 3.16).
+FIG317_SETTING = (0.001, 0.75, 0.5)
+
 #: Fig 4.7's IM setting on the market (epsilon, alpha, gamma), run with c = -100 and -200.
 FIG47_SETTING = (0.001, 0.75, 0.5)
 #: Fig 4.7's stronger intrinsic constant (§4.2: c = -200 instead of -100).

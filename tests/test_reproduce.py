@@ -45,7 +45,9 @@ class FakeRunner(rp.Runner):
             terminal=rng.integers(-1, env.num_terminals, (n, E)),
             epsilon=rng.random((n, E)), relocations=rng.integers(0, 2, (n, E)),
             visits=rng.integers(0, 9, (n, env.num_states)),
-            last_visit=rng.integers(-1, E, (n, env.num_states)), q=None)
+            last_visit=rng.integers(-1, E, (n, env.num_states)), q=None,
+            target_cell=(rng.integers(1, env.num_cells, (n, E)) if env.relocate_every
+                         else np.full((n, E), -1)))
         self.memo[key] = GridResult(axes=axes, results=res, method=method)
         return self.memo[key]
 
@@ -110,6 +112,8 @@ def test_every_comparison_run_is_the_intended_setting_on_common_seeds(wired):
         assert c == (thesis.C,) and seed == runner_mod.COMPARISON_SEED
         assert seeds == fake.seeds_for(scen)
         wanted = {tuple(settings[scen][s][method][:3]) for s in rp.SOURCES}
+        wanted |= {v for (w, m), v in rp.findings.EXTRA_SETTINGS["fig317"].items()
+                   if (w, m) == (scen, method)}
         got = (thesis.TDE_EPSILON0 if method == "tde" else eps[0], alpha[0], gamma[0])
         if method == "tde":
             wanted = {(thesis.TDE_EPSILON0, a, g) for _, a, g in wanted}
@@ -140,30 +144,42 @@ def test_findings_feed_their_rules_the_intended_arrays(wired):
     for kw, s in zip(calls["rule_converges_by"], srcs):
         eq(kw["hit"], _hit(fake, "two-goals", s, "im", "T0"))
         assert kw["by"] == 120
-    for kw, s in zip(calls["rule_rise_and_fall"], srcs):
+    for kw, s in zip(calls["rule_rise_and_fall"][::2], srcs):
         eq(kw["hit"], _hit(fake, "two-goals", s, "cpm", "T0"))
     (f3c,) = calls["rule_study_preference"]
     assert f3c["returns"] is traps_study[0] and f3c["axes"] is traps_study[1]
+    f2c = calls["rule_rise_and_fall"]
+    assert len(f2c) == 3  # thesis (gamma 0), Fig 3.17 (gamma 0.5), study
+    eq(f2c[1]["hit"], fake.one("two-goals", "cpm", thesis.FIG317_SETTING).terminal == 0)
     for kw, s in zip(calls["rule_sometimes"], srcs):
-        eq(kw["any_hit"], _hit(fake, "market", s, "cpm", "banana").any(axis=1))
+        eq(kw["any_hit"], _hit(fake, "market", s, "cpm", "banana")[:, -40:].any(axis=1))
+        eq(kw["ever_hit"], _hit(fake, "market", s, "cpm", "banana").any(axis=1))
 
 
 def test_comparison_findings_are_judged_at_own_and_at_same_parameters(wired):
     fake, calls, out, _ = wired
     eq = np.testing.assert_array_equal
     by_key = {f.key: f for f in out}
-    for key in ("F3b", "F4", "F5b", "F7"):
-        assert list(by_key[key].judgements) == [rp.findings.LABELS[s] for s in rp.SOURCES]
-    for kw, s in zip(calls["rule_fewer_steps"], rp.SOURCES):
+    L = rp.findings.LABELS
+    for key in ("F5b", "F7"):
+        assert list(by_key[key].judgements) == [L[s] for s in rp.SOURCES]
+    # scenarios 2 and 3: the thesis runs every method at one setting, SARSA's, so its rows and
+    # the same-parameter rows are the same runs, judged once under one label
+    merged = (f"{L['thesis']} = {L['same']} (identical runs: one judgement serves 2 rows)")
+    assert list(by_key["F3b"].judgements) == [merged, L["study"]]
+    assert list(by_key["F4"].judgements) == [merged, L["tde-study"], L["study"]]
+    for kw, s in zip(calls["rule_fewer_steps"], ("thesis", "study")):
         for m, st in kw["steps_by_method"].items():
             eq(st, _res(fake, "traps", s, m).steps)
-    for kw, s in zip(calls["rule_relocations"], rp.SOURCES):
+    for kw, s in zip(calls["rule_relocations"], ("thesis", "tde-study", "study")):
         assert kw["optimum"] == 40 // 10 - 1
         for m in thesis.THESIS_METHODS:
-            rel = _res(fake, "relocating", s, m).relocations
+            src = ("study" if m == "tde" else "thesis") if s == "tde-study" else s
+            rel = _res(fake, "relocating", src, m).relocations
             eq(kw["relocations"][m], exploited_relocations(rel))
             eq(kw["all_moves"][m], rel.sum(axis=1))
-            eq(kw["steps"][m], _res(fake, "relocating", s, m).steps)
+            eq(kw["steps"][m], _res(fake, "relocating", src, m).steps)
+            eq(kw["returns"][m], _res(fake, "relocating", src, m).returns)
     for kw, s in zip(calls["rule_higher_around"], rp.SOURCES):
         assert kw["high"] == ("im", "cpm") and kw["low"] == ("sarsa", "tde", "cm")
         for m, f in kw["final_returns"].items():
@@ -260,6 +276,26 @@ def test_quick_report_every_finding_has_a_verdict(quick_report):
     for key in rp.TITLES:
         assert f"| {key}: " in table
     assert table.count("same parameters") == 4  # F3b, F4, F5b, F7
+    # scenarios 2 and 3 use one setting for every method: those rows are one judgement each
+    assert table.count("identical runs: one judgement serves 2 rows") == 2
+    assert "| F2c: " in table and "Fig 3.17 setting (ε=0.001, α=0.75, γ=0.5)" in table
+    head = table.split("\n|---")[0]
+    assert "primary interval" in head and "robust" in head
+    rows = [r for r in table.splitlines() if r.startswith("| F")]
+    assert all("(n = " in r for r in rows if "F3c" not in r)  # every row says its n
+    assert all(r.rstrip(" |").split("|")[-1].strip() for r in rows)  # a robust cell
+
+
+@pytest.mark.slow
+def test_quick_report_has_no_zero_width_or_negative_step_intervals(quick_report):
+    _, text = quick_report
+    assert not re.search(r"(-?\d+\.\d+) \[\1, \1\]", text)  # no [x, x]: says "no variation"
+    for m in re.finditer(r"steps per episode \*\*[-\d.]+ \[(-?[\d.]+),", text):
+        assert float(m.group(1)) >= 0, m.group(0)
+    for s in ("Across worlds", "Robustness", "Chosen settings against the thesis's"):
+        assert f"\n## {s}" in text
+    agg = text.split("\n## Across worlds")[1].split("\n## ")[0]
+    assert "P(X > Y)" in agg and "Holm" in agg and "aggregate_profiles.png" in agg
 
 
 @pytest.mark.slow
@@ -322,7 +358,7 @@ def test_sensitivity_tables_pair_each_variant_with_the_reference_by_seed():
     a = SimpleNamespace(returns=np.tile(seed, (1, 10)))
     b = SimpleNamespace(returns=np.tile(seed + 2.0, (1, 10)))
     (line,) = paired_lines({"A": a, "B": b}, "A")
-    assert "B − A" in line and "2.00 [2.00, 2.00] (n = 10)" in line
+    assert "B − A" in line and "2.00 (no variation in 10 runs)" in line
 
 
 def test_use_study_results_reads_the_chosen_settings_and_the_traps_study(tmp_path):

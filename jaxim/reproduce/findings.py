@@ -3,9 +3,12 @@ arrays; and :func:`run_findings`, which fetches the arrays and applies the rules
 
 Each :class:`Finding` names its rule (a function of :mod:`jaxim.reproduce.rules`, looked up when
 judged) and an ``inputs(evidence, source)`` function that picks the rule's arguments from
-:class:`Evidence`; the settings sources it is judged at are listed in ``sources``. Comparison
-findings (F3b, F4, F5b, F7) are judged at each method's own setting and at one common setting
-("same"), on the same seeds.
+:class:`Evidence`; the settings sources it is judged at are listed in ``sources``, its figures as
+:class:`jaxim.reproduce.figures.Figure` objects. Comparison findings (F3b, F4, F5b, F7) are
+judged at each method's own setting and at one common setting ("same"), on the same seeds;
+where two sources give every method of the finding's worlds the same setting (the thesis uses one
+setting for all methods on scenarios 2 and 3), the runs are identical and judged once, in one
+row that names both sources.
 """
 
 from __future__ import annotations
@@ -14,19 +17,19 @@ import dataclasses
 from typing import Callable
 
 from .. import thesis
+from . import figures as F
 from . import rules
-from .runner import SOURCE_LABEL
+from .figures import FIG47, FIG47_C, LABELS
 from .verdicts import exploited_relocations, final_mean
 
-FIG47 = thesis.FIG47_SETTING
-FIG47_C = thesis.FIG47_C
 #: The constants of the report's c sweep (§5.3): Fig 4.7's two and their neighbours.
 C_SWEEP = (-25.0, -50.0, thesis.C, FIG47_C, -400.0)
 #: F5c's window: "sometimes" means a banana delivery in the last this many episodes.
 BANANA_WINDOW = 100
 
-LABELS = {**SOURCE_LABEL, "grid": "parameter study arrays",
-          "fig47": "Fig 4.7 setting (ε={:g}, α={:g}, γ={:g})".format(*FIG47)}
+#: Settings of the sources that are not a column of the settings table:
+#: ``{source: {(world, method): (epsilon, alpha, gamma)}}``.
+EXTRA_SETTINGS = {"fig317": {("two-goals", "cpm"): thesis.FIG317_SETTING}}
 
 
 class Evidence:
@@ -39,9 +42,20 @@ class Evidence:
     def env(self, scen):
         return self.runner.env(scen)
 
+    def setting(self, scen, src, method):
+        """``(epsilon, alpha, gamma)`` of ``method`` at source ``src`` (TDE's epsilon: its
+        schedule's start). ``tde-study``: the thesis's, but TDE at its study-best."""
+        if src in EXTRA_SETTINGS:
+            s = EXTRA_SETTINGS[src][(scen, method)]
+        elif src == "tde-study":
+            s = self.settings[scen]["study" if method == "tde" else "thesis"][method]
+        else:
+            s = self.settings[scen][src][method]
+        return (thesis.TDE_EPSILON0 if method == "tde" else s[0], s[1], s[2])
+
     def res(self, scen, src, method):
         """The comparison runs of ``method`` at the ``src`` setting (c = jaxim.thesis.C)."""
-        return self.runner.one(scen, method, self.settings[scen][src][method], label=src)
+        return self.runner.one(scen, method, self.setting(scen, src, method), label=src)
 
     def hit(self, scen, src, method, terminal):
         """``[runs, E]``: the episode ended at the terminal named ``terminal``."""
@@ -69,8 +83,9 @@ class Finding:
     claim: str
     rule: str  # a function name in jaxim.reproduce.rules
     inputs: Callable  # (Evidence, source) -> the rule's keyword arguments
+    worlds: tuple  # the worlds whose runs it reads (for finding identical runs)
     sources: tuple = ("thesis", "study")
-    figures: tuple = ()
+    figures: tuple = ()  # jaxim.reproduce.figures.Figure
     note: Callable | str = ""
 
 
@@ -82,7 +97,7 @@ class FindingResult:
     claim: str
     rule: str
     judgements: dict  # setting label -> Judgement
-    figures: list
+    figures: list  # file names
     note: str = ""
 
 
@@ -100,12 +115,14 @@ def _relocation_inputs(ev, s):
     return dict(relocations={m: exploited_relocations(r.relocations) for m, r in res.items()},
                 all_moves={m: r.relocations.sum(axis=1) for m, r in res.items()},
                 steps={m: r.steps for m, r in res.items()},
+                returns={m: r.returns for m, r in res.items()},
                 optimum=ev.sizes["episodes"]["relocating"] // env.relocate_every - 1)
 
 
 def _banana_any(ev, s):
     hit = ev.hit("market", s, "cpm", "banana")
-    return dict(any_hit=hit[:, -min(BANANA_WINDOW, hit.shape[1]):].any(axis=1))
+    return dict(any_hit=hit[:, -min(BANANA_WINDOW, hit.shape[1]):].any(axis=1),
+                ever_hit=hit.any(axis=1))
 
 
 def _f4_note(ev):
@@ -117,8 +134,7 @@ def _f4_note(ev):
             f"{E // k - 1}) and shows all moves beside it.")
 
 
-def _cmp(scen, sources=("thesis", "study")):
-    return tuple(f"{scen}_{s}.png" for s in sources)
+_cmp = F.comparisons
 
 
 FINDINGS = (
@@ -128,76 +144,81 @@ FINDINGS = (
             "time-steps away from the optimum of 19 actions\" (Fig 4.1)", "rule_gridworld",
             lambda ev, s: dict(steps=ev.res("gridworld", s, "sarsa").steps,
                                optimum=ev.env("gridworld").optimal_steps_by_name()["T0"]),
-            figures=_cmp("gridworld"),
+            worlds=("gridworld",), figures=_cmp("gridworld"),
             note="Fig 4.1 itself uses ε = 0.001; the published setting of §3.2 is ε = 0.0001."),
     Finding("F2a", "Scenario 1: SARSA, TDE and CM converge to T1 (+10)", "§4.2, Fig 4.2",
             "\"a convergence towards the smaller reward for SARSA, TDE and CM\"",
             "rule_converges_to",
             lambda ev, s: dict(fractions=_methods(LOW, lambda m: ev.final_frac(
                 "two-goals", s, m, "T1")), target="T1"),
-            figures=_cmp("two-goals") + ("two-goals_T0.png",)),
+            worlds=("two-goals",), figures=_cmp("two-goals") + (F.TWO_GOALS_T0,)),
     Finding("F2b", "Scenario 1: IM converges to T0 (+100) by about episode 120", "§4.2, Fig 4.2",
             "\"The IM approach is able to converge towards the higher reward of +100 at about "
             "120 episodes of learning\"", "rule_converges_by",
             lambda ev, s: dict(hit=ev.hit("two-goals", s, "im", "T0"), by=120),
-            figures=("two-goals_T0.png",)),
+            worlds=("two-goals",), figures=(F.TWO_GOALS_T0,)),
     Finding("F2c", "Scenario 1: CPM follows IM, then turns away from T0 around episode 100-130",
             "§4.2, Fig 4.2", "\"The CPM approach does follow the IM approach delayed first but "
             "starts to avoid the higher reward at about 100 episodes\"; \"starts to diverge at "
             "about 130 episodes\"", "rule_rise_and_fall",
             lambda ev, s: dict(hit=ev.hit("two-goals", s, "cpm", "T0")),
-            figures=("two-goals_T0.png",)),
+            worlds=("two-goals",), sources=("thesis", "fig317", "study"),
+            figures=(F.TWO_GOALS_T0,),
+            note="The thesis publishes two CPM settings here: γ = 0 (Fig 3.16, the 'thesis "
+                 "parameters' row) and γ = 0.5 (Fig 3.17, A.26); both are judged."),
     Finding("F3a", "Scenario 2: all methods converge to +100", "§4.2, Fig 4.3",
             "\"All approaches converge towards the reward of +100\"", "rule_converges_to",
             lambda ev, s: dict(fractions=_methods(T5, lambda m: ev.final_frac(
                 "traps", s, m, "T0")), target="T0 (+100)"),
-            figures=_cmp("traps")),
+            worlds=("traps",), figures=_cmp("traps")),
     Finding("F3b", "Scenario 2: TDE needs less than half the steps", "§4.2, Fig 4.3",
             "\"The TDE approach achieves full convergence regarding the reward a bit later, but "
             "with less than half of the time-steps required, since learning episode 0\"",
             "rule_fewer_steps",
             lambda ev, s: dict(steps_by_method=_methods(T5, lambda m: ev.res(
                 "traps", s, m).steps)),
-            sources=("thesis", "study", "same"), figures=_cmp("traps", ("thesis", "study"))),
+            worlds=("traps",), sources=("thesis", "study", "same"),
+            figures=_cmp("traps", ("thesis", "study"))),
     Finding("F3c", "Scenario 2: SARSA needs high epsilon and gamma = 1 (Fig A.5)",
             "§3.3.2, §4.1, Fig A.5", "\"indicates the use of a high γ, while using a very high "
             "rate of random exploration (ϵ ≥ 0.05)\"; \"The best results are observed for γ = "
             "1.0\"", "rule_study_preference",
             lambda ev, s: dict(returns=ev.traps_study[0], axes=ev.traps_study[1]),
-            sources=("grid",), figures=("traps_study_sarsa.png",),
+            worlds=("traps",), sources=("grid",), figures=(F.TRAPS_STUDY,),
             note=lambda ev: (f"Study: {len(ev.traps_study[1]['seed'])} seed(s) per setting, "
                              f"horizon {ev.sizes['study_horizon']}.")),
     Finding("F4", "Scenario 3: all but TDE relocate the target 19 times, with 500+ steps per "
             "episode", "§4.2, Fig 4.4", "\"SARSA, IM, CM and CPM converge towards the reward of "
             "+10 and are able to reposition the terminal state 19 times which is the optimum. "
-            "Though they need 500 or more time-steps in every episode\"; \"TDE performs "
-            "surprisingly bad\"", "rule_relocations", _relocation_inputs,
-            sources=("thesis", "study", "same"),
-            figures=_cmp("relocating") + ("relocating_relocations.png",), note=_f4_note),
+            "Though they need 500 or more time-steps in every episode\"; \"While all other "
+            "algorithms perform very well on this domain by choosing a high learning rate and "
+            "low discount factor, TDE performs surprisingly bad\"", "rule_relocations", _relocation_inputs,
+            worlds=("relocating",), sources=("thesis", "tde-study", "study", "same"),
+            figures=_cmp("relocating") + (F.RELOCATIONS,), note=_f4_note),
     Finding("F5a", "Market: SARSA, TDE and CM converge to the apple (+10)", "§4.2, Fig 4.5",
             "\"SARSA, TDE and CM are converging towards the terminal state which is the easiest "
             "to reach but provides the lowest reward of 10\"", "rule_converges_to",
             lambda ev, s: dict(fractions=_methods(LOW, lambda m: ev.final_frac(
                 "market", s, m, "apple")), target="the apple merchant"),
-            figures=_cmp("market") + ("market_terminals.png",)),
+            worlds=("market",), figures=_cmp("market") + (F.MARKET_TERMINALS,)),
     Finding("F5b", "Market: IM and CPM end higher, around +50", "§4.2, Fig 4.5, Fig 4.6",
             "\"these approaches only seem to converge towards the medium reward of 50 ... picking "
             "up an orange\"; \"the superior performance of our IM and CPM approach regarding the "
             "observed reward\"", "rule_higher_around",
             lambda ev, s: dict(final_returns=_methods(T5, lambda m: final_mean(ev.res(
                 "market", s, m).returns)), high=("im", "cpm"), low=LOW),
-            sources=("thesis", "study", "same"),
+            worlds=("market",), sources=("thesis", "study", "same"),
             figures=_cmp("market", ("thesis", "study", "same"))),
     Finding("F5c", "Market: CPM sometimes learns the banana", "§3.5.5, §4.2, Fig A.40",
             "\"even manages to learn to bring a banana to the banana merchant\"",
-            "rule_sometimes", _banana_any, figures=("market_terminals.png",),
+            "rule_sometimes", _banana_any, worlds=("market",), figures=(F.MARKET_TERMINALS,),
             note=f"Window: the last {BANANA_WINDOW} episodes."),
     Finding("F6", "Fig 4.7: c = -200 instead of -100 pushes IM towards the banana, unstably",
             "§4.2, Fig 4.7", "\"The IM approach is starting to converge towards the highest "
             "reward of +100 provided by the banana merchant between episodes 130 and 230. The "
             "agent then goes randomly back\"", "rule_push_unstable",
             lambda ev, s: dict(banana_base=ev.banana(thesis.C), banana_more=ev.banana(FIG47_C)),
-            sources=("fig47",), figures=("fig47_c.png", "fig47_banana.png"),
+            worlds=("market",), sources=("fig47",), figures=(F.FIG47_CURVES, F.FIG47_BANANA),
             note="The thesis shows one run per c; here the runs of both c values share seeds."),
     Finding("F7", "CM converges faster than SARSA (scenario 1 and market)",
             "§4.2 (end), §3.4.2", "\"Our CM approach does not seem to bring many benefits, at "
@@ -206,7 +227,7 @@ FINDINGS = (
             lambda ev, s: dict(pairs={sc: (ev.res(sc, s, "cm").returns,
                                            ev.res(sc, s, "sarsa").returns)
                                       for sc in ("two-goals", "market")}),
-            sources=("thesis", "study", "same"),
+            worlds=("two-goals", "market"), sources=("thesis", "study", "same"),
             figures=_cmp("two-goals", ("thesis", "same")) + _cmp("market", ("thesis", "same"))),
 )
 
@@ -214,14 +235,37 @@ FINDINGS = (
 TITLES = {f.key: f.title for f in FINDINGS}
 
 
+def _runs_key(finding: Finding, ev: Evidence, src: str):
+    """What a source's runs of ``finding`` are: every (world, method, setting) it reads; None
+    for sources that are not per-method settings."""
+    if src in ("grid", "fig47"):
+        return None
+    try:
+        return tuple((w, m, ev.setting(w, src, m)) for w in finding.worlds
+                     for m in thesis.METHODS_BY_SCENARIO[w]
+                     if src not in EXTRA_SETTINGS or (w, m) in EXTRA_SETTINGS[src])
+    except KeyError:
+        return None
+
+
 def judge(finding: Finding, ev: Evidence) -> FindingResult:
-    """Apply ``finding``'s rule to its inputs at each of its sources."""
+    """Apply ``finding``'s rule to its inputs at each of its sources; sources whose runs are
+    identical are judged once, under a label naming every source it serves."""
     rule = getattr(rules, finding.rule)
-    js = {LABELS[s]: rule(**finding.inputs(ev, s)) for s in finding.sources}
+    groups = {}  # runs key (or the source) -> sources
+    for s in finding.sources:
+        key = _runs_key(finding, ev, s)
+        groups.setdefault(s if key is None else key, []).append(s)
+    js = {}
+    for srcs in groups.values():
+        label = LABELS[srcs[0]] if len(srcs) == 1 else (
+            " = ".join(LABELS[s] for s in srcs) + " (identical runs: one judgement serves "
+            f"{len(srcs)} rows)")
+        js[label] = rule(**finding.inputs(ev, srcs[0]))
     note = finding.note(ev) if callable(finding.note) else finding.note
     return FindingResult(finding.key, finding.title, finding.source_text, finding.claim,
                          " ".join((rule.__doc__ or finding.rule).split()), js,
-                         list(finding.figures), note)
+                         [f.name for f in finding.figures], note)
 
 
 def run_findings(runner, settings, traps_study, sizes, fig=None):
@@ -230,7 +274,5 @@ def run_findings(runner, settings, traps_study, sizes, fig=None):
     ev = Evidence(runner, settings, traps_study, sizes)
     out = [judge(f, ev) for f in FINDINGS]
     if fig is not None:
-        from .figures import draw_findings
-
-        draw_findings(ev, {n for f in out for n in f.figures}, fig)
+        F.draw_findings(ev, [f for finding in FINDINGS for f in finding.figures], fig)
     return out
