@@ -1,5 +1,5 @@
 """Figures the reproduction report needs beside the study's: per-episode fractions of runs with
-bands, and relocation counts per method (no JAX here).
+bands, relocation counts per method and performance profiles across worlds (no JAX here).
 
 Each function takes NumPy arrays, returns the ``Figure`` and, given ``path``, saves it as PNG.
 Bands are Student-t 95% intervals over runs (jaxim.stats), clipped to [0, 1] for fractions;
@@ -101,6 +101,24 @@ def relocation_boxes(panels, title: str, path: str | None = None, optimum: int |
         ax.set(xlabel="method", ylabel="relocations per run (thesis count)",
                title=f"{sub} ({n} runs)")
         ax.legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+@deferrable
+def performance_profiles(panels, title: str, path: str | None = None):
+    """One panel per ``(subtitle, taus [K], {method: (profile [K], low [K], high [K])})``: the
+    fraction of runs whose normalised score exceeds tau (Agarwal et al. 2021's performance
+    profile), with its stratified bootstrap 95% band, one curve per method in its colour."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 4.2), squeeze=False)
+    for ax, (sub, taus, per_method) in zip(axes[0], panels):
+        for m, (prof, lo, hi) in per_method.items():
+            line, = ax.plot(taus, prof, label=m.upper(), color=METHOD_COLOURS.get(m), lw=1.4)
+            ax.fill_between(taus, lo, hi, color=line.get_color(), alpha=0.18, lw=0)
+        ax.set(xlabel="normalised final return τ (1 = the world's largest terminal reward)",
+               ylabel="fraction of runs with score > τ", title=sub, ylim=(-0.02, 1.02))
+        ax.legend(fontsize=7, title="stratified bootstrap 95% band", title_fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
     return save_figure(fig, path)

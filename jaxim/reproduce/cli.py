@@ -10,6 +10,7 @@ import time
 from .. import thesis
 from ..study.cli import QUICK as STUDY_QUICK
 from .findings import run_findings
+from .picks import run_evidence
 from .runner import Runner, choose_settings
 from .sections import run_future, run_sensitivity
 from .writer import write_report
@@ -97,11 +98,13 @@ def main(argv=None) -> int:
 
     with plots.batch():  # the figures are drawn at the block's end, on every core
         findings = run_findings(runner, settings, traps_study, sizes, fig)
+        extra = run_evidence(runner, settings, traps_study, sizes, findings, fig)
         sens = run_sensitivity(runner, settings, sizes, fig)
         future = run_future(runner, settings, sizes, fig)
     seconds = time.perf_counter() - t0
     path = os.path.join(args.out, "reproduction.md")
-    write_report(path, args, argv, sizes, settings, findings, sens, future, runner, seconds)
+    write_report(path, args, argv, sizes, settings, findings, sens, future, runner, seconds,
+                 extra)
     runner.log(f"wrote {path} in {seconds:.1f} s")
     for f in findings:
         for label, j in f.judgements.items():

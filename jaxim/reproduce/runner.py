@@ -48,11 +48,16 @@ class Runner:
             print(f"[{time.perf_counter() - self.t0:7.1f} s] {text}", file=sys.stderr, flush=True)
 
     def env(self, scenario, **kw):
+        """The world ``scenario`` with keyword overrides; ``variant``: another reconstruction of
+        its layout (jaxim.envs.variants)."""
         from ..envs import make
+        from ..envs.variants import make_variant
 
         key = (scenario, tuple(sorted(kw.items())))
         if key not in self.envs:
-            self.envs[key] = make(scenario, **kw)
+            variant = kw.pop("variant", None)
+            self.envs[key] = (make(scenario, **kw) if variant is None
+                              else make_variant(scenario, variant, **kw))
         return self.envs[key]
 
     def grid(self, scenario, method, epsilon, alpha, gamma, seeds, *, c=None,

@@ -10,10 +10,12 @@ import os
 from .. import thesis
 from ..io import atomic_text
 from .findings import TITLES
+from .robustness import robust_text
 from .runner import COMPARISON_SEED, SOURCE_LABEL, SOURCES, STUDY_SEED
 
 #: Section headings of the report, in order (the tests check each is present).
-SECTIONS = ("Sizes and seeds", "Settings compared", "Verdicts", "Findings",
+SECTIONS = ("Sizes and seeds", "Settings compared", "Chosen settings against the thesis's",
+            "Verdicts", "Findings", "Across worlds", "Robustness",
             "Sensitivity to the open choices", "The thesis's future work", "What is missing")
 
 
@@ -51,8 +53,10 @@ def _sizes(sizes, args):
          + (" — chosen settings read from results/ where present (--use-study-results)"
             if args.use_study_results else "") + " |",
          "| best setting | jaxim.study.best_setting's default criterion (docs/design.md §3.9) |",
-         "| intervals | 95%: Student-t over runs for means, Wilson for fractions of runs, "
-         "paired Student-t over common seeds for every comparison; n given with each |", ""]
+         "| intervals | 95%: Student-t over runs for means, bootstrap (BCa) for steps, Wilson "
+         "for fractions of runs (and for per-run fractions that are all 0 or all 1), paired "
+         "Student-t over common seeds for every comparison; runs that are all equal say \"no "
+         "variation in n runs\"; n given with each |", ""]
     if sizes["study_horizon"] < sizes["horizon"] or sizes["study_seeds"] < thesis.STUDY_SEEDS:
         L += [f"The parameter study is smaller than the comparisons' sizes (the thesis: "
               f"{thesis.STUDY_SEEDS} seeds, horizon {thesis.HORIZON}): {sizes['study_seeds']} "
@@ -79,12 +83,18 @@ def _settings(settings):
                 "tuning.", ""]
 
 
-def _findings(findings):
-    L = ["## Verdicts", "", "| finding | thesis | jaxim | verdict |", "|---|---|---|---|"]
+def _findings(findings, robustness=None):
+    L = ["## Verdicts", "", "Primary interval: the interval the verdict rests on most, with its "
+         "n. Robust: the same verdict under every check of the section *Robustness* (other "
+         "layout reconstructions, twice the seeds), else the checks that differ.", "",
+         "| finding | thesis | jaxim | primary interval | verdict | robust |",
+         "|---|---|---|---|---|---|"]
     for f in findings:
         for label, j in f.judgements.items():
+            rob = ("not run" if robustness is None else
+                   robust_text(j.verdict, robustness.verdicts[f.key][label]))
             L.append(f"| {f.key}: {TITLES[f.key]} | {f.source_text} | {label}: {j.reason} | "
-                     f"**{j.verdict}** |")
+                     f"{j.primary or '—'} | **{j.verdict}** | {rob} |")
     L += ["", "## Findings", ""]
     for f in findings:
         L += [f"### {f.key}. {f.title}", "", f"**Thesis** ({f.source_text}): {f.claim}.", "",
@@ -98,8 +108,36 @@ def _findings(findings):
     return L
 
 
-def write_report(path, args, argv, sizes, settings, findings, sens, future, runner, seconds):
-    """Write the report to ``path`` (atomically) and return its text."""
+def _robustness(rob):
+    if rob is None:
+        return []
+    L = ["## Robustness", "",
+         "Every finding is judged again under each check below, at the same compared settings "
+         "(the settings chosen on the default layouts; the parameter study is not re-run per "
+         "variant, which keeps the whole report within about an hour on 2 cores); the verdict "
+         "table's *robust* column gives the outcome. The layout variants are other "
+         "reconstructions that keep every sentence the thesis gives about each world "
+         "(docs/design.md §2.5, `jaxim.envs.variants`, each checked by BFS in "
+         "tests/test_variants.py); the seeds check reruns the comparisons on twice the seeds "
+         "(the first half are the report's own runs). F3c reads the parameter study's arrays "
+         "and is not re-run.", ""]
+    L += [f"- **{k}**: {d}" for k, d in rob.described.items()]
+    L += ["", "Float64 Q tables are not checked: the engine packs its lanes' state in 32-bit "
+          "words, so its Q tables are float32; a verdict that hinges on exact ties between Q "
+          "values (F2c at the second CPM setting is the suspected case) can only be confirmed "
+          "in float64 by an independent implementation.", "",
+          "Smallest difference the doubled seeds detect (paired final return, 80% power, 5% "
+          "two-sided, from the spread of the paired differences SARSA − each method at the "
+          "thesis's settings):", ""] + rob.seeds_note + [""]
+    return L
+
+
+def write_report(path, args, argv, sizes, settings, findings, sens, future, runner, seconds,
+                 extra=None):
+    """Write the report to ``path`` (atomically) and return its text. ``extra``: the picks,
+    aggregate and robustness sections (``{"picks": lines, "aggregate": lines, "robustness":
+    Robustness}``), where they ran."""
+    extra = extra or {}
     now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     cmd = "python -m jaxim.reproduce" + ("" if not argv else " " + " ".join(argv))
     L = ["# Reproduction report: the thesis's findings in jaxim", "",
@@ -116,7 +154,13 @@ def write_report(path, args, argv, sizes, settings, findings, sens, future, runn
           "runs with its 95% interval and n; comparisons as paired differences over common "
           "seeds) and a verdict, with the thesis's published parameters, with the best settings "
           "of the parameter study and, for comparisons, with every method at one setting.", ""]
-    L += _sizes(sizes, args) + _settings(settings) + _findings(findings)
+    L += _sizes(sizes, args) + _settings(settings)
+    if "picks" in extra:
+        L += ["## Chosen settings against the thesis's", ""] + extra["picks"]
+    L += _findings(findings, extra.get("robustness"))
+    if "aggregate" in extra:
+        L += ["## Across worlds", ""] + extra["aggregate"]
+    L += _robustness(extra.get("robustness"))
     L += ["## Sensitivity to the open choices", "",
           "docs/design.md §3 lists the choices the thesis leaves open. Each table: final return "
           "and steps (last 20% of episodes, mean [95% CI] (n runs)), the fraction of those "

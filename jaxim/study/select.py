@@ -159,6 +159,16 @@ def rank_settings(grid_result, env=None, criterion_name: str | None = None, top:
              "runs": int(n), "steps": float(cell_steps[i])} for i in order[:top]]
 
 
+def run_scores(res, env, criterion_name: str | None = None):
+    """The criterion's per-run ``(score, steps)`` ``[runs]`` of one batch of runs (engine
+    ``Results`` or anything with ``returns``, ``steps``, ``terminal`` ``[runs, E]``): a chosen
+    cell's score on other seeds than the study's."""
+    crit = criterion(criterion_name)
+    p = episode_optimum(env, res.terminal, getattr(res, "target_cell", None))
+    return crit.per_run(np.asarray(res.returns), np.asarray(res.steps),
+                        np.asarray(res.terminal), p)
+
+
 def best_setting(grid_result, env=None, criterion_name: str | None = None):
     """Stage (b): ``(setting, score, steps)`` of the best cell under the criterion (default
     ``efficient-return``; see :data:`CRITERIA` and the module docstring)."""

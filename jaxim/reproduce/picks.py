@@ -1,0 +1,173 @@
+"""Two report sections that judge the settings and the methods as a whole rather than one claim.
+
+* :func:`picks_section`: every world's chosen ("study") setting beside the thesis's published
+  one, on the thesis's own measures (final return, final steps, time-outs, relocations), on the
+  comparison seeds (fresh: the study ran on other seeds), paired by seed; and the chosen cell's
+  criterion score on those fresh seeds beside its study score (the winner's curse).
+* :func:`aggregate_section`: across worlds, the IQM of each method's normalised final return
+  with stratified bootstrap intervals, the probability of improvement of every pair with
+  Holm-corrected decisions, and performance profiles (jaxim.stats).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import stats, thesis
+from ..study.select import criterion, rank_settings, run_scores
+from .figures import WORLD
+from .runner import COMPARISON_SEED, STUDY_SEED, study_grid
+from .verdicts import exploited_relocations, final_mean, interval, itext, steps_interval
+
+#: The worlds the aggregate pools (the first grid world has SARSA only).
+AGGREGATE_WORLDS = ("two-goals", "traps", "relocating", "market")
+#: Thresholds of the performance profile (normalised final return).
+PROFILE_TAUS = np.linspace(-0.2, 1.0, 61)
+
+#: name -> (per-run values of Results and world, interval function, better direction)
+MEASURES = {
+    "final return": (lambda r, e: final_mean(r.returns), interval, +1),
+    "final steps": (lambda r, e: final_mean(r.steps), steps_interval, -1),
+    "final time-outs": (lambda r, e: final_mean(r.terminal < 0),
+                        lambda x: interval(x, unit=True), -1),
+    "relocations": (lambda r, e: exploited_relocations(r.relocations), interval, +1),
+}
+
+
+def _measures(env):
+    return [k for k in MEASURES if k != "relocations" or env.relocate_every]
+
+
+def _setting(s, method):
+    return ("schedule" if method == "tde" else f"{s[0]:g}") + f", {s[1]:g}, {s[2]:g}"
+
+
+def _study_score(runner, sizes, settings, scen, m, env):
+    """The chosen cell's study score (mean over the study's seeds, t interval), if the study ran
+    in this process (not read from results/)."""
+    if not str(settings[scen]["study"][m][3]).startswith("parameter study here"):
+        return "from results/"
+    grid = study_grid(sizes)
+    eps = [thesis.TDE_EPSILON0] if m == "tde" else grid["epsilon"]
+    g = runner.grid(scen, m, eps, grid["alpha"], grid["gamma"], sizes["study_seeds"],
+                    seed=STUDY_SEED, horizon=sizes["study_horizon"], label="parameter study")
+    top = rank_settings(g, env, top=1)[0]
+    iv = stats.Interval(top["score"], top["score"] - top["score_ci95"],
+                        top["score"] + top["score_ci95"], top["runs"])
+    return itext(iv)
+
+
+def is_worse(d: stats.Interval, sign: int) -> bool:
+    """Whether a paired difference lies on the worse side of 0 (``sign``: +1 where more is
+    better); a constant difference (no variation) by its sign."""
+    if d.constant:
+        return bool(d.value * sign < 0)
+    return bool(d.high < 0) if sign > 0 else bool(d.low > 0)
+
+
+def _verdict(diffs):
+    worse = [f"{k} {itext(d, 1)}" for k, (d, sign) in diffs.items() if is_worse(d, sign)]
+    return "at least as good on every measure" if not worse else "**worse**: " + "; ".join(worse)
+
+
+def picks_section(runner, settings, sizes) -> list:
+    """Markdown lines: per world and method, the thesis's setting and the chosen one on the
+    thesis's measures and the criterion, the paired differences, and which is worse where."""
+    crit = criterion(None).name
+    L = ["Each world's chosen setting (the parameter study's best under the default criterion, "
+         f"`{crit}`) beside the thesis's published setting, on the comparison seeds (base seed "
+         f"{COMPARISON_SEED}; the study ran on base seed {STUDY_SEED}, so these are fresh seeds), "
+         "on the thesis's own measures over the last 20% of episodes. Differences are chosen "
+         "minus thesis, paired by seed; a difference whose 95% interval lies on the worse side "
+         "of 0 is named in the last column. *criterion* columns: the chosen cell's score in the "
+         "study and on the fresh seeds (a drop is the winner's curse of picking the best of many "
+         "noisy cells).", ""]
+    for scen in thesis.SCENARIOS:
+        env = runner.env(scen)
+        names = _measures(env)
+        head = (["method", "setting (ε, α, γ)"] + names + ["criterion: study", "criterion: fresh",
+                                                         "chosen − thesis (paired)", "verdict"])
+        L += [f"**{WORLD[scen]}** ({runner.seeds_for(scen)} seeds)", "",
+              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for m in thesis.METHODS_BY_SCENARIO[scen]:
+            th, st = settings[scen]["thesis"][m], settings[scen]["study"][m]
+            r_th = runner.one(scen, m, th, label="thesis")
+            r_st = runner.one(scen, m, st, label="study")
+            same = tuple(th[1:3]) == tuple(st[1:3]) and (m == "tde" or th[0] == st[0])
+            for label, s, res in (("thesis", th, r_th), ("chosen", st, r_st)):
+                vals = [MEASURES[k][1](MEASURES[k][0](res, env)) for k in names]
+                score, _ = run_scores(res, env)
+                cells = [f"{m.upper()} {label}", _setting(s, m)] + [
+                    itext(v, 1 if k == "final steps" else 2) for k, v in zip(names, vals)]
+                if label == "thesis":
+                    cells += ["", itext(interval(score)), "", ""]
+                else:
+                    diffs = {k: (stats.paired_difference(MEASURES[k][0](r_st, env),
+                                                         MEASURES[k][0](r_th, env)),
+                                 MEASURES[k][2]) for k in names}
+                    cells += [_study_score(runner, sizes, settings, scen, m, env),
+                              itext(interval(score)),
+                              "same setting" if same else "; ".join(
+                                  f"{k} {itext(d, 1)}" for k, (d, _) in diffs.items()),
+                              "same setting" if same else _verdict(diffs)]
+                L.append("| " + " | ".join(cells) + " |")
+        L.append("")
+    return L
+
+
+def normalised(runner, scen, res):
+    """Per run, the final return over the world's largest terminal reward (0: nothing, 1: the
+    richest terminal every episode without a wall bump)."""
+    env = runner.env(scen)
+    return stats.final_scores(res, float(np.max(env.terminal_rewards)),
+                              window=thesis.final_window(res.returns.shape[-1]))
+
+
+def aggregate_section(runner, settings, sizes, fig) -> list:
+    """Markdown lines and the performance-profile figure: IQM per method across
+    :data:`AGGREGATE_WORLDS`, probability of improvement per pair (Holm), at the thesis's and
+    at the chosen settings."""
+    methods = thesis.THESIS_METHODS
+    L = ["Normalised final return: per run, the mean external return of the last 20% of "
+         "episodes divided by the world's largest terminal reward (two goals 100, traps 100, "
+         "relocating 10, market 100). Pooled over the worlds "
+         f"{', '.join(AGGREGATE_WORLDS)}: the interquartile mean (IQM) per method with a "
+         f"stratified bootstrap 95% interval ({stats.BOOTSTRAP_REPS} resamples, runs resampled "
+         "within each world), and for every pair of methods the probability of improvement "
+         "P(X > Y) (the chance that a run of X beats a run of Y in the same world, averaged over "
+         "worlds) with its stratified bootstrap interval and a bootstrap p-value for P = 0.5; "
+         f"decisions are Holm-corrected over the {len(methods) * (len(methods) - 1) // 2} pairs "
+         "at family-wise level 0.05 (Agarwal et al. 2021).", ""]
+    panels = []
+    for src in ("thesis", "study"):
+        scores = {m: {w: normalised(runner, w, runner.one(w, m, settings[w][src][m], label=src))
+                      for w in AGGREGATE_WORLDS} for m in methods}
+        L += [f"**{src} settings.**", "", "| method | IQM of normalised final return |",
+              "|---|---|"]
+        L += [f"| {m.upper()} | {itext(stats.aggregate_iqm(scores[m]))} |" for m in methods]
+        L += ["", "| X | Y | P(X > Y) [95% CI] | p (P = 0.5) | Holm decision |",
+              "|---|---|---|---|---|"]
+        for row in stats.improvement_table(scores):
+            d = ("X better" if row["better"] else "Y better" if row["worse"]
+                 else "no decision")
+            L.append(f"| {row['x'].upper()} | {row['y'].upper()} | {itext(row['poi'])} | "
+                     f"{row['p']:.4f} | {d} |")
+        L.append("")
+        panels.append((f"{src} settings", PROFILE_TAUS,
+                       {m: stats.performance_profile(scores[m], PROFILE_TAUS) for m in methods}))
+    from ..plots import report as report_plots
+
+    report_plots.performance_profiles(
+        panels, "performance profiles over " + ", ".join(AGGREGATE_WORLDS) + " (runs pooled, "
+        "each world weighted equally)", fig("aggregate_profiles.png"))
+    return L + ["![performance profiles](figures/aggregate_profiles.png)", ""]
+
+
+def run_evidence(runner, settings, traps_study, sizes, findings, fig) -> dict:
+    """The report's sections beyond the findings: the chosen settings against the thesis's,
+    the aggregate across worlds and the robustness checks (jaxim.reproduce.robustness)."""
+    from .robustness import run_robustness
+
+    return {"picks": picks_section(runner, settings, sizes),
+            "aggregate": aggregate_section(runner, settings, sizes, fig),
+            "robustness": run_robustness(runner, settings, traps_study, sizes, findings)}

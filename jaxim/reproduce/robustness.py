@@ -1,0 +1,132 @@
+"""Robustness of every verdict: the findings judged again on other layout reconstructions
+(jaxim.envs.variants) and on twice the seeds, at the same compared settings (the parameter study
+is not re-run per variant: the settings stay the ones chosen on the default layouts).
+
+A verdict is *robust* when every check gives the same verdict; otherwise the report names the
+checks that differ. Float64 Q tables are not among the checks: the engine's lanes pack 32-bit
+words, so its Q tables are float32 (the report says so).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .. import stats, thesis
+from ..envs import variants
+from .findings import FINDINGS, Evidence, judge
+from .verdicts import final_mean
+
+
+class CheckRunner:
+    """A view of a :class:`~jaxim.reproduce.runner.Runner` whose worlds are the variants in
+    ``layouts`` (world -> variant name; others the default) and whose comparisons run on
+    ``seeds`` (world -> seeds; others the runner's). Runs are memoised in the runner."""
+
+    def __init__(self, runner, layouts=None, seeds=None):
+        self.runner, self.layouts, self.seeds = runner, dict(layouts or {}), dict(seeds or {})
+        self.sizes = runner.sizes
+
+    def _kw(self, scen, env_kw):
+        kw = dict(env_kw or {})
+        if scen in self.layouts:
+            kw["variant"] = self.layouts[scen]
+        return kw
+
+    def env(self, scen, **kw):
+        return self.runner.env(scen, **self._kw(scen, kw))
+
+    def seeds_for(self, scen):
+        return self.seeds.get(scen, self.runner.seeds_for(scen))
+
+    def grid(self, scen, method, epsilon, alpha, gamma, seeds, *, env_kw=None, **kw):
+        return self.runner.grid(scen, method, epsilon, alpha, gamma, seeds,
+                                env_kw=self._kw(scen, env_kw), **kw)
+
+    def one(self, scen, method, setting, seeds=None, *, env_kw=None, **kw):
+        seeds = self.seeds_for(scen) if seeds is None else seeds
+        return self.runner.one(scen, method, setting, seeds, env_kw=self._kw(scen, env_kw), **kw)
+
+
+def checks(runner, sizes) -> list:
+    """``[(name, CheckRunner)]``: each layout variant (the i-th of every world at once; with
+    ``sizes["trim"]`` only the first grid world's first, to keep --quick's compiles few), and
+    twice the comparison seeds."""
+    worlds = ("gridworld",) if sizes.get("trim") else thesis.SCENARIOS
+    count = 1 if sizes.get("trim") else max(len(variants.names(w)) for w in worlds)
+    out = []
+    for i in range(count):
+        lay = {w: variants.names(w)[i] for w in worlds if i < len(variants.names(w))}
+        name = "layouts " + ", ".join(f"{w} {v}" for w, v in lay.items())
+        out.append((f"layouts #{i + 1}", name, CheckRunner(runner, layouts=lay)))
+    seeds = {w: 2 * runner.seeds_for(w) for w in thesis.SCENARIOS}
+    out.append((f"{2 * sizes['seeds']} seeds", f"{2 * sizes['seeds']} seeds "
+                f"({2 * sizes['market_seeds']} on the market)", CheckRunner(runner, seeds=seeds)))
+    return out
+
+
+@dataclasses.dataclass
+class Robustness:
+    """Per finding and verdict row, each check's verdict (None: not re-run), the checks'
+    descriptions, and the seeds note."""
+
+    verdicts: dict  # key -> label -> {check: verdict or None}
+    described: dict  # check -> description
+    seeds_note: list
+
+
+def run_robustness(runner, settings, traps_study, sizes, results) -> Robustness:
+    """Judge every finding (but F3c, which reads the study's arrays) under each check."""
+    out = {f.key: {label: {} for label in f.judgements} for f in results}
+    described = {}
+    for short, desc, view in checks(runner, sizes):
+        described[short] = desc
+        s = dict(sizes)
+        if short.endswith("seeds"):
+            s["market_seeds"] = view.seeds_for("market")
+        ev = Evidence(view, settings, traps_study, s)
+        for f in FINDINGS:
+            rows = out[f.key]
+            if "grid" in f.sources:
+                for label in rows:
+                    rows[label][short] = None
+                continue
+            got = judge(f, ev).judgements
+            for label in rows:
+                rows[label][short] = got[label].verdict if label in got else None
+    return Robustness(out, described, _seeds_note(runner, settings, sizes))
+
+
+def robust_text(main_verdict: str, per_check: dict) -> str:
+    """The verdict table's *robust* cell: "yes" if every check that ran agrees, else the
+    checks that differ and what they say."""
+    ran = {k: v for k, v in per_check.items() if v is not None}
+    if not ran:
+        return "not re-run (study arrays)"
+    differ = [f"{k}: {v}" for k, v in ran.items() if v != main_verdict]
+    return "yes" if not differ else "no — " + "; ".join(differ)
+
+
+def _seeds_note(runner, settings, sizes) -> list:
+    """The smallest paired difference of final return the doubled seeds detect (80% power,
+    5% two-sided), per world at the thesis's settings: SARSA against each other method."""
+    lines = []
+    for scen in thesis.SCENARIOS:
+        ms = thesis.METHODS_BY_SCENARIO[scen]
+        if len(ms) < 2:
+            continue
+        n = 2 * runner.seeds_for(scen)
+        base = final_mean(runner.one(scen, "sarsa", settings[scen]["thesis"]["sarsa"], n,
+                                     label="robustness seeds").returns)
+        sds = []
+        for m in ms[1:]:
+            other = final_mean(runner.one(scen, m, settings[scen]["thesis"][m], n,
+                                          label="robustness seeds").returns)
+            sds.append(float(np.std(other - base, ddof=1)))
+        sd = float(np.median(sds))
+        lines.append(f"- {scen}: n = {n} paired runs, median sd of the paired differences "
+                     f"{sd:.2f} → smallest detectable difference in final return "
+                     f"{stats.detectable_difference(sd, n):.2f} (at n = {n // 2}: "
+                     f"{stats.detectable_difference(sd, n // 2):.2f})")
+    return lines

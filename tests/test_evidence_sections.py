@@ -1,0 +1,86 @@
+"""jaxim.reproduce.picks and .robustness: the chosen-vs-thesis table, the aggregate across worlds
+and the robustness checks, on the recording fake runner of test_reproduce."""
+
+import numpy as np
+import pytest
+
+from jaxim import stats, thesis
+from jaxim.envs import variants
+from jaxim.reproduce import picks, robustness
+from jaxim.reproduce.verdicts import NOT, PARTLY, REPRODUCED
+from test_reproduce import FakeRunner, _settings, _sizes
+
+
+def test_is_worse_at_its_edges():
+    iv = stats.Interval
+    assert picks.is_worse(iv(-2.0, -3.0, -0.1, 20), +1)  # less of a good thing
+    assert not picks.is_worse(iv(-2.0, -3.0, 0.0, 20), +1)  # touches 0: no evidence
+    assert picks.is_worse(iv(5.0, 0.1, 9.0, 20), -1)  # more steps
+    assert not picks.is_worse(iv(5.0, -0.1, 9.0, 20), -1)
+    assert picks.is_worse(iv(-1.0, -1.0, -1.0, 20), +1)  # constant: by its sign
+    assert not picks.is_worse(iv(0.0, 0.0, 0.0, 20), +1)
+
+
+def test_robust_text():
+    assert robustness.robust_text(REPRODUCED, {"a": REPRODUCED, "b": REPRODUCED}) == "yes"
+    t = robustness.robust_text(REPRODUCED, {"a": REPRODUCED, "b": PARTLY, "c": None})
+    assert t == "no — b: partly"
+    assert robustness.robust_text(NOT, {"a": None}) == "not re-run (study arrays)"
+
+
+def test_check_runner_runs_the_variants_and_the_doubled_seeds():
+    sizes = dict(_sizes(), trim=False)
+    fake = FakeRunner(sizes)
+    cks = robustness.checks(fake, sizes)
+    assert [c[0] for c in cks] == ["layouts #1", "layouts #2", f"{2 * sizes['seeds']} seeds"]
+    _, _, lay = cks[0]
+    s = thesis.published_setting("traps", "sarsa")
+    lay.one("traps", "sarsa", s)
+    assert fake.requests[-1][10] == (("variant", variants.names("traps")[0]),)
+    assert lay.env("market").layout.text == variants.make_variant(
+        "market", variants.names("market")[0]).layout.text
+    _, _, dbl = cks[-1]
+    dbl.one("traps", "sarsa", s)
+    assert fake.requests[-1][6] == 2 * fake.seeds_for("traps") and fake.requests[-1][10] == ()
+
+
+def test_robustness_judges_every_finding_under_every_check(tmp_path):
+    sizes = _sizes()  # trim: the first grid world's first variant only
+    fake = FakeRunner(sizes)
+    traps_study = (np.random.default_rng(9).normal(size=(2, 1, 2, 2, 40)),
+                   {"epsilon": [0.01, 0.1], "alpha": [0.5], "gamma": [0.5, 1.0], "seed": [0, 1]})
+    from jaxim import reproduce as rp
+
+    results = rp.run_findings(fake, _settings(), traps_study, sizes, fig=None)
+    rob = robustness.run_robustness(fake, _settings(), traps_study, sizes, results)
+    assert list(rob.described) == ["layouts #1", f"{2 * sizes['seeds']} seeds"]
+    for f in results:
+        for label in f.judgements:
+            per = rob.verdicts[f.key][label]
+            assert set(per) == set(rob.described)
+            assert all((v is None) == (f.key == "F3c") for v in per.values())
+    assert any("smallest detectable difference" in line for line in rob.seeds_note)
+    # the layout check re-ran the first grid world on its variant, nothing else
+    varied = {k[0] for k in fake.requests if k[10]}
+    assert varied == {"gridworld"}
+
+
+def test_picks_and_aggregate_sections_render(tmp_path):
+    sizes = _sizes()
+    fake = FakeRunner(sizes)
+    lines = picks.picks_section(fake, _settings(), sizes)
+    text = "\n".join(lines)
+    for scen in thesis.SCENARIOS:
+        for m in thesis.METHODS_BY_SCENARIO[scen]:
+            assert f"| {m.upper()} chosen |" in text and f"| {m.upper()} thesis |" in text
+    assert "relocations" in text
+    assert text.count("at least as good") + text.count("**worse**") + text.count(
+        "same setting | same setting") == sum(len(thesis.METHODS_BY_SCENARIO[w])
+                                              for w in thesis.SCENARIOS)
+    agg = picks.aggregate_section(fake, _settings(), sizes, lambda n: str(tmp_path / n))
+    agg_text = "\n".join(agg)
+    iqm_rows = [ln for ln in agg if ln.startswith("| CPM |")]
+    assert len(iqm_rows) == 2 and "(n = " in iqm_rows[0] and "Holm" in agg_text
+    assert sum(ln.startswith("| SARSA | ") and "no decision" in ln or "better" in ln
+               for ln in agg) >= 8  # 4 pairs with SARSA per source
+    assert (tmp_path / "aggregate_profiles.png").stat().st_size > 1000
