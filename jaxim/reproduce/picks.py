@@ -153,7 +153,8 @@ def aggregate_section(runner, settings, sizes, fig) -> list:
             L.append(f"| {row['x'].upper()} | {row['y'].upper()} | {itext(row['poi'])} | "
                      f"{row['p']:.4f} | {d} |")
         L.append("")
-        panels.append((f"{src} settings", PROFILE_TAUS,
+        runs = sum(len(v) for v in scores[methods[0]].values())
+        panels.append((f"{src} settings ({runs} runs per method)", PROFILE_TAUS,
                        {m: stats.performance_profile(scores[m], PROFILE_TAUS) for m in methods}))
     from ..plots import report as report_plots
 

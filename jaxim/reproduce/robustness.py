@@ -46,6 +46,8 @@ class CheckRunner:
 
     def one(self, scen, method, setting, seeds=None, *, env_kw=None, **kw):
         seeds = self.seeds_for(scen) if seeds is None else seeds
+        if scen in self.layouts:  # the progress line names the layout
+            kw["label"] = f"{kw.get('label', '')} [{self.layouts[scen]} layout]"
         return self.runner.one(scen, method, setting, seeds, env_kw=self._kw(scen, env_kw), **kw)
 
 
@@ -123,7 +125,13 @@ def _seeds_note(runner, settings, sizes) -> list:
         for m in ms[1:]:
             other = final_mean(runner.one(scen, m, settings[scen]["thesis"][m], n,
                                           label="robustness seeds").returns)
-            sds.append(float(np.std(other - base, ddof=1)))
+            sd = float(np.std(other - base, ddof=1))
+            if sd > 0:  # identical runs (one setting for several methods) say nothing
+                sds.append(sd)
+        if not sds:
+            lines.append(f"- {scen}: n = {n} paired runs; every pair with SARSA has the same "
+                         "final return in every run (identical runs or no variation)")
+            continue
         sd = float(np.median(sds))
         lines.append(f"- {scen}: n = {n} paired runs, median sd of the paired differences "
                      f"{sd:.2f} → smallest detectable difference in final return "

@@ -169,4 +169,8 @@ def fmt_ep(v) -> str:
 
 
 def fmt_ci_ep(ci) -> str:
+    """A bootstrap interval of episodes; one that every resample agrees on says so (no
+    interval of zero width)."""
+    if ci[0] == ci[1]:
+        return f"(every resample gives {fmt_ep(ci[0])})"
     return f"[{fmt_ep(ci[0])}, {fmt_ep(ci[1])}]"
