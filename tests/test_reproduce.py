@@ -271,7 +271,8 @@ def test_quick_report_every_finding_has_a_verdict(quick_report):
     for b in blocks:
         verdicts = re.findall(r"\*\*Verdict \(.*?\): (reproduced|partly|not reproduced)\*\*", b)
         assert verdicts, b[:200]
-        assert "**Thesis**" in b and "**Rule:**" in b and "(n = " in b
+        assert "**Thesis**" in b and "**Rule:**" in b
+        assert "(n = " in b or "no variation in" in b, b[:200]  # every block says its n
     table = text.split("\n## Verdicts")[1].split("\n## Findings")[0]
     for key in rp.TITLES:
         assert f"| {key}: " in table
@@ -282,7 +283,7 @@ def test_quick_report_every_finding_has_a_verdict(quick_report):
     head = table.split("\n|---")[0]
     assert "primary interval" in head and "robust" in head
     rows = [r for r in table.splitlines() if r.startswith("| F")]
-    assert all("(n = " in r for r in rows if "F3c" not in r)  # every row says its n
+    assert all("(n = " in r or "no variation in" in r for r in rows)  # every row says its n
     assert all(r.rstrip(" |").split("|")[-1].strip() for r in rows)  # a robust cell
 
 

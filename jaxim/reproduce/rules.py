@@ -38,15 +38,15 @@ def rule_gridworld(steps, optimum: int, conv_by: int = 60, factor: float = 1.5,
     conv_ok = c is not None and c <= conv_by
     path_ok = optimum < final_median <= optimum + extra_max
     lines = [f"convergence episode (mean steps stay within {factor}x of the final level): "
-             f"**{fmt_ep(c)}** (bootstrap 95% CI {fmt_ci_ep(ci)}, n = {steps.shape[0]})",
+             f"**{fmt_ep(c)}** (n = {steps.shape[0]}; bootstrap 95% CI {fmt_ci_ep(ci)})",
              f"final steps (last {k} episodes): median {final_median:.1f} (optimum {optimum}); "
              f"mean {itext(steps_interval(final_mean(steps)), 1)} (bootstrap)"]
     reason = (f"converges by episode {fmt_ep(c)} ({'<=' if conv_ok else 'not <='} {conv_by}); "
               f"final median path {final_median:.1f} vs optimum {optimum} "
               f"({'within' if path_ok else 'outside'} +1..+{extra_max})")
     return Judgement(grade(conv_ok and path_ok, conv_ok or path_ok), reason, lines,
-                     f"convergence episode {fmt_ep(c)} {fmt_ci_ep(ci)} (bootstrap, "
-                     f"n = {steps.shape[0]})")
+                     f"convergence episode {fmt_ep(c)} (n = {steps.shape[0]}; bootstrap "
+                     f"{fmt_ci_ep(ci)})")
 
 
 def rule_converges_to(fractions: dict, target: str, threshold: float = 0.8,
@@ -87,7 +87,7 @@ def rule_converges_by(hit, by: int, slack: float = 1.5, threshold: float = 0.8,
     limit = slack * by
     lines = [f"final fraction ending at the target (last {k} episodes): **{itext(iv)}**",
              f"convergence episode ({window}-episode mean hit rate stays >= 0.8 x final): "
-             f"**{fmt_ep(c)}** (bootstrap 95% CI {fmt_ci_ep(ci)})"]
+             f"**{fmt_ep(c)}** (n = {hit.shape[0]}; bootstrap 95% CI {fmt_ci_ep(ci)})"]
     early = c is not None and c <= limit
     v = grade(iv.value >= threshold and early, iv.value >= partial)
     reason = (f"final fraction {iv.value:.2f} (threshold {threshold}), converged at episode "
