@@ -206,12 +206,14 @@ def chosen_source(chosen) -> str:
 
 
 def format_table(summary) -> str:
-    """The final-performance table as text: per method its setting, final return and steps
-    (mean over n runs, Student-t 95%), terminal fractions, and converged seeds (Wilson 95%)."""
+    """The final-performance table as text: per method its setting, final return (mean over n
+    runs, Student-t 95%) and steps (mean, bootstrap 95%), terminal fractions, and converged seeds
+    (Wilson 95%)."""
     names = None
     first = next(iter(summary["final_performance"].values()))
     lines = [f"final performance, {summary['scenario']} (last {first['last_episodes']} episodes; "
-             f"mean over n = {first['runs']} runs with Student-t 95% half-width; converged: "
+             f"mean over n = {first['runs']} runs, return with Student-t 95% half-width, "
+             f"steps with bootstrap 95% interval; converged: "
              f"fraction of runs with Wilson 95% interval)"]
     if "selection" in summary:
         lines.append(f"settings chosen by {summary['selection']['criterion']}: "
@@ -225,9 +227,10 @@ def format_table(summary) -> str:
         s = summary["chosen_settings"][m]
         setting = f"e={s['epsilon']:g} a={s['alpha']:g} g={s['gamma']:g}"
         lo, hi = row["converged_ci95"]
+        slo, shi = row.get("final_steps_interval", [float("nan")] * 2)
         line = (f"{m:<15} {setting:<26} {row['final_return_mean']:8.2f} ± "
-                f"{row['final_return_ci95']:5.2f} {row['final_steps_mean']:8.1f} ± "
-                f"{row['final_steps_ci95']:5.1f}  "
+                f"{row['final_return_ci95']:5.2f} {row['final_steps_mean']:8.1f} "
+                f"[{slo:.0f}, {shi:.0f}]  "
                 + "  ".join(f"{row['terminal_fractions'][n]:8.2f}" for n in names)
                 + f"  {row['converged_fraction']:4.2f} [{lo:4.2f}, {hi:4.2f}]")
         if "relocations_mean" in row:

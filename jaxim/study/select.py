@@ -220,12 +220,17 @@ def _fraction_table(terminal, names):
 
 def final_performance(res, env, episodes):
     """Final-performance row of one method: per-run means over the last 20% of episodes, then
-    the mean over runs with its Student-t 95% half-width (``runs`` is its n)."""
+    the mean over runs with its Student-t 95% half-width (``runs`` is its n); steps also with
+    their bootstrap (BCa) interval, ``final_steps_interval`` (steps are skewed and >= 0, so a
+    symmetric half-width can reach below 0)."""
     last = final_slice(episodes)
     m, half = stats.mean_ci(res.returns[:, last].mean(axis=1))
-    sm, shalf = stats.mean_ci(res.steps[:, last].mean(axis=1))
+    per_run_steps = res.steps[:, last].mean(axis=1)
+    sm, shalf = stats.mean_ci(per_run_steps)
+    boot = stats.bootstrap_interval(per_run_steps)
     row = {"final_return_mean": float(m), "final_return_ci95": float(half),
            "final_steps_mean": float(sm), "final_steps_ci95": float(shalf),
+           "final_steps_interval": [boot.low, boot.high],
            "last_episodes": thesis.final_window(episodes), "runs": int(res.returns.shape[0]),
            "terminal_fractions": _fraction_table(res.terminal[:, last], env.terminal_names),
            "mean_return_all_episodes": float(res.returns.mean()),
