@@ -53,22 +53,6 @@ T.......#...........
 ..............#.....
 """, "S one row lower, (3, 19)"),
     },
-    "two-goals": {
-        "gaps-swapped": ("""
-T.............#.....
-........#.....#.....
-........#.....#t...S
-........#.....#.....
-........#...........
-""", "the near wall open at the bottom, the far one at the top"),
-        "start-low": ("""
-T.......#...........
-........#.....#.....
-........#.....#.....
-........#.....#t...S
-..............#.....
-""", "S and T1 one row lower"),
-    },
     "traps": {
         "wall-open-top": ("""
 ......^^............
@@ -103,6 +87,20 @@ B...b.O.............
     },
 }
 VARIANTS["relocating"] = VARIANTS["gridworld"]
+
+
+def _with_t1(text: str) -> str:
+    """Scenario 1 from a first-grid-world layout: T1 four cells west of S, on S's row (Fig 3.4,
+    Fig A.4)."""
+    rows = text.strip("\n").split("\n")
+    x = next(i for i, r in enumerate(rows) if "S" in r)
+    y = rows[x].index("S") - 4
+    rows[x] = rows[x][:y] + "t" + rows[x][y + 1:]
+    return "\n" + "\n".join(rows) + "\n"
+
+
+VARIANTS["two-goals"] = {name: (_with_t1(text), what + "; T1 four cells west of S")
+                         for name, (text, what) in VARIANTS["gridworld"].items()}
 
 
 def names(world: str) -> tuple:
