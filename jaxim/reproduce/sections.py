@@ -1,6 +1,7 @@
 """The report's two evaluated appendices: the sensitivity to the choices the thesis leaves open
 (docs/design.md §3) and the thesis's future work (§4.2, §5.3). Each returns
-``[(title, markdown lines)]``; tables give final-window means with Student-t intervals and n."""
+``[(title, markdown lines)]``; tables give final-window means with their intervals and n
+(Student-t; steps bootstrap)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from .. import thesis
 from .figures import WORLD, comparison, setting_text
 from .findings import C_SWEEP, FIG47
 from ..stats import paired_difference
-from .verdicts import exploited_relocations, final_mean, interval, itext
+from .verdicts import exploited_relocations, final_mean, interval, itext, steps_interval
 
 #: Count-based bonus weights tried on the traps (§4.2's suggestion).
 BETAS = (0.1, 1.0)
@@ -20,7 +21,7 @@ def perf_row(label, res, env):
     world relocates. Also the mean final return, for picking the best row."""
     k = thesis.final_window(res.returns.shape[1])
     fin = interval(final_mean(res.returns))
-    cells = [label, itext(fin), itext(interval(final_mean(res.steps)), 1)]
+    cells = [label, itext(fin), itext(steps_interval(final_mean(res.steps)), 1)]
     term = res.terminal[:, -k:]
     cells += [f"{(term == i).mean():.2f}" for i in range(len(env.terminal_names))]
     cells.append(f"{(term < 0).mean():.2f}")
