@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from .. import stats, thesis
-from ..study.select import criterion, rank_settings, run_scores
+from ..stats import fraction_interval
+from ..study.select import converged_runs, criterion, episode_optimum, rank_settings, run_scores
 from .figures import WORLD
 from .runner import COMPARISON_SEED, STUDY_SEED, study_grid
 from .verdicts import exploited_relocations, final_mean, interval, itext, steps_interval
@@ -31,6 +32,9 @@ MEASURES = {
     "final time-outs": (lambda r, e: final_mean(r.terminal < 0),
                         lambda x: interval(x, unit=True), -1),
     "relocations": (lambda r, e: exploited_relocations(r.relocations), interval, +1),
+    "converged": (lambda r, e: converged_runs(r.steps, r.terminal, episode_optimum(
+        e, r.terminal, getattr(r, "target_cell", None))).astype(float),
+                  lambda x: fraction_interval(x > 0), +1),
 }
 
 
@@ -77,7 +81,9 @@ def picks_section(runner, settings, sizes) -> list:
     L = ["Each world's chosen setting (the parameter study's best under the default criterion, "
          f"`{crit}`) beside the thesis's published setting, on the comparison seeds (base seed "
          f"{COMPARISON_SEED}; the study ran on base seed {STUDY_SEED}, so these are fresh seeds), "
-         "on the thesis's own measures over the last 20% of episodes. Differences are chosen "
+         "on the thesis's own measures over the last 20% of episodes, and the fraction of "
+         "converged seeds (jaxim.study.select's convergence test, Wilson interval). "
+         "Differences are chosen "
          "minus thesis, paired by seed; a difference whose 95% interval lies on the worse side "
          "of 0 is named in the last column. *criterion* columns: the chosen cell's score in the "
          "study and on the fresh seeds (a drop is the winner's curse of picking the best of many "
