@@ -14,7 +14,13 @@ interquartile mean (IQM) of normalised scores with stratified bootstrap interval
 (:func:`aggregate_iqm`), the probability of improvement of every pair of methods with
 Holm-corrected decisions (:func:`improvement_table`) and performance profiles
 (:func:`performance_profile`). :func:`final_scores` turns any ``GridResult`` (or engine
-``Results``) into the per-run normalised final returns they take.
+``Results``) into the per-run normalised final returns they take; for example, with
+``runs[method][world]`` one setting's ``GridResult`` per method and world::
+
+    scores = {m: {w: final_scores(g, top=100.0, window=40) for w, g in per.items()}
+              for m, per in runs.items()}
+    aggregate_iqm(scores["im"])      # Interval: IQM [stratified bootstrap 95%] (n runs)
+    improvement_table(scores)        # every pair: P(X > Y), p, Holm decision
 """
 
 from __future__ import annotations
