@@ -219,7 +219,8 @@ def _slots(n: int) -> int:
 
 #: Bump when what a chunk holds changes: old chunk files then get other names and are not used.
 CHUNK_FORMAT = "chunk/3"
-#: Results fields a file may leave out (``target_cell``: files written before it existed).
+#: Results fields a file may leave out: ``q`` (not asked for) and ``target_cell`` (absent from
+#: files of jaxim versions that did not record it).
 _OPTIONAL = ("q", "target_cell")
 _COUNTS = ("steps", "terminal", "relocations", "target_cell", "visits", "last_visit")
 
