@@ -84,3 +84,25 @@ def test_picks_and_aggregate_sections_render(tmp_path):
     assert sum(ln.startswith("| SARSA | ") and "no decision" in ln or "better" in ln
                for ln in agg) >= 8  # 4 pairs with SARSA per source
     assert (tmp_path / "aggregate_profiles.png").stat().st_size > 1000
+
+
+def test_picks_show_the_alternative_criterions_pick_where_the_study_ran_here():
+    from jaxim.reproduce import runner as runner_mod
+    from jaxim.study import best_setting
+
+    sizes = _sizes()
+    fake = FakeRunner(sizes)
+    settings = _settings()
+    for scen in thesis.SCENARIOS:  # the study's own picks, as choose_settings records them
+        for m in thesis.METHODS_BY_SCENARIO[scen]:
+            g = picks._study(fake, sizes, {scen: {"study": {m: (0, 0, 0, "parameter study here")}}},
+                             scen, m)
+            b, _, _ = best_setting(g, fake.env(scen))
+            settings[scen]["study"][m] = (b["epsilon"], b["alpha"], b["gamma"],
+                                          "parameter study here (test)")
+    text = "\n".join(picks.picks_section(fake, settings, sizes))
+    n_methods = sum(len(thesis.METHODS_BY_SCENARIO[w]) for w in thesis.SCENARIOS)
+    assert (text.count(f"({picks.ALTERNATIVE} picks the same)")
+            + text.count(f"{picks.ALTERNATIVE}'s pick |")) == n_methods
+    assert "from results/" not in text
+    assert runner_mod.STUDY_SEED in {k[7] for k in fake.requests}

@@ -116,7 +116,7 @@ def test_rank_settings_scores_and_intervals_by_hand():
 
 def test_bad_criterion_names_the_value_and_the_allowed():
     g = _grid([[lambda s, e: (1.0, 5, 0)]])
-    with pytest.raises(ValueError, match="'best'.*efficient-return, final-return, mean-return"):
+    with pytest.raises(ValueError, match="'best'.*efficient-return, efficient-rate, final-return, mean-return"):
         select.best_setting(g, WORLD, "best")
     with pytest.raises(ValueError, match="needs the world"):
         select.best_setting(g)
@@ -257,6 +257,16 @@ def test_relocating_world_is_judged_against_each_episodes_own_target():
                                      select.reference_steps(env)).any()
     with pytest.raises(ValueError, match="target cells"):
         select.episode_optimum(env, g.terminal, None)
+
+
+def test_efficient_rate_counts_the_steps_time_outs_spend():
+    """efficient-rate on the relocating grid by hand (final window: episodes 8 near, 9 far):
+    lucky: mean G 5, optimal steps of what it reached 5, steps spent 5 + 5000; learner: mean G
+    10, (5 + 30) / (10 + 40)."""
+    g = _relocating_grid()
+    score, _ = select.cell_scores(g, _Relocating(), "efficient-rate")
+    np.testing.assert_allclose(score[0, :, 0].mean(axis=-1), [5 * 5 / 5005, 10 * 35 / 50])
+    assert select.best_setting(g, _Relocating(), "efficient-rate")[0]["alpha"] == 0.5
 
 
 def test_the_engine_records_each_episodes_target_cell():

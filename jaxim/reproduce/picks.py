@@ -46,19 +46,28 @@ def _setting(s, method):
     return ("schedule" if method == "tde" else f"{s[0]:g}") + f", {s[1]:g}, {s[2]:g}"
 
 
-def _study_score(runner, sizes, settings, scen, m, env):
-    """The chosen cell's study score (mean over the study's seeds, t interval), if the study ran
-    in this process (not read from results/)."""
+#: A second criterion whose picks the table shows beside the default's (jaxim.study.select).
+ALTERNATIVE = "efficient-rate"
+
+
+def _study(runner, sizes, settings, scen, m):
+    """The memoised parameter study of ``m`` on ``scen``, if it ran in this process (not read
+    from results/), else None."""
     if not str(settings[scen]["study"][m][3]).startswith("parameter study here"):
-        return "from results/"
+        return None
     grid = study_grid(sizes)
     eps = [thesis.TDE_EPSILON0] if m == "tde" else grid["epsilon"]
-    g = runner.grid(scen, m, eps, grid["alpha"], grid["gamma"], sizes["study_seeds"],
-                    seed=STUDY_SEED, horizon=sizes["study_horizon"], label="parameter study")
-    top = rank_settings(g, env, top=1)[0]
-    iv = stats.Interval(top["score"], top["score"] - top["score_ci95"],
-                        top["score"] + top["score_ci95"], top["runs"])
-    return itext(iv)
+    return runner.grid(scen, m, eps, grid["alpha"], grid["gamma"], sizes["study_seeds"],
+                       seed=STUDY_SEED, horizon=sizes["study_horizon"], label="parameter study")
+
+
+def _top(g, env, name=None):
+    """The best cell of a study under criterion ``name``: ``(setting, score Interval)``."""
+    top = rank_settings(g, env, name, top=1)[0]
+    s = top["setting"]
+    return ((s["epsilon"], s["alpha"], s["gamma"], name or "study"),
+            stats.Interval(top["score"], top["score"] - top["score_ci95"],
+                           top["score"] + top["score_ci95"], top["runs"]))
 
 
 def is_worse(d: stats.Interval, sign: int) -> bool:
@@ -87,38 +96,57 @@ def picks_section(runner, settings, sizes) -> list:
          "minus thesis, paired by seed; a difference whose 95% interval lies on the worse side "
          "of 0 is named in the last column. *criterion* columns: the chosen cell's score in the "
          "study and on the fresh seeds (a drop is the winner's curse of picking the best of many "
-         "noisy cells).", ""]
+         f"noisy cells). Where the study ran here, the pick of a second criterion, `{ALTERNATIVE}` "
+         "(the final return times the ratio of the optimal steps of what was reached to all "
+         "steps spent, time-outs included), is shown beside it when it differs.", ""]
     for scen in thesis.SCENARIOS:
         env = runner.env(scen)
         names = _measures(env)
         head = (["method", "setting (ε, α, γ)"] + names + ["criterion: study", "criterion: fresh",
-                                                         "chosen − thesis (paired)", "verdict"])
+                                                         "− thesis (paired)", "verdict"])
         L += [f"**{WORLD[scen]}** ({runner.seeds_for(scen)} seeds)", "",
               "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for m in thesis.METHODS_BY_SCENARIO[scen]:
             th, st = settings[scen]["thesis"][m], settings[scen]["study"][m]
-            r_th = runner.one(scen, m, th, label="thesis")
-            r_st = runner.one(scen, m, st, label="study")
-            same = tuple(th[1:3]) == tuple(st[1:3]) and (m == "tde" or th[0] == st[0])
-            for label, s, res in (("thesis", th, r_th), ("chosen", st, r_st)):
-                vals = [MEASURES[k][1](MEASURES[k][0](res, env)) for k in names]
-                score, _ = run_scores(res, env)
-                cells = [f"{m.upper()} {label}", _setting(s, m)] + [
-                    itext(v, 1 if k == "final steps" else 2) for k, v in zip(names, vals)]
-                if label == "thesis":
-                    cells += ["", itext(interval(score)), "", ""]
+            g = _study(runner, sizes, settings, scen, m)
+            rows = [("thesis", th, ""), ("chosen", st,
+                                         "from results/" if g is None else itext(_top(g, env)[1]))]
+            if g is not None:
+                alt, alt_score = _top(g, env, ALTERNATIVE)
+                if _same(alt, st, m):
+                    rows[1] = ("chosen", st, rows[1][2] + f" ({ALTERNATIVE} picks the same)")
                 else:
-                    diffs = {k: (stats.paired_difference(MEASURES[k][0](r_st, env),
-                                                         MEASURES[k][0](r_th, env)),
-                                 MEASURES[k][2]) for k in names}
-                    cells += [_study_score(runner, sizes, settings, scen, m, env),
-                              itext(interval(score)),
-                              "same setting" if same else "; ".join(
-                                  f"{k} {itext(d, 1)}" for k, (d, _) in diffs.items()),
-                              "same setting" if same else _verdict(diffs)]
-                L.append("| " + " | ".join(cells) + " |")
+                    rows.append((f"{ALTERNATIVE}'s pick", alt, f"{ALTERNATIVE} {itext(alt_score)}"))
+            r_th = runner.one(scen, m, th, label="thesis")
+            for label, s_, study_text in rows:
+                L.append(_row(runner, env, scen, m, names, label, s_, study_text, th, r_th))
         L.append("")
     return L
+
+
+def _same(a, b, method) -> bool:
+    return tuple(a[1:3]) == tuple(b[1:3]) and (method == "tde" or a[0] == b[0])
+
+
+def _row(runner, env, scen, m, names, label, s, study_text, th, r_th) -> str:
+    """One table row: the measures of setting ``s`` on the comparison seeds and, for a pick,
+    its paired differences to the thesis's runs ``r_th`` and the verdict."""
+    res = r_th if label == "thesis" else runner.one(scen, m, s, label=label)
+    vals = [MEASURES[k][1](MEASURES[k][0](res, env)) for k in names]
+    score, _ = run_scores(res, env)
+    cells = [f"{m.upper()} {label}", _setting(s, m)] + [
+        itext(v, 1 if k == "final steps" else 2) for k, v in zip(names, vals)]
+    cells += [study_text, itext(interval(score))]
+    if label == "thesis":
+        cells += ["", ""]
+    elif _same(s, th, m):
+        cells += ["same setting", "same setting"]
+    else:
+        diffs = {k: (stats.paired_difference(MEASURES[k][0](res, env), MEASURES[k][0](r_th, env)),
+                     MEASURES[k][2]) for k in names}
+        cells += ["; ".join(f"{k} {itext(d, 1)}" for k, (d, _) in diffs.items()),
+                  _verdict(diffs)]
+    return "| " + " | ".join(cells) + " |"
 
 
 def normalised(runner, scen, res):

@@ -83,6 +83,16 @@ def _efficient(returns, steps, terminal, p):
     return score.mean(axis=-1), np.asarray(steps[..., last], np.float64).mean(axis=-1)
 
 
+def _efficient_rate(returns, steps, terminal, p):
+    last = final_slice(returns.shape[-1])
+    g = np.asarray(returns[..., last], np.float64).mean(axis=-1)
+    t = np.asarray(steps[..., last], np.float64)
+    reached = np.asarray(terminal[..., last]) >= 0
+    rate = np.where(reached, np.asarray(p[..., last], np.float64), 0.0).sum(axis=-1) / \
+        np.maximum(t.sum(axis=-1), 1.0)
+    return np.where(g >= 0, g * np.minimum(1.0, rate), g), t.mean(axis=-1)
+
+
 def _final_return(returns, steps, terminal, p):
     last = final_slice(returns.shape[-1])
     return (np.asarray(returns[..., last], np.float64).mean(axis=-1),
@@ -112,6 +122,12 @@ CRITERIA = {c.name: c for c in (
               "terminal reached, in the relocating world of the target's cell in that episode; "
               "a negative G or a time-out scores its G); ties to fewer mean final steps",
               _efficient, True),
+    Criterion("efficient-rate",
+              "mean over seeds of: the mean external return G over the last 20% of episodes "
+              "times min(1, sum of p*_g over the episodes that reached a terminal / sum of T "
+              "over all of them) (the steps of time-outs count; p*_g as efficient-return's; "
+              "a negative mean G scores itself); ties to fewer mean final steps",
+              _efficient_rate, True),
     Criterion("final-return",
               "mean over seeds of the mean external return over the last 20% of episodes; "
               "ties to fewer mean final steps", _final_return, False),
