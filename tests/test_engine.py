@@ -32,7 +32,8 @@ from np_sarsa import CounterStream, NumpyStream, RefWorld
 pytestmark = pytest.mark.early(8)
 
 HERE = Path(__file__).resolve()
-PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocations")
+PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocations",
+               "target_cell")
 PER_STATE = ("visits", "last_visit")
 FIELDS = PER_EPISODE + PER_STATE + ("q",)
 Q_TOL = dict(rtol=1e-6, atol=1e-6)
