@@ -93,10 +93,11 @@ def test_picks_show_the_alternative_criterions_pick_where_the_study_ran_here():
     sizes = _sizes()
     fake = FakeRunner(sizes)
     settings = _settings()
-    for scen in thesis.SCENARIOS:  # the study's own picks, as choose_settings records them
-        for m in thesis.METHODS_BY_SCENARIO[scen]:
-            g = picks._study(fake, sizes, {scen: {"study": {m: (0, 0, 0, "parameter study here")}}},
-                             scen, m)
+    for scen in thesis.SCENARIOS:  # the study's own picks, as choose_settings runs and keeps them
+        methods = list(thesis.METHODS_BY_SCENARIO[scen])
+        fake.studies[scen] = runner_mod._study_run(fake, sizes, scen, methods)
+        for m in methods:
+            g = picks._study(fake, sizes, settings, scen, m)
             b, _, _ = best_setting(g, fake.env(scen))
             settings[scen]["study"][m] = (b["epsilon"], b["alpha"], b["gamma"],
                                           "parameter study here (test)")

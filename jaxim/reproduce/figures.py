@@ -29,7 +29,7 @@ FIG47_C = thesis.FIG47_C
 #: Where a finding's settings come from, as the report names them.
 LABELS = {**SOURCE_LABEL, "grid": "parameter study arrays",
           "fig47": f"Fig 4.7 setting ({Setting.of(tuple(FIG47)[:3]).text()})",
-          "fig317": "Fig 3.17 setting (ε={:g}, α={:g}, γ={:g})".format(*thesis.FIG317_SETTING),
+          "fig317": f"Fig 3.17 setting ({Setting.of(tuple(thesis.FIG317_SETTING)[:3]).text()})",
           "tde-study": "thesis parameters, TDE at its study-best α, γ"}
 
 WORLD = {"gridworld": "first grid world", "two-goals": "scenario 1 (two goals)",

@@ -17,6 +17,7 @@ import dataclasses
 from typing import Callable
 
 from .. import thesis
+from ..study.spec import scheduled_epsilon
 from . import figures as F
 from . import rules
 from .figures import FIG47, FIG47_C, LABELS
@@ -48,10 +49,10 @@ class Evidence:
         if src in EXTRA_SETTINGS:
             s = EXTRA_SETTINGS[src][(scen, method)]
         elif src == "tde-study":
-            s = self.settings[scen]["study" if method == "tde" else "thesis"][method]
+            s = self.settings[scen]["study" if scheduled_epsilon(method) else "thesis"][method]
         else:
             s = self.settings[scen][src][method]
-        return (thesis.TDE_EPSILON0 if method == "tde" else s[0], s[1], s[2])
+        return (thesis.TDE_EPSILON0 if scheduled_epsilon(method) else s[0], s[1], s[2])
 
     def res(self, scen, src, method):
         """The comparison runs of ``method`` at the ``src`` setting (c = jaxim.thesis.C)."""

@@ -15,9 +15,10 @@ import numpy as np
 
 from .. import stats, thesis
 from ..stats import fraction_interval
+from ..study.spec import scheduled_epsilon
 from ..study.select import converged_runs, criterion, episode_optimum, rank_settings, run_scores
 from .figures import WORLD
-from .runner import COMPARISON_SEED, STUDY_SEED, study_grid
+from .runner import COMPARISON_SEED, STUDY_SEED
 from .verdicts import exploited_relocations, final_mean, interval, itext, steps_interval
 
 #: The worlds the aggregate pools (the first grid world has SARSA only).
@@ -43,7 +44,7 @@ def _measures(env):
 
 
 def _setting(s, method):
-    return ("schedule" if method == "tde" else f"{s[0]:g}") + f", {s[1]:g}, {s[2]:g}"
+    return ("schedule" if scheduled_epsilon(method) else f"{s[0]:g}") + f", {s[1]:g}, {s[2]:g}"
 
 
 #: A second criterion whose picks the table shows beside the default's (jaxim.study.select).
@@ -51,14 +52,10 @@ ALTERNATIVE = "efficient-rate"
 
 
 def _study(runner, sizes, settings, scen, m):
-    """The memoised parameter study of ``m`` on ``scen``, if it ran in this process (not read
-    from results/), else None."""
-    if not str(settings[scen]["study"][m][3]).startswith("parameter study here"):
-        return None
-    grid = study_grid(sizes)
-    eps = [thesis.TDE_EPSILON0] if m == "tde" else grid["epsilon"]
-    return runner.grid(scen, m, eps, grid["alpha"], grid["gamma"], sizes["study_seeds"],
-                       seed=STUDY_SEED, horizon=sizes["study_horizon"], label="parameter study")
+    """The parameter study (GridResult) of ``m`` on ``scen`` that chose its setting, if it ran
+    in this process (not read from results/), else None."""
+    res = runner.studies.get(scen)
+    return None if res is None else res.grids.get(m)
 
 
 def _top(g, env, name=None):
@@ -125,7 +122,7 @@ def picks_section(runner, settings, sizes) -> list:
 
 
 def _same(a, b, method) -> bool:
-    return tuple(a[1:3]) == tuple(b[1:3]) and (method == "tde" or a[0] == b[0])
+    return tuple(a[1:3]) == tuple(b[1:3]) and (scheduled_epsilon(method) or a[0] == b[0])
 
 
 def _row(runner, env, scen, m, names, label, s, study_text, th, r_th) -> str:

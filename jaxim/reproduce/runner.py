@@ -42,6 +42,7 @@ class Runner:
         self.envs = {}
         self.batches = 0
         self.reused = 0  # batches whose every chunk came from --cache-dir
+        self.studies = {}  # scenario -> the StudyResult of the parameter study run here
 
     def log(self, text):
         if not self.quiet:
@@ -191,6 +192,8 @@ def choose_settings(runner, args, sizes):
                     f"{size.get('horizon', '?')})")
         todo = [m for m in methods if m not in recorded]
         res = _study_run(runner, sizes, scen, todo) if todo else None
+        if res is not None:
+            runner.studies[scen] = res
         for m in todo:
             best, top = res.chosen[m], res.ranked[m][0]
             settings[scen]["study"][m] = (best.epsilon, best.alpha, best.gamma,
