@@ -10,8 +10,9 @@ Stages (thesis §3 and appendix), run by :func:`run_study` on a :class:`StudySpe
 (c) the comparison: every method with its setting over ``--eval-seeds`` fresh seeds.
 
 :func:`write_study` writes a :class:`StudyResult` to ``--out`` (default ``results/<scenario>/``):
-``summary.json``, ``curves.csv``, ``episodes.csv``, ``arrays.npz`` and PNG figures, every file
-atomically, while holding a lock on the folder. Finished chunks are kept under ``chunks/`` so
+``summary.json``, ``curves.csv``, ``episodes.csv``, ``arrays.npz``, PNG figures and
+``jaxim-manifest.json`` (every file written, with its SHA-256: what ``--force`` may remove), every
+file atomically, while holding a lock on the folder. Finished chunks are kept under ``chunks/`` so
 ``--resume`` continues an interrupted study without redoing them; each is verified before it is
 used (``--strict``: stop on one that does not).
 """
