@@ -32,7 +32,8 @@ TIMEOUT = "time-out"
 KIND = "GridResult/2"
 #: Per-episode arrays are float or int: the kind each must have in a file.
 _KINDS = {"returns": "f", "intrinsic": "f", "epsilon": "f", "q": "f", "steps": "i",
-          "terminal": "i", "relocations": "i", "visits": "i", "last_visit": "i"}
+          "terminal": "i", "relocations": "i", "visits": "i", "last_visit": "i",
+          "target_cell": "i"}
 
 
 @dataclasses.dataclass(repr=False)
