@@ -7,7 +7,7 @@ import os
 import sys
 import time
 
-from .. import thesis
+from .. import compile_cache, thesis
 from ..study.cli import QUICK as STUDY_QUICK
 from .findings import run_findings
 from .runner import Runner, choose_settings
@@ -58,6 +58,7 @@ def build_parser():
     p.add_argument("--cache-dir", default=None,
                    help="keep finished chunks here so an interrupted run resumes")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    compile_cache.add_flag(p)
     return p
 
 
@@ -83,6 +84,7 @@ def main(argv=None) -> int:
     from ..devices import configure_cpu_devices
 
     configure_cpu_devices()
+    compile_cache.enable(args.compile_cache)
     t0 = time.perf_counter()
     figdir = os.path.join(args.out, "figures")
     os.makedirs(figdir, exist_ok=True)

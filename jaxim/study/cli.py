@@ -7,7 +7,7 @@ import math
 import os
 import sys
 
-from .. import __version__, io, thesis
+from .. import __version__, compile_cache, io, thesis
 from ..devices import configure_cpu_devices
 from .folder import StudyError, check_force_target
 
@@ -156,6 +156,7 @@ def build_parser():
                    help="HOST:PORT of process 0, to run as one of --num-processes processes")
     p.add_argument("--num-processes", type=_pos_int, default=None)
     p.add_argument("--process-id", type=int, default=None)
+    compile_cache.add_flag(p)
     return p
 
 
@@ -366,6 +367,7 @@ def main(argv=None) -> int:
             parser.exit(2, f"{parser.prog}: error: {e}\n")
     else:
         configure_cpu_devices()
+    compile_cache.enable(args.compile_cache)
     from ..sweep import ChunkRejected
     from .pipeline import run
 

@@ -1,0 +1,89 @@
+"""The persistent XLA compilation cache of jaxim's command-line tools (docs/design.md §4.8).
+
+A study or the report compiles each of its loops once per process; across processes JAX can keep
+the compiled programs on disk and load them instead (a few milliseconds against seconds of
+compiling). ``python -m jaxim.study`` and ``python -m jaxim.reproduce`` turn that on by default,
+in one folder per user; ``import jaxim`` does not, because a library should not write to a
+user's home folder unasked (a user who wants it calls :func:`enable`, or sets JAX's own
+``JAX_COMPILATION_CACHE_DIR``).
+
+Where the cache goes, first match wins:
+
+1. the tools' ``--compile-cache PATH`` (or ``--compile-cache off``);
+2. the environment variable ``JAXIM_COMPILE_CACHE`` (a folder, or ``off``);
+3. JAX's own setting (``JAX_COMPILATION_CACHE_DIR`` or ``jax.config``), left as it is;
+4. ``$XDG_CACHE_HOME/jaxim/xla``, or ``~/.cache/jaxim/xla`` without ``XDG_CACHE_HOME``.
+
+The folder jaxim creates is private to its user (mode 0700): the files in it are programs this
+process will run. Results never depend on the cache: a loaded program is the one a compile would
+have produced. Programs that compile in less than :data:`MIN_COMPILE_SECONDS` are not written
+(loading one would save less than writing it costs), unless the user set JAX's own threshold.
+"""
+
+from __future__ import annotations
+
+import os
+
+ENV = "JAXIM_COMPILE_CACHE"
+FLAG = "--compile-cache"
+OFF = ("off", "none", "no", "0", "false")
+#: Compile time below which a program is not written to the cache. The engine's loops take
+#: 0.3 s and more to compile even at the smallest sizes, host-side helpers far less.
+MIN_COMPILE_SECONDS = 0.1
+
+
+def default_folder(environ=None) -> str:
+    """``$XDG_CACHE_HOME/jaxim/xla``, or ``~/.cache/jaxim/xla``."""
+    environ = os.environ if environ is None else environ
+    base = environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "jaxim", "xla")
+
+
+def resolve(choice: str | None = None, environ=None) -> tuple[str | None, str]:
+    """``(folder or None for off, where the choice came from)`` for the flag's value
+    ``choice`` (None: not given), by the order of the module docstring."""
+    environ = os.environ if environ is None else environ
+    for value, source in ((choice, FLAG), (environ.get(ENV) or None, ENV)):
+        if value is not None:
+            if value.strip().lower() in OFF:
+                return None, source
+            return os.path.abspath(os.path.expanduser(value)), source
+    import jax
+
+    if jax.config.jax_compilation_cache_dir:
+        return jax.config.jax_compilation_cache_dir, "jax"
+    return default_folder(environ), "default"
+
+
+def enable(choice: str | None = None, environ=None) -> str | None:
+    """Turn the persistent cache on (or off) as :func:`resolve` says, before anything compiles;
+    returns the folder in use, or None. A folder that cannot be created leaves the cache off
+    (a run never fails for want of a cache)."""
+    import jax
+
+    folder, source = resolve(choice, environ)
+    if source == "jax":
+        return folder
+    if folder is None:
+        jax.config.update("jax_enable_compilation_cache", False)
+        return None
+    try:
+        os.makedirs(folder, mode=0o700, exist_ok=True)
+    except OSError:
+        jax.config.update("jax_enable_compilation_cache", False)
+        return None
+    environ = os.environ if environ is None else environ
+    jax.config.update("jax_enable_compilation_cache", True)
+    jax.config.update("jax_compilation_cache_dir", folder)
+    if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in environ:
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
+    return folder
+
+
+def add_flag(parser) -> None:
+    """The tools' ``--compile-cache PATH|off`` (read by :func:`enable`)."""
+    parser.add_argument(
+        FLAG, metavar="PATH|off", default=None,
+        help="keep compiled programs in PATH so a second run skips compiling (default: "
+             f"${ENV}, else JAX's own JAX_COMPILATION_CACHE_DIR, else "
+             "$XDG_CACHE_HOME/jaxim/xla or ~/.cache/jaxim/xla); 'off' disables it")
