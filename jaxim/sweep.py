@@ -153,7 +153,8 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
 
     # The queue order (longest agents first) comes from a short pilot of the run itself; it
     # changes speed only, never results (docs/design.md §4.2).
-    order = engine.pilot_order(env, cfg, unique, devices)
+    order = engine.pilot_order(env, cfg, unique, devices,
+                               shape=_loop_shape(len(unique.seed), cfg, len(devices), max_batch))
     res = engine.run_chunks(unique, len(devices), run_one, order=order, max_batch=max_batch,
                             slots=_slots, progress=progress)
     return res.take(back) if dedupe else res
@@ -215,6 +216,13 @@ def _slots(n: int) -> int:
     if n <= 1024:
         return 1 << max(3, (n - 1).bit_length())
     return -(-n // 256) * 256
+
+
+def _loop_shape(total: int, cfg, n_devices: int, max_batch: int | None) -> tuple[int, int]:
+    """The ``(slots per device, episode capacity)`` of the loop that ``run_chunks`` runs
+    ``total`` agents in (the pilot shares it)."""
+    chunk = total if max_batch is None else min(max_batch, total)
+    return _slots(-(-chunk // n_devices)), engine.episode_capacity(cfg.episodes)
 
 
 #: Bump when what a chunk holds changes: old chunk files then get other names and are not used.

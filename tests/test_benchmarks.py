@@ -402,3 +402,15 @@ def test_quick_method_rows(quick_run):
         sarsa = next(e for e in ms if e["world"] == d["world"] and e["method"] == "sarsa")
         assert d["over_sarsa"] == pytest.approx(d["ns_per_step"] / sarsa["ns_per_step"])
     assert "Per agent-step cost by method x world" in got["log"]
+
+
+def test_lane_width_worlds_and_caches():
+    """The lane-width benchmark's open grid is the size asked for, with S and T in opposite
+    corners, and the caches it reports are positive byte counts."""
+    from benchmarks import lane_width
+
+    env = lane_width.make_world("open:3x4")
+    assert (env.num_states, env.num_actions) == (12, 9)
+    assert env.start_index == 0 and env.optimal_steps.tolist() == [3]
+    assert lane_width.make_world("market").num_states == 800
+    assert all(isinstance(v, int) and v > 0 for v in lane_width.cache_sizes().values())

@@ -5,6 +5,8 @@
 relocation under ``lax.cond`` only in iterations where some lane's target moves (docs/design.md
 §4). Both must give the draws and cells of the search they replace."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -66,3 +68,58 @@ def test_lane_pool_simulation_is_the_engine():
         sim = sum(ablations.pool_lane_steps(it[d::len(devices)], lanes.phase_widths(per_dev))
                   for d in range(len(devices)))
         assert sim == res.lane_steps
+
+
+# ----------------------------------------------------------------------------- shared loops
+def _loops_compiled(thunk):
+    """``(loops, result)``: the loops the engine compiled (its compile-key misses) while
+    ``thunk()`` runs."""
+    from jaxim.engine import schedule
+
+    before = schedule._compiled_for.cache_info().misses
+    result = thunk()
+    return schedule._compiled_for.cache_info().misses - before, result
+
+
+# A world no other test uses, so that which loops exist is up to these tests alone.
+_SHARED = jaxim.make_from_layout("S..#\n...T\n.t..", target_rewards={"T": 5.0, "t": 1.0})
+
+
+def test_the_pilot_and_a_small_call_run_in_the_runs_loop():
+    """A run with a pilot compiles one loop for both; a smaller call of the same config after it
+    (the study's comparison after its grid) runs in that loop too; and an agent's numbers in
+    the shared loop are those of the same agent in a loop of its own shape."""
+    from jaxim import engine, sweep
+
+    cfg = engine.Config(method=engine.METHODS["im"], episodes=6, horizon=40, lanes=16)
+    params, _ = sweep.grid_params((0.05, 0.3), (0.5, 1.0), (0.5, 0.9), 20)  # 160 agents
+    devices = engine.default_devices()
+    n, big = _loops_compiled(lambda: engine.learn(_SHARED, cfg, params))
+    assert n == 1  # the pilot ran (160 >= 2 x 16 lanes x devices) in the run's loop
+    few = engine.Params(*(np.asarray(p)[[3, 77, 150]] for p in params))
+    n, small = _loops_compiled(lambda: engine.learn(_SHARED, dataclasses.replace(
+        cfg, episodes=5, return_q=True), few))
+    assert n == 0
+    own = engine.run_chunk(_SHARED, dataclasses.replace(cfg, episodes=5, return_q=True), few,
+                           np.arange(3), devices, 8, engine.episode_capacity(5))  # its own loop
+    for f in ("returns", "intrinsic", "steps", "terminal", "epsilon", "visits", "q"):
+        np.testing.assert_array_equal(getattr(small, f), getattr(own, f), err_msg=f)
+    for f in ("returns", "intrinsic", "steps", "terminal", "epsilon"):  # E = 5 of E = 6
+        np.testing.assert_array_equal(getattr(small, f), getattr(big, f)[[3, 77, 150], :5],
+                                      err_msg=f)
+
+
+def test_a_loop_far_larger_than_the_call_is_not_reused(monkeypatch):
+    """The reuse is bounded by the extra bytes (schedule.REUSE_BYTES): past it a call compiles
+    a loop of its own shape."""
+    from jaxim import engine
+    from jaxim.engine import schedule
+
+    cfg = engine.Config(method=engine.METHODS["sarsa"], episodes=4, horizon=20, lanes=16)
+    devices = engine.default_devices()
+    per = jaxim.budget.per_agent_bytes(_SHARED, engine.episode_capacity(4), True)
+    far = schedule.REUSE_BYTES // per + 64
+    key = (_SHARED.content_key, engine.spec.compile_key(cfg)[0], tuple(devices))
+    monkeypatch.setitem(schedule._SHAPES, key, {(far, 16)})  # as if compiled (it is not)
+    assert schedule.loop_shape(_SHARED, cfg, 8, devices) == (8, 16)
+    assert schedule.loop_shape(_SHARED, cfg, 64, devices) == (far, 16)

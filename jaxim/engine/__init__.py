@@ -20,11 +20,12 @@ from .order import cost_order, pilot_order, settings_of
 from .results import Results
 from .rules import (INTRINSICS, SCHEDULES, TD_RULES, Intrinsic, Step, register_intrinsic)
 from .schedule import compiled, default_devices, run_chunk, run_chunks
-from .spec import (CPM_FIRST, METHODS, THESIS_METHODS, Config, Method, Params, make_params,
-                   positive_int, register_method, resolve_method, validate_config)
+from .spec import (CPM_FIRST, METHODS, THESIS_METHODS, Config, Method, Params, episode_capacity,
+                   make_params, positive_int, register_method, resolve_method, validate_config)
 
 __all__ = ["CPM_FIRST", "INTRINSICS", "METHODS", "SCHEDULES", "TD_RULES", "THESIS_METHODS",
            "Config", "Intrinsic", "Method", "Params", "Results", "Step", "compiled",
-           "cost_order", "default_devices", "learn", "make_params", "pilot_order", "positive_int",
+           "cost_order", "default_devices", "episode_capacity", "learn", "make_params",
+           "pilot_order", "positive_int",
            "register_intrinsic", "register_method", "resolve_method", "run_chunk", "run_chunks",
            "settings_of", "validate_config"]

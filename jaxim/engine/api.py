@@ -7,7 +7,7 @@ from ..envs.grid import GridWorld
 from .order import pilot_order
 from .results import Results
 from .schedule import default_devices, run_chunk, run_chunks
-from .spec import Config, Params, validate_config
+from .spec import Config, Params, episode_capacity, validate_config
 
 
 def learn(env: GridWorld, config: Config, params: Params, devices=None,
@@ -27,7 +27,9 @@ def learn(env: GridWorld, config: Config, params: Params, devices=None,
     budget.check_fits(env, config, len(params.seed), max_batch, what="this learn call")
     devices = tuple(devices or default_devices())
     if order is None:
-        order = pilot_order(env, config, params, devices)
+        chunk = min(max_batch or len(params.seed), len(params.seed))
+        order = pilot_order(env, config, params, devices, shape=(
+            -(-chunk // len(devices)), episode_capacity(config.episodes)))
 
     def run_one(idx, per_dev):
         return run_chunk(env, config, params, idx, devices, per_dev)

@@ -45,11 +45,13 @@ def settings_of(params: Params):
 
 
 def pilot_order(env, cfg: Config, params: Params, devices: tuple, *, fraction: float = 0.1,
-                min_agents: int | None = None) -> np.ndarray:
+                min_agents: int | None = None, shape: tuple | None = None) -> np.ndarray:
     """The agents, longest predicted first, from a pilot of ``fraction`` of the episodes on one
     agent per setting. The natural order where a pilot cannot pay: a batch under
     ``min_agents`` (default: 2 agents per lane of every device, below which the pool is
-    refilled too seldom for the order to matter much), or fewer than 2 agents per setting."""
+    refilled too seldom for the order to matter much), or fewer than 2 agents per setting.
+    ``shape``: the ``(slots per device, episode capacity)`` of the run's own loop, which the
+    pilot then runs in (one compile for both) where its agents fit."""
     total = int(params.seed.shape[0])
     natural = np.arange(total)
     if min_agents is None:
@@ -61,6 +63,9 @@ def pilot_order(env, cfg: Config, params: Params, devices: tuple, *, fraction: f
     pcfg = dataclasses.replace(cfg, episodes=episodes, return_q=False)
     pilot = Params(*(np.asarray(p)[first] for p in params))
     m = len(first)
-    res = run_chunk(env, pcfg, pilot, np.arange(m), devices, -(-m // len(devices)))
+    per_dev, capacity = -(-m // len(devices)), 0
+    if shape is not None and shape[0] >= per_dev:
+        per_dev, capacity = shape
+    res = run_chunk(env, pcfg, pilot, np.arange(m), devices, per_dev, capacity)
     cost = res.steps.astype(np.int64).sum(axis=1)
     return np.argsort(-cost[inverse], kind="stable")

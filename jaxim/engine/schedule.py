@@ -10,6 +10,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
+from .. import budget
 from ..envs.grid import GridWorld
 from .loop import local_loop, run_values
 from .results import Results, from_outputs, merge
@@ -32,14 +33,46 @@ def _compiled_for(env_key, static: Config, capacity: int, n: int, devices: tuple
     return jax.jit(run), mesh
 
 
-def compiled(env: GridWorld, cfg: Config, n: int, devices: tuple):
+def compiled(env: GridWorld, cfg: Config, n: int, devices: tuple, capacity: int = 0):
     """The jitted, sharded loop for ``n`` agent slots per device, called as ``fn(params, queue,
     values)``; cached by the world's content (two equal worlds share one compile) and by
     :func:`~jaxim.engine.spec.compile_key` (runs that differ only in the values of
-    ``spec.RUN_VALUES`` or in ``return_q`` share one)."""
+    ``spec.RUN_VALUES`` or in ``return_q`` share one). ``capacity``: hold at least this many
+    episode columns (default: the config's own capacity)."""
     key = env.content_key
     _ENVS.setdefault(key, env)
-    return _compiled_for(key, *compile_key(cfg), n, tuple(devices))
+    static, cap = compile_key(cfg)
+    cap = max(cap, capacity)
+    _SHAPES.setdefault((key, static, tuple(devices)), set()).add((n, cap))
+    return _compiled_for(key, static, cap, n, tuple(devices))
+
+
+#: The loop shapes ``(slots, capacity)`` compiled in this process, by world, static config and
+#: devices (``compiled`` adds to it; the cache above holds more loops than a study uses).
+_SHAPES: dict = {}
+
+#: A call runs in a loop this process has already compiled for the same world, config and
+#: devices, with more agent slots or episode columns than it needs, instead of compiling its
+#: own, when the larger loop's extra arrays are at most this many bytes per device. Its empty
+#: slots cost no loop work (they are never queued); what they cost is zeroing their arrays and
+#: bringing them back, at memory speed (several GB/s): under 0.1 s for this bound, where the
+#: smallest loop takes 0.3 s and more to compile (docs/design.md §4.8).
+REUSE_BYTES = 256 * 2**20
+
+
+def loop_shape(env: GridWorld, cfg: Config, n: int, devices: tuple) -> tuple[int, int]:
+    """``(slots, capacity)`` per device of the loop a call of ``n`` slots of ``cfg`` runs in:
+    the smallest already compiled that holds it within :data:`REUSE_BYTES`, else its own."""
+    static, cap = compile_key(cfg)
+    have = _SHAPES.get((env.content_key, static, tuple(devices)), ())
+
+    def size(slots, capacity):
+        return slots * budget.per_agent_bytes(env, capacity, True)
+
+    own = size(n, cap)
+    fits = [(size(s, c), s, c) for s, c in have
+            if s >= n and c >= cap and size(s, c) - own <= REUSE_BYTES]
+    return min(fits)[1:] if fits else (n, cap)
 
 
 def default_devices() -> tuple:
@@ -77,10 +110,14 @@ def run_chunks(params: Params, n_devices: int, run_one, *, order=None,
 
 
 def run_chunk(env: GridWorld, config: Config, params: Params, idx: np.ndarray, devices: tuple,
-              per_dev: int) -> Results:
+              per_dev: int, capacity: int = 0) -> Results:
     """One compiled call on the agents ``idx`` (already in queue order): agent ``idx[r]`` goes to
-    device ``r % D`` at local slot ``r // D``; slots past the end stay empty."""
+    device ``r % D`` at local slot ``r // D``; slots past the end stay empty. The loop has at
+    least ``per_dev`` slots and ``capacity`` episode columns; where a larger one is already
+    compiled, it may be that one (:func:`loop_shape`: the numbers are the same)."""
     n_dev = len(devices)
+    per_dev, capacity = loop_shape(env, config, per_dev, devices) if not capacity \
+        else (per_dev, capacity)
     slots = per_dev * n_dev
     m = len(idx)
     if m > slots:
@@ -96,7 +133,7 @@ def run_chunk(env: GridWorld, config: Config, params: Params, idx: np.ndarray, d
     local_slot = np.tile(np.arange(per_dev, dtype=np.int32), n_dev)
     queue = np.where(filled, local_slot, per_dev).astype(np.int32)
     # Filled slots come first on each device (r // D increases), so the queue keeps idx's order.
-    fn, mesh = compiled(env, config, per_dev, devices)
+    fn, mesh = compiled(env, config, per_dev, devices, capacity)
     sharding = NamedSharding(mesh, P("agents"))
     # make_array_from_callback builds the global arrays from each process's own shards, so the
     # same code serves one process and N cooperating ones (jax.distributed); every process
