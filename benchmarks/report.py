@@ -175,9 +175,11 @@ def format_report(report: dict) -> str:
            f"commit {report['git']['commit']}", ""]
     out += format_comparisons(report) + [""] + format_details(report) + [""]
     if report.get("studies"):
-        out.append("Studies (default command, fresh process, no flags):")
+        out.append("Studies (default command, fresh process, no flags; first run on an empty "
+                   "compilation cache, then the second run on it where measured):")
         for name, s in report["studies"].items():
-            out.append(f"  {s['command']:70s} {s['wall_s']:8.1f} s")
+            out.append(f"  {s['command']:70s} {s['wall_s']:8.1f} s"
+                       + (f"  second {s['warm_s']:8.1f} s" if "warm_s" in s else ""))
         out.append("")
     methods = format_methods(report)
     out += methods + ([""] if methods else [])

@@ -44,21 +44,27 @@ from jaxim.engine import METHODS  # noqa: E402
 QUICK_STUDY = ("--quick", "--methods", "im", "--no-figures")
 
 
-def measure_study(scenario: str, quick: bool) -> dict:
+def measure_study(scenario: str, quick: bool, warm: bool = False) -> dict:
     """Wall time of ``python -m jaxim.study --scenario S`` in a fresh process with no device
-    flags, writing into a temporary folder (``--out``, removed afterwards)."""
+    flags, writing into a temporary folder (``--out``, removed afterwards), with an empty
+    compilation cache of its own (a first run, as from a fresh clone: ``wall_s``); with
+    ``warm``, run again on that cache (``warm_s``: a second run, its loops loaded, not
+    compiled)."""
     extra = list(QUICK_STUDY) if quick else []
+    walls = []
     with tempfile.TemporaryDirectory(prefix="jaxim-bench-study-") as tmp:
-        out = os.path.join(tmp, scenario)
-        cmd = [sys.executable, "-m", "jaxim.study", "--scenario", scenario, *extra, "--out", out]
-        t0 = time.perf_counter()
-        proc = subprocess.run(cmd, cwd=_ROOT, env=harness.worker_env(), capture_output=True,
-                              text=True)
-        wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise RuntimeError(f"study {scenario} failed:\n{proc.stderr[-3000:]}")
+        env = dict(harness.worker_env(), JAXIM_COMPILE_CACHE=os.path.join(tmp, "xla"))
+        for k in range(2 if warm else 1):
+            out = os.path.join(tmp, f"{scenario}-{k}")
+            cmd = [sys.executable, "-m", "jaxim.study", "--scenario", scenario, *extra,
+                   "--out", out]
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd, cwd=_ROOT, env=env, capture_output=True, text=True)
+            walls.append(time.perf_counter() - t0)
+            if proc.returncode != 0:
+                raise RuntimeError(f"study {scenario} failed:\n{proc.stderr[-3000:]}")
     shown = " ".join(["python -m jaxim.study --scenario", scenario, *extra])
-    return dict(command=shown, wall_s=wall)
+    return dict(command=shown, wall_s=walls[0], **({"warm_s": walls[1]} if warm else {}))
 
 
 def plan(args, cores: int) -> list[tuple[str, dict]]:
@@ -109,8 +115,10 @@ def run_benchmark(args) -> dict:
     if not args.skip_studies:
         for sc in report["scenarios"]:
             say(f"study {sc} ...")
-            report["studies"][sc] = measure_study(sc, args.quick)
-            say(f"  {report['studies'][sc]['wall_s']:.1f} s")
+            st = report["studies"][sc] = measure_study(sc, args.quick,
+                                                       args.quick or args.warm_studies)
+            say(f"  {st['wall_s']:.1f} s" + (f", second run {st['warm_s']:.1f} s"
+                                             if "warm_s" in st else ""))
     if args.methods_rows:
         say("per-method x world rows ...")
         spec = dict(what="methods", size="quick" if args.quick else "full",
@@ -137,6 +145,9 @@ def parse_args(argv=None):
     p.add_argument("--all-studies", action="store_true",
                    help="time all five default studies, not only the market's")
     p.add_argument("--skip-studies", action="store_true", help="time no study")
+    p.add_argument("--warm-studies", action="store_true",
+                   help="time each study a second time on the compilation cache its first run "
+                        "filled (always with --quick)")
     p.add_argument("--methods-rows", action="store_true",
                    help="add the per-method x world cost rows (issue 12 item 6)")
     p.add_argument("--worlds", type=_names, default=None, help="worlds of the method rows")

@@ -380,6 +380,7 @@ def test_quick_targets_follow_from_their_figures(quick_run):
     assert t["useful_fraction"]["value"] == r["runs"]["jaxim_default"]["headline"][
         "useful_fraction"]
     assert t["market_study_s"]["value"] == r["studies"]["market"]["wall_s"] > 0
+    assert r["studies"]["market"]["warm_s"] > 0  # the second run, on the first one's cache
     assert t["five_studies_s"]["value"] is None and t["five_studies_s"]["met"] is None
     for k, (op, bound, _) in report.TARGETS.items():
         v = t[k]["value"]
