@@ -16,8 +16,8 @@ Where the cache goes, first match wins:
 
 The folder jaxim creates is private to its user (mode 0700): the files in it are programs this
 process will run. Results never depend on the cache: a loaded program is the one a compile would
-have produced. Programs that compile in less than :data:`MIN_COMPILE_SECONDS` are not written
-(loading one would save less than writing it costs), unless the user set JAX's own threshold.
+have produced. Every program is written (:data:`MIN_COMPILE_SECONDS`), unless the user set JAX's
+own threshold (``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS``).
 """
 
 from __future__ import annotations
@@ -27,9 +27,11 @@ import os
 ENV = "JAXIM_COMPILE_CACHE"
 FLAG = "--compile-cache"
 OFF = ("off", "none", "no", "0", "false")
-#: Compile time below which a program is not written to the cache. The engine's loops take
-#: 0.3 s and more to compile even at the smallest sizes, host-side helpers far less.
-MIN_COMPILE_SECONDS = 0.1
+#: Compile time below which a program is not written to the cache: none. Which programs
+#: compile fast depends on the machine's load: with JAX's default of 1 s, or 0.1 s, a quick
+#: study's second run still compiled 5-15 of its 21 programs (1.3 s of compiling on a loaded
+#: machine), and writing a small entry costs about what loading it does.
+MIN_COMPILE_SECONDS = 0.0
 
 
 def default_folder(environ=None) -> str:
