@@ -7,7 +7,7 @@ import os
 import sys
 import time
 
-from .. import thesis
+from .. import compile_cache, thesis
 from ..study.spec import Sizes
 from .findings import run_findings
 from .picks import run_evidence
@@ -89,6 +89,7 @@ def build_parser():
     g.add_argument("--cache-dir", default=None, metavar="DIR",
                    help="keep finished chunks here so an interrupted run resumes")
     g.add_argument("--quiet", action="store_true", help="no progress lines")
+    compile_cache.add_flag(p)
     return p
 
 
@@ -126,6 +127,7 @@ def _run(args, argv, sizes) -> int:
     from ..devices import configure_cpu_devices
 
     configure_cpu_devices(announce=not args.quiet)
+    compile_cache.enable(args.compile_cache)
     t0 = time.perf_counter()
     figdir = os.path.join(args.out, "figures")
     os.makedirs(figdir, exist_ok=True)

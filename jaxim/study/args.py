@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from .. import __version__, thesis
+from .. import __version__, compile_cache, thesis
 from .spec import Sizes, quick_text
 
 SCENARIOS = thesis.SCENARIOS
@@ -212,6 +212,7 @@ def build_parser() -> Parser:
                         "--layout only if given here too)")
     g.add_argument("--quiet", action="store_true", help="print nothing but errors")
     g.add_argument("--version", action="version", version=f"jaxim {__version__}")
+    compile_cache.add_flag(g)
 
     g = p.add_argument_group("several processes (one per machine; all three, or "
                              "--num-processes alone under SLURM / Open MPI)")

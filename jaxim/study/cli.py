@@ -8,7 +8,7 @@ import math
 import os
 import sys
 
-from .. import io, thesis
+from .. import compile_cache, io, thesis
 from ..devices import configure_cpu_devices
 from .args import QUICK, QUICK_TEXT, SCENARIOS, SEED_MAX, Parser, build_parser  # noqa: F401
 from .folder import StudyError, check_force_target, own_name
@@ -250,6 +250,7 @@ def _start(parser, args) -> None:
     """Choose this machine's CPU device layout, then join the other processes, if any (a
     failure to is one line naming the process and the fix)."""
     configure_cpu_devices(announce=not args.quiet)  # before JAX starts, and before distributed
+    compile_cache.enable(args.compile_cache)
     if not (args.coordinator or args.num_processes or os.environ.get("JAXIM_DISTRIBUTED")):
         return
     from ..distributed import check_same_arguments, initialize

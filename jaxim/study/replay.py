@@ -5,7 +5,8 @@ the flags given on the command line (which win), so a replayed value passes exac
 a typed one does. Never replayed: where the results go (``out``, ``resume``, ``force``), the
 process and network settings (``coordinator``, ``num_processes``, ``process_id``: a tampered
 file must not make a study connect anywhere), and a ``layout`` path, which is read only when
-the command line names it (a tampered file must not make a study read any file).
+the command line names it (a tampered file must not make a study read any file), and the
+compilation cache's folder (a setting of the machine, not of the study).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from .. import io
 
 #: Recorded arguments never replayed (see the module docstring).
 NOT_REPLAYED = ("config", "out", "resume", "force", "coordinator", "num_processes", "process_id",
-                "layout")
+                "layout", "compile_cache")
 #: The largest summary.json read for its arguments.
 MAX_CONFIG_BYTES = 64 << 20
 
