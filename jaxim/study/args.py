@@ -9,6 +9,7 @@ import math
 
 from .. import __version__, compile_cache, thesis
 from .spec import Sizes, quick_text
+from .world import FLOAT32_MAX
 
 SCENARIOS = thesis.SCENARIOS
 PROG = "python -m jaxim.study"
@@ -17,7 +18,6 @@ QUICK = Sizes.quick().as_dict()
 #: --quick's sizes in words (its help and its note when run say them).
 QUICK_TEXT = quick_text()
 INT32_MAX = 2**31 - 1
-FLOAT32_MAX = 3.4028234663852886e38
 #: The largest base seed: the comparison runs on base + 1, which must be a uint32 too.
 SEED_MAX = 2**32 - 2
 

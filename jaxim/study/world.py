@@ -22,9 +22,11 @@ from __future__ import annotations
 import math
 import os
 
+import numpy as np
+
 from .. import thesis
 
-FLOAT32_MAX = 3.4028234663852886e38
+FLOAT32_MAX = float(np.finfo(np.float32).max)
 HEADER_KEYS = ("name", "rewards", "episodes", "relocate-every", "wall-reward", "trap-reward")
 REWARD_KEYS = ("T", "t", "apple", "orange", "banana")
 #: Episodes per run for a user's layout that names none (the thesis's scenarios 1-3 use 200).
