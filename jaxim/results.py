@@ -318,10 +318,10 @@ def to_dataframe(results):
 def load_study_arrays(path: str, max_bytes: int | None = None) -> tuple[dict, dict]:
     """A study's ``arrays.npz`` as ``(arrays, schema)``: the arrays by name, and the schema
     the study wrote beside them (every array's dims, coordinates, units; the terminal names).
-    Read through :func:`jaxim.io.load_npz` (sizes checked before anything is read); every
-    array must be the shape and dtype its schema entry says. Raises
-    :class:`jaxim.io.FileCheckError`."""
-    arrays = io.load_npz(path, max_bytes)
+    Read through :func:`jaxim.io.read_arrays` (sizes checked before anything is read, then
+    the record and the checksum); every array must be the shape and dtype its schema entry
+    says. Raises :class:`jaxim.io.FileCheckError`."""
+    arrays, _ = io.read_arrays(path, max_bytes)
     if "__schema__" not in arrays:
         raise io.FileCheckError(path, "has no __schema__ entry: it was written by a jaxim older "
                                       "than the self-describing arrays.npz, or is not a study's "

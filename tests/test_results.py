@@ -411,9 +411,16 @@ def test_study_writes_self_describing_arrays_and_episodes_csv(tmp_path):
     assert len(rows) == 2 * n * e
     got = np.array([float(r["return"]) for r in rows if r["method"] == "cpm"]).reshape(n, e)
     np.testing.assert_allclose(got, arrays["compare_cpm_returns"], rtol=1e-6)
-    with pytest.raises(jio.FileCheckError, match="has no __schema__ entry"):
+    with pytest.raises(jio.FileCheckError, match="has no jaxim record"):
         np.savez(tmp_path / "old.npz", x=np.zeros(2))
         load_study_arrays(str(tmp_path / "old.npz"))
+    # the study's file is jaxim's one array format: an array changed after writing is caught
+    with np.load(os.path.join(out, "arrays.npz")) as z:
+        entries = {k: z[k] for k in z.files}
+    entries["compare_cpm_returns"] = entries["compare_cpm_returns"] + 1
+    np.savez(tmp_path / "tampered.npz", **entries)
+    with pytest.raises(jio.FileCheckError, match="checksum does not match"):
+        load_study_arrays(str(tmp_path / "tampered.npz"))
     # ... and loads back as results, the same numbers by method
     back = jresults.load_study(out)
     assert set(back["study"]) == set(back["compare"]) == {"sarsa", "cpm"}

@@ -105,16 +105,19 @@ def load_npz(path: str, max_bytes: int | None = None) -> dict:
         raise FileCheckError(path, f"cannot be read as a jaxim .npz file: {_why(e)}") from None
 
 
-def write_arrays(path: str, arrays: dict, meta: dict) -> None:
-    """Write NumPy ``arrays`` and a JSON-able ``meta`` to an ``.npz`` file, atomically, with a
-    record of every array's shape and dtype and a checksum of them all."""
+def write_arrays(path: str, arrays: dict, meta: dict, compressed: bool = False) -> None:
+    """Write NumPy ``arrays`` and a JSON-able ``meta`` to an ``.npz`` file (zip-deflated with
+    ``compressed``), atomically, with a record of every array's shape and dtype and a checksum
+    of them all. The one format of every array file jaxim writes: chunks, saved GridResults, a
+    study's arrays.npz."""
     arrays = {k: np.asarray(v) for k, v in arrays.items()}
     record = {"format": FORMAT, "meta": meta, "checksum": checksum(arrays),
               "arrays": {k: [list(a.shape), a.dtype.str] for k, a in arrays.items()}}
 
     def write(tmp):
         with open(tmp, "wb") as f:
-            np.savez(f, **{RECORD: np.array(json.dumps(record))}, **arrays)
+            save = np.savez_compressed if compressed else np.savez
+            save(f, **{RECORD: np.array(json.dumps(record, allow_nan=False))}, **arrays)
 
     _files.atomic_write(path, write)
 

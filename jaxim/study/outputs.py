@@ -280,13 +280,12 @@ def write_files(result, out: str, figures: bool = True) -> tuple[list, list]:
     figures' file names."""
     arrays, env = study_arrays(result), result.env
 
-    def write_npz(tmp):
-        with open(tmp, "wb") as f:
-            np.savez_compressed(f, **arrays, __schema__=np.array(arrays_schema(
-                arrays, env, {m: g.axes for m, g in result.grids.items()})))
-
+    schema = arrays_schema(arrays, env, {m: g.axes for m, g in result.grids.items()})
     paths = [os.path.join(out, n) for n in ("arrays.npz", "curves.csv", "episodes.csv")]
-    jio.atomic_write(paths[0], write_npz)
+    # jaxim's one array-file format (record and checksum), with the schema as an array of its
+    # own so that plain numpy.load users read it too
+    jio.write_arrays(paths[0], {**arrays, "__schema__": np.array(schema)},
+                     meta={"kind": "study arrays"}, compressed=True)
     jio.atomic_text(paths[1], curves_csv(result.compare))
     jio.atomic_text(paths[2], episodes_csv(result.compare, result.chosen, env.terminal_names))
     names = write_figures(result, out) if figures else []
