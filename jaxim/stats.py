@@ -80,7 +80,15 @@ class Interval(NamedTuple):
         return bool(x < self.low or x > self.high)
 
     def text(self, digits: int = 2) -> str:
-        """``"m [lo, hi] (n = N)"``; ``"m (no variation in N runs)"`` for a constant sample."""
+        """``"m [lo, hi] (n = N)"``; ``"m (no variation in N runs)"`` for a constant sample. An
+        interval narrower than ``digits`` show gets up to three more digits, so that a bound that
+        is not the mean never prints as the mean ("1.00 [1.00, 1.00]")."""
+        if np.isfinite(self.low) and not self.constant:
+            def hidden(d):  # a bound other than the mean that prints as the mean
+                return any(b != self.value and f"{b:.{d}f}" == f"{self.value:.{d}f}"
+                           for b in (self.low, self.high))
+            while digits < 5 and hidden(digits):
+                digits += 1
         f = f"{{:.{digits}f}}"
         if self.constant:
             return f"{f.format(self.value)} (no variation in {self.n} runs)"

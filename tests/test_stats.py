@@ -77,6 +77,15 @@ def test_interval_text_says_its_n():
     assert stats.mean_interval([1.0, 2.0, 3.0]).text().endswith("(n = 3)")
 
 
+def test_a_narrow_interval_never_prints_as_zero_width():
+    # 49 runs at 1 and one at 0.975: a real interval that two digits would print "1.00 [1.00, 1.00]"
+    iv = stats.mean_interval([1.0] * 49 + [0.975], unit=True)
+    lo, hi = iv.text().split("[")[1].split("]")[0].split(", ")
+    assert lo != hi and float(lo) < iv.value
+    assert stats.Interval(0.5, 0.4, 0.6, 9).text() == "0.50 [0.40, 0.60] (n = 9)"
+    assert stats.Interval(1.0, 0.93, 1.0, 50).text() == "1.00 [0.93, 1.00] (n = 50)"
+
+
 def test_t_and_wilson_are_scipy_s():
     from scipy import stats as sp
 
