@@ -43,7 +43,9 @@ def _measures(env):
     return [k for k in MEASURES if k != "relocations" or env.relocate_every]
 
 
-def _setting(s, method):
+def table_setting(s, method) -> str:
+    """A report table's cell for a setting ``(epsilon, alpha, gamma, ...)``: ``0.01, 0.5, 1``,
+    with ``schedule`` for the epsilon of a method that follows TDE's schedule."""
     return ("schedule" if scheduled_epsilon(method) else f"{s[0]:g}") + f", {s[1]:g}, {s[2]:g}"
 
 
@@ -131,7 +133,7 @@ def _row(runner, env, scen, m, names, label, s, study_text, th, r_th) -> str:
     res = r_th if label == "thesis" else runner.one(scen, m, s, label=label)
     vals = [MEASURES[k][1](MEASURES[k][0](res, env)) for k in names]
     score, _ = run_scores(res, env)
-    cells = [f"{m.upper()} {label}", _setting(s, m)] + [
+    cells = [f"{m.upper()} {label}", table_setting(s, m)] + [
         itext(v, 1 if k == "final steps" else 2) for k, v in zip(names, vals)]
     cells += [study_text, itext(interval(score))]
     if label == "thesis":

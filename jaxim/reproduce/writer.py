@@ -9,8 +9,8 @@ import os
 
 from .. import thesis
 from ..io import atomic_text
-from ..study.spec import scheduled_epsilon
 from .findings import TITLES
+from .picks import table_setting
 from .robustness import robust_text
 from .runner import COMPARISON_SEED, SOURCE_LABEL, SOURCES, STUDY_SEED
 
@@ -74,8 +74,7 @@ def _settings(settings):
             cells = []
             for src in SOURCES:
                 s = settings[scen][src][m]
-                e = "schedule" if scheduled_epsilon(m) else f"{s[0]:g}"
-                cells += [f"{e}, {s[1]:g}, {s[2]:g}", str(s[3])]
+                cells += [table_setting(s, m), str(s[3])]
             L.append(f"| {scen} | {m.upper()} | " + " | ".join(cells) + " |")
     return L + ["", f"TDE's ε is its schedule: {thesis.TDE_EPSILON0:g} for the first quarter of "
                 "the episodes, then decaying with τ = "
