@@ -21,6 +21,22 @@ def test_is_worse_at_its_edges():
     assert not picks.is_worse(iv(0.0, 0.0, 0.0, 20), +1)
 
 
+def test_verdict_names_the_worse_measures_and_the_trade():
+    iv = stats.Interval
+    worse_steps, better_return = iv(50.0, 10.0, 90.0, 20), iv(2.0, 0.5, 3.5, 20)
+    inside = iv(0.1, -0.2, 0.4, 20)
+    assert picks.is_better(better_return, +1) and not picks.is_better(inside, +1)
+    assert picks.is_better(iv(-5.0, -9.0, -1.0, 20), -1)  # fewer steps
+    assert (picks._verdict({"final return": (inside, +1), "final steps": (inside, -1)})
+            == "at least as good on every measure")
+    v = picks._verdict({"final return": (better_return, +1), "final steps": (worse_steps, -1),
+                        "final time-outs": (inside, -1)})
+    assert v.startswith("**worse**: final steps 50")
+    assert "traded for: final return 2.0" in v and "time-outs" not in v
+    v = picks._verdict({"final steps": (worse_steps, -1), "final return": (inside, +1)})
+    assert "traded for: no measure better" in v
+
+
 def test_robust_text():
     assert robustness.robust_text(REPRODUCED, {"a": REPRODUCED, "b": REPRODUCED}) == "yes"
     t = robustness.robust_text(REPRODUCED, {"a": REPRODUCED, "b": PARTLY, "c": None})

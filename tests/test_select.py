@@ -245,7 +245,7 @@ def test_relocating_world_is_judged_against_each_episodes_own_target():
                                    g.terminal[..., last], select.reference_steps(env))
     old_cell = old.mean(axis=(-1, -2)).ravel()  # per alpha
     assert old_cell[0] > old_cell[1]  # the old criterion would pick the lucky agent
-    best, score, _ = select.best_setting(g, env)
+    best, score, _ = select.best_setting(g, env, "efficient-return")
     assert best["alpha"] == 0.5
     # learner, final window (episodes 8, 9): near 10 * 5/10, far 10 * 30/40
     assert score == pytest.approx((5.0 + 7.5) / 2)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from jaxim import study, thesis
+from jaxim.study import select
 
 pytestmark = [pytest.mark.xdist_group("shared-programs"), pytest.mark.early(2)]
 
@@ -85,24 +86,28 @@ def test_quick_summary_makes_sense(quick_runs, scenario):
         assert 0 < d["useful_fraction"] <= 1
         for k in ("epsilon", "alpha", "gamma"):
             assert 0 <= d["best"][k] <= 1
-    assert s["selection"]["criterion"] == "efficient-return"
+    assert s["selection"]["criterion"] == select.DEFAULT_CRITERION == "efficient-rate"
     with np.load(os.path.join(out, "arrays.npz")) as z:
         ret = z["compare_sarsa_returns"]
         assert ret.shape == (s["sizes"]["eval_seeds"], s["sizes"]["episodes"])
         assert np.isfinite(z["compare_cpm_intrinsic"]).all()
-    # the chosen setting is the best of the saved study arrays, the criterion recomputed here by
-    # hand: G * min(1, p*/T) over the last 20% of episodes (G itself where G < 0 or the episode
-    # timed out), mean over seeds
+    # the chosen setting is the best of the saved study arrays, the default criterion recomputed
+    # here by hand: over the last 20% of episodes, the mean return G times min(1, the optimal
+    # steps of the terminals reached / all steps spent, time-outs included) (G itself where the
+    # mean G < 0), mean over seeds
     opt = list(s["optimal_steps"].values())
     with np.load(os.path.join(out, "arrays.npz")) as z:
         r, st, te = (z[f"study_sarsa_{k}"] for k in ("returns", "steps", "terminal"))
     k = thesis.final_window(r.shape[-1])
     score = np.zeros(r.shape[:-2])
     for idx in np.ndindex(*score.shape):
-        per_seed = [np.mean([r[idx][i, e] if te[idx][i, e] < 0 or r[idx][i, e] < 0 else
-                             r[idx][i, e] * min(1.0, opt[te[idx][i, e]] / st[idx][i, e])
-                             for e in range(r.shape[-1] - k, r.shape[-1])])
-                    for i in range(r.shape[-2])]
+        per_seed = []
+        for i in range(r.shape[-2]):
+            final = range(r.shape[-1] - k, r.shape[-1])
+            g = np.mean([r[idx][i, e] for e in final])
+            optimal = sum(opt[te[idx][i, e]] for e in final if te[idx][i, e] >= 0)
+            spent = sum(st[idx][i, e] for e in final)
+            per_seed.append(g if g < 0 else g * min(1.0, optimal / max(spent, 1)))
         score[idx] = np.mean(per_seed)
     best = s["parameter_study"]["sarsa"]["best"]
     g = s["parameter_study"]["sarsa"]["grid"]

@@ -50,7 +50,13 @@ def table_setting(s, method) -> str:
 
 
 #: A second criterion whose picks the table shows beside the default's (jaxim.study.select).
-ALTERNATIVE = "efficient-rate"
+ALTERNATIVE = "efficient-return"
+#: How the table's text describes the criteria it names.
+CRITERION_TEXT = {
+    "efficient-rate": "the final return times the ratio of the optimal steps of what was "
+                      "reached to all steps spent, time-outs included",
+    "efficient-return": "the mean over final episodes of each episode's return times "
+                        "min(1, optimum / steps), so a time-out costs one episode's score"}
 
 
 def _study(runner, sizes, settings, scen, m):
@@ -77,9 +83,22 @@ def is_worse(d: stats.Interval, sign: int) -> bool:
     return bool(d.high < 0) if sign > 0 else bool(d.low > 0)
 
 
+def is_better(d: stats.Interval, sign: int) -> bool:
+    """Whether a paired difference lies on the better side of 0 (the mirror of
+    :func:`is_worse`)."""
+    return is_worse(d, -sign)
+
+
 def _verdict(diffs):
+    """"at least as good on every measure", or the measures on which the pick is worse and,
+    as the reason the criterion still preferred it, those on which it is better."""
     worse = [f"{k} {itext(d, 1)}" for k, (d, sign) in diffs.items() if is_worse(d, sign)]
-    return "at least as good on every measure" if not worse else "**worse**: " + "; ".join(worse)
+    if not worse:
+        return "at least as good on every measure"
+    better = [f"{k} {itext(d, 1)}" for k, (d, sign) in diffs.items() if is_better(d, sign)]
+    return ("**worse**: " + "; ".join(worse) + " — traded for: "
+            + ("; ".join(better) if better else "no measure better beyond its interval "
+               "(the criterion's own score)"))
 
 
 def picks_section(runner, settings, sizes) -> list:
@@ -87,7 +106,7 @@ def picks_section(runner, settings, sizes) -> list:
     thesis's measures and the criterion, the paired differences, and which is worse where."""
     crit = criterion(None).name
     L = ["Each world's chosen setting (the parameter study's best under the default criterion, "
-         f"`{crit}`) beside the thesis's published setting, on the comparison seeds (base seed "
+         f"`{crit}`: {CRITERION_TEXT[crit]}) beside the thesis's published setting, on the comparison seeds (base seed "
          f"{COMPARISON_SEED}; the study ran on base seed {STUDY_SEED}, so these are fresh seeds), "
          "on the thesis's own measures over the last 20% of episodes, and the fraction of "
          "converged seeds (jaxim.study.select's convergence test, Wilson interval). "
@@ -96,8 +115,9 @@ def picks_section(runner, settings, sizes) -> list:
          "of 0 is named in the last column. *criterion* columns: the chosen cell's score in the "
          "study and on the fresh seeds (a drop is the winner's curse of picking the best of many "
          f"noisy cells). Where the study ran here, the pick of a second criterion, `{ALTERNATIVE}` "
-         "(the final return times the ratio of the optimal steps of what was reached to all "
-         "steps spent, time-outs included), is shown beside it when it differs.", ""]
+         f"({CRITERION_TEXT[ALTERNATIVE]}), is shown beside it when it differs. Where a pick is "
+         "worse on a measure, the verdict also names the measures on which it is better: the "
+         "trade the criterion made.", ""]
     for scen in thesis.SCENARIOS:
         env = runner.env(scen)
         names = _measures(env)

@@ -5,7 +5,7 @@ Stages (thesis §3 and appendix), run by :func:`run_study` on a :class:`StudySpe
 (a) the parameter study: for each method, epsilon x alpha x gamma x seeds (TDE: alpha x gamma),
     each method's grid one compiled call (split by ``--max-batch``);
 (b) the best setting per method by a criterion that rewards learning (default
-    ``efficient-return``, ``--select NAME``; :mod:`jaxim.study.select`), or ``--params thesis``:
+    ``efficient-rate``, ``--select NAME``; :mod:`jaxim.study.select`), or ``--params thesis``:
     the thesis's published settings;
 (c) the comparison: every method with its setting over ``--eval-seeds`` fresh seeds.
 

@@ -2,10 +2,12 @@
 
 A *criterion* scores every run of a grid cell; a cell's score is the mean over its seeds, the
 best cell has the highest score, and ties (scores equal to 1e-9) go to fewer mean steps, then to
-the first cell in grid order. The default, ``efficient-return``, values what the thesis values
+the first cell in grid order. The default, ``efficient-rate``, values what the thesis values
 when it picks settings by where "convergence is reached best" (captions of Figs A.1-A.40): a
-high return at the end of learning, reached in few steps, on every seed (a seed that never
-learns scores near 0 and pulls the mean down). ``mean-return`` is the old rule (all episodes),
+high return at the end of learning, reached in few steps counted over all the steps spent
+(time-outs included), on every seed (a seed that never learns scores near 0 and pulls the mean
+down). ``efficient-return`` averages the same ratio per episode, which lets a few 5000-step
+time-outs cost little (docs/design.md §3.9). ``mean-return`` is the old rule (all episodes),
 which prefers a random walker that now and then stumbles onto a far, rich terminal
 (Fig A.31's warning: small gamma gives "a bit higher mean reward, but also much more
 time-steps").
@@ -135,7 +137,7 @@ CRITERIA = {c.name: c for c in (
               "mean external return over all episodes and seeds; ties to fewer mean steps",
               _mean_return, False),
 )}
-DEFAULT_CRITERION = "efficient-return"
+DEFAULT_CRITERION = "efficient-rate"
 
 
 def criterion(name: str | None) -> Criterion:
@@ -187,7 +189,7 @@ def run_scores(res, env, criterion_name: str | None = None):
 
 def best_setting(grid_result, env=None, criterion_name: str | None = None):
     """Stage (b): ``(setting, score, steps)`` of the best cell under the criterion (default
-    ``efficient-return``; see :data:`CRITERIA` and the module docstring)."""
+    ``efficient-rate``; see :data:`CRITERIA` and the module docstring)."""
     best = rank_settings(grid_result, env, criterion_name, top=1)[0]
     return best["setting"], best["score"], best["steps"]
 
