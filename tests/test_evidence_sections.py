@@ -45,10 +45,10 @@ def test_robust_text():
 
 
 def test_check_runner_runs_the_variants_and_the_doubled_seeds():
-    sizes = dict(_sizes(), trim=False)
+    sizes = _sizes(trim=False)
     fake = FakeRunner(sizes)
     cks = robustness.checks(fake, sizes)
-    assert [c[0] for c in cks] == ["layouts #1", "layouts #2", f"{2 * sizes['seeds']} seeds"]
+    assert [c[0] for c in cks] == ["layouts #1", "layouts #2", "8 seeds"]  # twice the 4 eval seeds
     _, _, lay = cks[0]
     s = thesis.published_setting("traps", "sarsa")
     lay.one("traps", "sarsa", s)
@@ -69,7 +69,7 @@ def test_robustness_judges_every_finding_under_every_check(tmp_path):
 
     results = rp.run_findings(fake, _settings(), traps_study, sizes, fig=None)
     rob = robustness.run_robustness(fake, _settings(), traps_study, sizes, results)
-    assert list(rob.described) == ["layouts #1", f"{2 * sizes['seeds']} seeds"]
+    assert list(rob.described) == ["layouts #1", "8 seeds"]  # twice the 4 eval seeds
     for f in results:
         for label in f.judgements:
             per = rob.verdicts[f.key][label]

@@ -67,11 +67,9 @@ def test_the_report_and_the_study_share_the_sizes():
     from jaxim.reproduce import cli
 
     assert study.QUICK == Sizes.quick().as_dict()
-    for key, sizes in (("study_seeds", "seeds"), ("study_horizon", "horizon")):
-        assert cli.QUICK[key] == getattr(Sizes.quick(), sizes)
-        assert cli.FULL[key] == getattr(Sizes.thesis("gridworld"), sizes)
-    assert cli.FULL["episodes"] == {w: Sizes.thesis(w).episodes for w in thesis.SCENARIOS}
-    assert cli.FULL["market_seeds"] == Sizes.thesis("market").eval_seeds
+    for w in thesis.SCENARIOS:
+        assert cli.FULL.study(w) == Sizes.thesis(w)
+        assert cli.QUICK.study(w) == Sizes.quick().replace(grid={"alpha": [0.5]})
 
 
 # ----------------------------------------------------------------------------- StudySpec

@@ -2,6 +2,7 @@
 records every request and returns distinct random arrays); the compared settings come from a
 study at the comparisons' sizes; the --quick report has every section, verdict and figure."""
 
+import dataclasses
 import os
 import re
 
@@ -39,7 +40,7 @@ class FakeRunner(rp.Runner):
         if c is not None:
             axes["c"] = list(c)
         axes["seed"] = list(range(seeds))
-        n, E = int(np.prod([len(x) for x in axes.values()])), self.sizes["episodes"][scenario]
+        n, E = int(np.prod([len(x) for x in axes.values()])), self.sizes.of(scenario).episodes
         rng = np.random.default_rng(len(self.requests))
         res = engine.Results(
             returns=rng.normal(size=(n, E)), intrinsic=rng.normal(size=(n, E)),
@@ -54,10 +55,12 @@ class FakeRunner(rp.Runner):
         return self.memo[key]
 
 
-def _sizes():
-    sizes = dict(cli.QUICK)
-    sizes.update(seeds=4, market_seeds=3, episodes={s: 40 for s in thesis.SCENARIOS})
-    return sizes
+def _sizes(**own):
+    """The quick sizes at 40 episodes, 4 eval seeds (3 on the market); ``own``: the report's own
+    counts changed."""
+    worlds = {w: s.replace(episodes=40, eval_seeds=3 if w == "market" else 4)
+              for w, s in cli.QUICK.worlds.items()}
+    return dataclasses.replace(cli.QUICK, worlds=worlds, **own)
 
 
 def _settings():
@@ -109,7 +112,7 @@ def test_every_comparison_run_is_the_intended_setting_on_common_seeds(wired):
         if c == tuple(rp.findings.C_SWEEP):  # F6's grid: Fig 4.7's setting, every c
             got = (scen, method, (eps[0], alpha[0], gamma[0]))
             assert got == ("market", "im", thesis.FIG47_SETTING)
-            assert seeds == fake.sizes["market_seeds"]
+            assert seeds == fake.sizes.of("market").eval_seeds == 3
             continue
         assert c == (thesis.C,) and seed == runner_mod.COMPARISON_SEED
         assert seeds == fake.seeds_for(scen)
@@ -197,7 +200,7 @@ def test_fig47_finding_compares_c_minus_100_with_minus_200(wired):
     fake, calls, _, _ = wired
     (kw,) = calls["rule_push_unstable"]
     e, a, g = thesis.FIG47_SETTING
-    grid = fake.grid("market", "im", [e], [a], [g], fake.sizes["market_seeds"],
+    grid = fake.grid("market", "im", [e], [a], [g], fake.sizes.of("market").eval_seeds,
                      c=list(rp.findings.C_SWEEP))
     banana = fake.env("market").terminal_names.index("banana")
     np.testing.assert_array_equal(kw["banana_base"], grid.sel(c=-100.0).results.terminal == banana)
@@ -208,8 +211,7 @@ def test_fig47_finding_compares_c_minus_100_with_minus_200(wired):
 def test_study_settings_come_from_best_setting_of_a_study_at_the_given_sizes():
     from jaxim.study import best_setting
 
-    sizes = _sizes()
-    sizes.update(study_seeds=3, study_horizon=123)
+    sizes = _sizes().replace(seeds=3, study_horizon=123)
     fake = FakeRunner(sizes)
     args = cli.build_parser().parse_args([])
     settings, traps = rp.choose_settings(fake, args, sizes)
@@ -219,25 +221,11 @@ def test_study_settings_come_from_best_setting_of_a_study_at_the_given_sizes():
     for key in studies:
         scen, m, eps, alpha, gamma, c, seeds, seed, horizon = key[:9]
         assert (seeds, horizon) == (3, 123)
-        assert list(eps) == ([thesis.TDE_EPSILON0] if m == "tde" else sizes["grid"]["epsilon"])
+        assert list(eps) == ([thesis.TDE_EPSILON0] if m == "tde" else [0.01, 0.1])
         best, _, _ = best_setting(fake.memo[key], fake.env(scen))
         assert settings[scen]["study"][m][:3] == (best["epsilon"], best["alpha"], best["gamma"])
     assert settings["market"]["same"]["cm"][:3] == thesis.published_setting("market", "sarsa")[:3]
-    assert traps[1]["epsilon"] == sizes["grid"]["epsilon"]
-
-
-def test_full_sizes_run_the_study_at_the_comparisons_sizes():
-    assert cli.FULL["study_horizon"] == cli.FULL["horizon"] == thesis.HORIZON
-    assert cli.FULL["study_seeds"] >= thesis.STUDY_SEEDS
-    assert cli.FULL["episodes"] == thesis.EPISODES
-    args = cli.build_parser().parse_args([])
-    assert cli.sizes_for(args, cli.build_parser())["study_seeds"] == thesis.STUDY_SEEDS
-
-
-def test_bad_sizes_are_refused_before_anything_runs(capsys):
-    with pytest.raises(SystemExit):
-        rp.main(["--seeds", "0", "--out", "/nonexistent/never"])
-    assert "--seeds must be a positive integer, got 0" in capsys.readouterr().err
+    assert traps[1]["epsilon"] == sizes.of("traps").grid["epsilon"] == [0.01, 0.1]
 
 
 # ----------------------------------------------------------------------------- the report
@@ -257,6 +245,9 @@ def test_quick_report_header_and_sections(quick_report):
     assert "QUICK" in head and "JAX" in head and "CPU core" in head
     for s in rp.SECTIONS:
         assert f"\n## {s}" in text, s
+    sizes = text.split("\n## Sizes and seeds")[1].split("\n## ")[0]
+    assert "| comparison seeds | 3 per method (3 on the market" in sizes  # Sizes.quick's
+    assert "| parameter study | 2 seed(s) per setting (base seed 0), horizon 150," in sizes
     for title in ("Tie-breaking", "TDE's tau", "CPM's first visits", "Relocation after 5 vs 10",
                   "SARSA vs Q-learning", "Ranged levels of misachievement", "Count-based",
                   "The constant c"):

@@ -19,15 +19,18 @@ shared curve measures), :mod:`.findings` (the findings as data, and judging them
 (running and memoising the experiments, the compared settings), :mod:`.figures` and
 :mod:`.sections` (figures, sensitivity and future work), :mod:`.picks` (chosen against
 published settings, the aggregate across worlds), :mod:`.robustness` (the checks behind the
-*robust* column), :mod:`.writer` (the markdown), :mod:`.cli` (options and sizes).
+*robust* column), :mod:`.writer` (the markdown), :mod:`.sizes` (the report's sizes: a
+:class:`jaxim.study.Sizes` per world, named and set as the study's), :mod:`.cli` (the options).
 """
 
 from .cli import FULL, QUICK, build_parser, main
 from .findings import FINDINGS, TITLES, Evidence, Finding, FindingResult, run_findings
 from .runner import SOURCES, Runner, choose_settings
+from .sizes import ReportSizes
 from .verdicts import NOT, PARTLY, REPRODUCED, VERDICTS, Judgement, combine
 from .writer import SECTIONS
 
 __all__ = ["FINDINGS", "FULL", "NOT", "PARTLY", "QUICK", "REPRODUCED", "SECTIONS", "SOURCES",
-           "TITLES", "VERDICTS", "Evidence", "Finding", "FindingResult", "Judgement", "Runner",
+           "TITLES", "VERDICTS", "Evidence", "Finding", "FindingResult", "Judgement",
+           "ReportSizes", "Runner",
            "build_parser", "choose_settings", "combine", "main", "run_findings"]

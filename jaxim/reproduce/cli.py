@@ -8,31 +8,24 @@ import sys
 import time
 
 from .. import compile_cache, thesis
-from ..study.spec import Sizes
 from .findings import run_findings
 from .picks import run_evidence
 from .runner import Runner, choose_settings
 from .sections import run_future, run_sensitivity
+from .sizes import ReportSizes
 from .writer import write_report
 
-#: The full report's sizes: the thesis's seeds, episodes and horizon, and its parameter study
-#: at the comparisons' horizon with the thesis's 20 seeds per setting (from :class:`Sizes`).
-_THESIS = Sizes.thesis("gridworld")
-FULL = dict(seeds=_THESIS.eval_seeds, market_seeds=Sizes.thesis("market").eval_seeds,
-            sens_seeds=_THESIS.seeds, horizon=_THESIS.horizon, study_seeds=_THESIS.seeds,
-            study_horizon=_THESIS.horizon,
-            episodes={s: Sizes.thesis(s).episodes for s in thesis.SCENARIOS},
-            bands=(0.0, 2.0, 5.0), trim=False, grid=None)  # None: the appendix grid
-#: ``--quick``: tiny sizes that only check that every section renders. Episodes and horizon are
-#: the quick study's (:meth:`Sizes.quick`; in one process, such as the test suite, the quick
-#: report then reuses the quick study's compiled loops).
-_QUICK = Sizes.quick()
-QUICK = dict(seeds=3, market_seeds=3, sens_seeds=2, horizon=_QUICK.horizon,
-             study_seeds=_QUICK.seeds, study_horizon=_QUICK.horizon,
-             episodes={s: _QUICK.episodes for s in thesis.SCENARIOS}, bands=(0.0, 5.0),
-             trim=True, grid=dict(epsilon=[0.01, 0.1], alpha=[0.5], gamma=[0.5, 1.0]))
+#: The full report's sizes: the thesis's in every world (:meth:`ReportSizes.thesis`).
+FULL = ReportSizes.thesis()
+#: ``--quick``: tiny sizes that only check that every section renders (:meth:`ReportSizes.quick`).
+QUICK = ReportSizes.quick()
 
-_SIZE_OPTIONS = ("study_seeds", "study_horizon", "seeds", "market_seeds", "sens_seeds")
+#: Each size flag's destination and the :meth:`ReportSizes.replace` keyword it sets
+#: (``--study-seeds`` sets each world's :attr:`Sizes.seeds <jaxim.study.Sizes.seeds>`, which
+#: ``python -m jaxim.study`` calls ``--seeds``).
+_SIZE_FLAGS = {"study_seeds": "seeds", "eval_seeds": "eval_seeds",
+               "market_eval_seeds": "market_eval_seeds", "horizon": "horizon",
+               "study_horizon": "study_horizon", "sens_seeds": "sens_seeds"}
 
 
 #: Where the report goes unless --out says otherwise (never docs/: a run in a checkout would
@@ -49,6 +42,66 @@ EXAMPLES = """examples:
 """
 
 
+class _Refused(argparse.Action):
+    """A flag refused with the flags to use instead (``now``): ``--seeds`` could mean the
+    parameter study's seeds per setting (``python -m jaxim.study --seeds``) or the comparisons'
+    seeds, so the report gives it neither meaning and names both flags."""
+
+    def __init__(self, option_strings, dest, now, **kw):
+        self.now = now
+        super().__init__(option_strings, dest, nargs="?", help=argparse.SUPPRESS, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.error(f"{option_string} is not an option of the report: {self.now}")
+
+
+def _pos_int(text: str) -> int:
+    """A count on the command line, with the study's bounds and wording (the engine counts in
+    int32)."""
+    from ..study.args import INT32_MAX
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if not 1 <= v <= INT32_MAX:
+        raise argparse.ArgumentTypeError("expected a positive integer" + (
+            " up to 2**31 - 1 (the engine counts in int32)" if v > 1 else "") + f", got {v}")
+    return v
+
+
+def _size_flags(p):
+    g = p.add_argument_group("sizes (the thesis's by default; --eval-seeds and --horizon as in "
+                             "python -m jaxim.study, for every world)")
+    g.add_argument("--quick", action="store_true", help="tiny sizes (a few minutes): checks that "
+                   f"the report renders, its numbers mean nothing: {QUICK.text()}; size flags "
+                   "given with it win")
+    g.add_argument("--study-seeds", type=_pos_int, default=None, metavar="N",
+                   help="seeds per setting of the parameter study (default "
+                        f"{FULL.common('seeds')}, as the thesis; python -m jaxim.study --seeds)")
+    g.add_argument("--study-horizon", type=_pos_int, default=None, metavar="H",
+                   help="horizon of the parameter study (default --horizon's)")
+    g.add_argument("--eval-seeds", type=_pos_int, default=None, metavar="N",
+                   help="seeds per method in the comparisons of every world (default "
+                        f"{FULL.of('gridworld').eval_seeds}; {FULL.of('market').eval_seeds} for "
+                        "the market, as Fig 4.5), as python -m jaxim.study --eval-seeds")
+    g.add_argument("--market-eval-seeds", type=_pos_int, default=None, metavar="N",
+                   help="seeds per method in the market's comparisons alone (default "
+                        f"--eval-seeds if given, else {FULL.of('market').eval_seeds})")
+    g.add_argument("--horizon", type=_pos_int, default=None, metavar="H",
+                   help="steps before a time-out in every run (default "
+                        f"{FULL.common('horizon')}, §3.2), as python -m jaxim.study --horizon")
+    g.add_argument("--sens-seeds", type=_pos_int, default=None, metavar="N",
+                   help="seeds of the sensitivity, count-bonus and two-goals c-sweep runs "
+                        f"(default {FULL.sens_seeds})")
+    g.add_argument("--seeds", action=_Refused,
+                   now="the comparisons' seeds per method are --eval-seeds (as python -m "
+                       "jaxim.study --eval-seeds), the parameter study's seeds per setting "
+                       "--study-seeds (python -m jaxim.study --seeds)")
+    g.add_argument("--market-seeds", action=_Refused,
+                   now="the market's comparison seeds are --market-eval-seeds")
+
+
 def build_parser():
     from ..study.args import Parser
 
@@ -56,26 +109,7 @@ def build_parser():
                formatter_class=argparse.RawDescriptionHelpFormatter,
                description="Run every experiment behind the thesis's findings and write\n"
                            "DIR/reproduction.md with figures.")
-    g = p.add_argument_group("sizes (the thesis's by default)")
-    g.add_argument("--quick", action="store_true", help="tiny sizes (a few minutes): checks that "
-                   f"the report renders, its numbers mean nothing: {QUICK['seeds']} seeds "
-                   f"({QUICK['market_seeds']} on the market, {QUICK['sens_seeds']} for the "
-                   f"sensitivity runs), {_QUICK.episodes} episodes, horizon "
-                   f"{QUICK['horizon']}, a parameter study of {QUICK['study_seeds']} seeds over "
-                   + "; ".join(f"{k}=" + ",".join(f"{v:g}" for v in vals)
-                               for k, vals in QUICK["grid"].items()))
-    g.add_argument("--study-seeds", type=int, default=None, metavar="N",
-                   help=f"seeds per setting of the parameter study (default {FULL['study_seeds']})")
-    g.add_argument("--study-horizon", type=int, default=None, metavar="H",
-                   help=f"horizon of the parameter study (default {FULL['study_horizon']}, as the "
-                        "comparisons)")
-    g.add_argument("--seeds", type=int, default=None, metavar="N",
-                   help=f"comparison seeds (default {FULL['seeds']})")
-    g.add_argument("--market-seeds", type=int, default=None, metavar="N",
-                   help=f"comparison seeds on the market (default {FULL['market_seeds']}, as "
-                        "Fig 4.5)")
-    g.add_argument("--sens-seeds", type=int, default=None, metavar="N",
-                   help=f"seeds of the sensitivity runs (default {FULL['sens_seeds']})")
+    _size_flags(p)
     g = p.add_argument_group("settings, output and resuming")
     g.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
                    help=f"output folder (default {DEFAULT_OUT}/): the report at "
@@ -93,20 +127,18 @@ def build_parser():
     return p
 
 
-def sizes_for(args, parser) -> dict:
-    """The sizes of ``args`` (FULL or QUICK, then the size options); errors before anything
-    compiles."""
-    sizes = dict(QUICK if args.quick else FULL)
-    sizes["episodes"] = dict(sizes["episodes"])
-    for name in _SIZE_OPTIONS:
-        v = getattr(args, name)
-        if v is not None:
-            if not 1 <= v <= 2**31 - 1:
-                parser.error(f"--{name.replace('_', '-')} must be a positive integer, got {v}"
-                             + (" (at most 2**31 - 1: the engine counts in int32)" if v > 1
-                                else ""))
-            sizes[name] = v
-    return sizes
+def sizes_from_args(args) -> tuple[ReportSizes, list[str]]:
+    """The sizes of parsed ``args`` (each value already checked by its flag's type):
+    :data:`FULL` or :data:`QUICK`, then the size flags; and the notes to print (the explicit
+    flags that win over ``--quick``'s sizes)."""
+    given = {dest: getattr(args, dest) for dest in _SIZE_FLAGS if getattr(args, dest) is not None}
+    sizes = (QUICK if args.quick else FULL).replace(**{_SIZE_FLAGS[d]: v for d, v in given.items()})
+    notes = []
+    if args.quick and given:
+        notes.append("--quick with explicit " + ", ".join("--" + d.replace("_", "-")
+                                                          for d in given)
+                     + ": the explicit values win")
+    return sizes, notes
 
 
 def main(argv=None) -> int:
@@ -114,7 +146,10 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
-    sizes = sizes_for(args, parser)
+    sizes, notes = sizes_from_args(args)
+    if not args.quiet:
+        for note in notes:
+            print(f"== {note}", file=sys.stderr)
     try:
         return _run(args, argv, sizes)
     except KeyboardInterrupt:
@@ -136,7 +171,7 @@ def _run(args, argv, sizes) -> int:
         return os.path.join(figdir, name)
 
     runner = Runner(sizes, cache_dir=args.cache_dir, quiet=args.quiet)
-    runner.log(f"reproduce: {'QUICK ' if args.quick else ''}sizes {sizes}")
+    runner.log(f"reproduce: {'QUICK ' if args.quick else ''}sizes: {sizes.text()}")
     settings, traps_study = choose_settings(runner, args, sizes)
     from .. import plots
 

@@ -122,7 +122,7 @@ def _draw_relocations(ev, path):
         res = {m: ev.res("relocating", s, m) for m in thesis.THESIS_METHODS}
         panels.append((LABELS[s], {m: (exploited_relocations(r.relocations),
                                        r.relocations.sum(axis=1)) for m, r in res.items()}))
-    E = ev.sizes["episodes"]["relocating"]
+    E = ev.sizes.of("relocating").episodes
     report_plots.relocation_boxes(panels, f"{WORLD['relocating']}: target relocations per run",
                                   path, optimum=E // ev.env("relocating").relocate_every - 1)
 
@@ -131,7 +131,7 @@ def _draw_fig47_c(ev, path):
     sweep = ev.c_sweep()
     comparison({f"IM c={c:g}": sweep.sel(c=c).results for c in (thesis.C, FIG47_C)},
                f"{WORLD['market']}: IM ({setting_text(FIG47)}), c = {thesis.C:g} vs "
-               f"{FIG47_C:g} as Fig 4.7, {ev.sizes['market_seeds']} seeds", path)
+               f"{FIG47_C:g} as Fig 4.7, {ev.runner.seeds_for('market')} seeds", path)
 
 
 def _draw_fig47_banana(ev, path):
@@ -139,7 +139,7 @@ def _draw_fig47_banana(ev, path):
         _smoothed([("episodes ending at the banana merchant", "fraction of runs",
                     {f"IM c={c:g}": ev.banana(c) for c in (thesis.C, FIG47_C)})]),
         f"{WORLD['market']}: IM ({setting_text(FIG47)}), banana deliveries by c, "
-        f"{ev.sizes['market_seeds']} seeds", path, SMOOTHING)
+        f"{ev.runner.seeds_for('market')} seeds", path, SMOOTHING)
 
 
 TWO_GOALS_T0 = Figure("two-goals_T0.png", _draw_two_goals_t0)

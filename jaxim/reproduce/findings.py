@@ -68,7 +68,7 @@ class Evidence:
     def c_sweep(self):
         """IM on the market at Fig 4.7's setting for every c of :data:`C_SWEEP`, one grid."""
         e, a, g = FIG47
-        return self.runner.grid("market", "im", [e], [a], [g], self.sizes["market_seeds"],
+        return self.runner.grid("market", "im", [e], [a], [g], self.runner.seeds_for("market"),
                                 c=list(C_SWEEP), label="c sweep (Fig 4.7)")
 
     def banana(self, c):
@@ -117,7 +117,7 @@ def _relocation_inputs(ev, s):
                 all_moves={m: r.relocations.sum(axis=1) for m, r in res.items()},
                 steps={m: r.steps for m, r in res.items()},
                 returns={m: r.returns for m, r in res.items()},
-                optimum=ev.sizes["episodes"]["relocating"] // env.relocate_every - 1)
+                optimum=ev.sizes.of("relocating").episodes // env.relocate_every - 1)
 
 
 def _banana_any(ev, s):
@@ -127,7 +127,7 @@ def _banana_any(ev, s):
 
 
 def _f4_note(ev):
-    E, k = ev.sizes["episodes"]["relocating"], ev.env("relocating").relocate_every
+    E, k = ev.sizes.of("relocating").episodes, ev.env("relocating").relocate_every
     return (f"With {E} episodes and a move after every {k} visits, an agent that reaches the "
             f"target in every episode moves it {E // k} times; the last move happens on the final "
             f"visit (episode {E}), after the last learning step, so no agent exploits it. The rule "
@@ -187,7 +187,7 @@ FINDINGS = (
             lambda ev, s: dict(returns=ev.traps_study[0], axes=ev.traps_study[1]),
             worlds=("traps",), sources=("grid",), figures=(F.TRAPS_STUDY,),
             note=lambda ev: (f"Study: {len(ev.traps_study[1]['seed'])} seed(s) per setting, "
-                             f"horizon {ev.sizes['study_horizon']}.")),
+                             f"horizon {ev.sizes.study('traps').horizon}.")),
     Finding("F4", "Scenario 3: all but TDE relocate the target 19 times, with 500+ steps per "
             "episode", "§4.2, Fig 4.4", "\"SARSA, IM, CM and CPM converge towards the reward of "
             "+10 and are able to reposition the terminal state 19 times which is the optimum. "

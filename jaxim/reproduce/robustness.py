@@ -53,18 +53,20 @@ class CheckRunner:
 
 def checks(runner, sizes) -> list:
     """``[(name, CheckRunner)]``: each layout variant (the i-th of every world at once; with
-    ``sizes["trim"]`` only the first grid world's first, to keep --quick's compiles few), and
-    twice the comparison seeds."""
-    worlds = ("gridworld",) if sizes.get("trim") else thesis.SCENARIOS
-    count = 1 if sizes.get("trim") else max(len(variants.names(w)) for w in worlds)
+    ``sizes.trim`` only the first grid world's first, to keep --quick's compiles few), and
+    twice the comparison seeds (``eval_seeds``)."""
+    worlds = ("gridworld",) if sizes.trim else thesis.SCENARIOS
+    count = 1 if sizes.trim else max(len(variants.names(w)) for w in worlds)
     out = []
     for i in range(count):
         lay = {w: variants.names(w)[i] for w in worlds if i < len(variants.names(w))}
         name = "layouts " + ", ".join(f"{w} {v}" for w, v in lay.items())
         out.append((f"layouts #{i + 1}", name, CheckRunner(runner, layouts=lay)))
     seeds = {w: 2 * runner.seeds_for(w) for w in thesis.SCENARIOS}
-    out.append((f"{2 * sizes['seeds']} seeds", f"{2 * sizes['seeds']} seeds "
-                f"({2 * sizes['market_seeds']} on the market)", CheckRunner(runner, seeds=seeds)))
+    other = {n for w, n in seeds.items() if w != "market"}
+    n = f"{other.pop()}" if len(other) == 1 else "twice the"
+    out.append((f"{n} seeds", f"{n} seeds ({seeds['market']} on the market)",
+                CheckRunner(runner, seeds=seeds)))
     return out
 
 
@@ -84,10 +86,7 @@ def run_robustness(runner, settings, traps_study, sizes, results) -> Robustness:
     described = {}
     for short, desc, view in checks(runner, sizes):
         described[short] = desc
-        s = dict(sizes)
-        if short.endswith("seeds"):
-            s["market_seeds"] = view.seeds_for("market")
-        ev = Evidence(view, settings, traps_study, s)
+        ev = Evidence(view, settings, traps_study, sizes)
         for f in FINDINGS:
             rows = out[f.key]
             if "grid" in f.sources:

@@ -30,7 +30,9 @@ SOURCE_LABEL = {"thesis": "thesis parameters", "study": "study-best parameters",
 
 
 class Runner:
-    """Runs (and memoises) every batch, with progress lines and time accounting."""
+    """Runs (and memoises) every batch at ``sizes`` (a :class:`~jaxim.reproduce.sizes.ReportSizes`:
+    each world's episodes, horizon and comparison seeds), with progress lines and time
+    accounting."""
 
     def __init__(self, sizes, cache_dir=None, quiet=False):
         self.sizes = sizes
@@ -69,8 +71,8 @@ class Runner:
         from ..budget import default_max_batch
 
         env_kw = env_kw or {}
-        episodes = self.sizes["episodes"][scenario]
-        horizon = horizon or self.sizes["horizon"]
+        episodes = self.sizes.of(scenario).episodes
+        horizon = horizon or self.sizes.of(scenario).horizon
         key = (scenario, tuple(sorted(env_kw.items())), method, td, tuple(epsilon), tuple(alpha),
                tuple(gamma), None if c is None else tuple(c), beta, seeds, seed, horizon,
                tuple(sorted(cfg.items())))
@@ -100,7 +102,7 @@ class Runner:
 
     def seeds_for(self, scenario) -> int:
         """Comparison seeds of a world (the market has its own count, as Fig 4.5)."""
-        return self.sizes["market_seeds" if scenario == "market" else "seeds"]
+        return self.sizes.of(scenario).eval_seeds
 
     def one(self, scenario, method, setting, seeds=None, *, c=thesis.C, **kw):
         """Results of one setting ``(epsilon, alpha, gamma, ...)`` over ``seeds`` comparison
@@ -110,18 +112,6 @@ class Runner:
         seeds = self.seeds_for(scenario) if seeds is None else seeds
         e, a, g = one_setting(method, setting)
         return self.grid(scenario, method, [e], [a], [g], seeds, c=[c], **kw).results
-
-
-def study_sizes(sizes, scenario):
-    """The parameter study's :class:`jaxim.study.Sizes` of ``scenario`` under the report's
-    ``sizes``: ``study_seeds`` per setting, horizon ``study_horizon``, ``sizes["grid"]`` or the
-    appendix grid (jaxim.thesis)."""
-    from ..study.spec import Sizes
-
-    grid = (thesis.study_grid() if sizes["grid"] is None
-            else {k: list(v) for k, v in sizes["grid"].items()})
-    return Sizes(seeds=sizes["study_seeds"], eval_seeds=sizes["seeds"],
-                 episodes=sizes["episodes"][scenario], horizon=sizes["study_horizon"], grid=grid)
 
 
 def same_settings(scenario) -> dict:
@@ -152,7 +142,7 @@ def _study_run(runner, sizes, scen, methods):
                            random_ties=random_ties, label="parameter study")
 
     spec = StudySpec(world=runner.env(scen), name=scen, methods=tuple(methods),
-                     sizes=study_sizes(sizes, scen), seed=STUDY_SEED)
+                     sizes=sizes.study(scen), seed=STUDY_SEED)
     return run_study(spec, progress=Progress(quiet=True), compare=False, run_grid=run_grid)
 
 
@@ -173,7 +163,7 @@ def choose_settings(runner, args, sizes):
     """``settings[scenario][source][method] = (epsilon, alpha, gamma, note)`` for every source of
     :data:`SOURCES`, and the traps SARSA study's ``(returns, axes)`` (for F3c). The
     "study" settings are :func:`jaxim.study.run_study`'s chosen settings at the report's
-    ``sizes["study_*"]``."""
+    ``sizes.study(scenario)`` (a :class:`~jaxim.reproduce.sizes.ReportSizes`)."""
     from ..study.select import criterion
 
     settings, traps_study = {}, None

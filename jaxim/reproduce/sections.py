@@ -60,15 +60,15 @@ def _block(runner, fig, title, intro, scen, variants, figname):
 
 def run_sensitivity(runner, settings, sizes, fig):
     """Tie-breaking, TDE's tau, CPM's first visits, the relocation interval, SARSA vs Q-learning
-    under IM; each at the thesis's parameters over ``sizes["sens_seeds"]`` seeds."""
+    under IM; each at the thesis's parameters over ``sizes.sens_seeds`` seeds."""
     sec = []
-    n = sizes["sens_seeds"]
+    n = sizes.sens_seeds
 
     def th(scen, m):
         return settings[scen]["thesis"][m]
 
     def pick(seq):  # --quick: the first case of each block only (fewer compiles)
-        return tuple(seq)[:1] if sizes.get("trim") else tuple(seq)
+        return tuple(seq)[:1] if sizes.trim else tuple(seq)
 
     def head(scen, m, s):
         return f"**{scen}, {m.upper()} ({setting_text(s)}), {n} seeds.**"
@@ -105,7 +105,7 @@ def run_sensitivity(runner, settings, sizes, fig):
     sec.append(("CPM's first visits (docs/design.md §3.6)", lines))
 
     lines = []
-    E = sizes["episodes"]["relocating"]
+    E = sizes.of("relocating").episodes
     for m in pick(("sarsa", "im")):
         s = th("relocating", m)
         v = [(f"{m.upper()} every {k} (max {E // k - 1} exploited)",
@@ -135,7 +135,7 @@ def _bands(runner, settings, sizes, fig):
         for m in ("im", "cpm"):
             s = settings[scen]["thesis"][m]
             rows, curves, best = [], {}, None
-            for b in sizes["bands"]:
+            for b in sizes.bands:
                 res = runner.one(scen, m, s, band=b, label=f"band {b}")
                 cells, final = perf_row(f"{m.upper()} band={b:g}", res, env)
                 rows.append(cells)
@@ -154,7 +154,7 @@ def _bands(runner, settings, sizes, fig):
 
 def _count(runner, settings, sizes, fig):
     env = runner.env("traps")
-    n = sizes["sens_seeds"]
+    n = sizes.sens_seeds
     s_tde = settings["traps"]["thesis"]["tde"]
     tde = runner.one("traps", "tde", s_tde, n, label="tde (count block)")
     rows, curves, paired = [perf_row("TDE (thesis)", tde, env)[0]], {"TDE": tde}, []
@@ -180,7 +180,7 @@ def _c_sweep(runner, settings, sizes, fig):
     lines = []
     for scen, s in (("market", FIG47), ("two-goals", settings["two-goals"]["thesis"]["im"])):
         env = runner.env(scen)
-        nseeds = sizes["market_seeds"] if scen == "market" else sizes["sens_seeds"]
+        nseeds = sizes.of("market").eval_seeds if scen == "market" else sizes.sens_seeds
         g = runner.grid(scen, "im", [s[0]], [s[1]], [s[2]], nseeds, c=list(C_SWEEP),
                         label="c sweep")
         rows, curves = [], {}

@@ -32,25 +32,47 @@ def _environment_text():
             f"({devs[0].platform})")
 
 
-def _grid_text(sizes):
-    if sizes["grid"] is not None:
-        return json.dumps(sizes["grid"])
-    g = thesis.study_grid()
-    return " × ".join(f"{k} {{{', '.join(f'{v:g}' for v in vals)}}}" for k, vals in g.items()) + \
+def _grid_text(grid):
+    if grid != thesis.study_grid():
+        return json.dumps(grid)
+    return " × ".join(f"{k} {{{', '.join(f'{v:g}' for v in vals)}}}" for k, vals in grid.items()) + \
         " (TDE: α × γ)"
 
 
+def _study_grids(sizes):
+    """The parameter study's grid, or each world's where they differ."""
+    grid = sizes.common("grid")
+    if grid is not None:
+        return _grid_text(grid)
+    return "; ".join(f"{w} {_grid_text(s.grid)}" for w, s in sizes.worlds.items())
+
+
+def _comparison_seeds(sizes):
+    """``50 per method (20 on the market, as Fig 4.5)``: the other worlds' eval seeds (each
+    world's where they differ), then the market's."""
+    others = {w: s.eval_seeds for w, s in sizes.worlds.items() if w != "market"}
+    counts = set(others.values())
+    text = (f"{counts.pop()}" if len(counts) == 1 else
+            ", ".join(f"{w} {n}" for w, n in others.items()))
+    return f"{text} per method ({sizes.of('market').eval_seeds} on the market, as Fig 4.5)"
+
+
 def _sizes(sizes, args):
+    """The section *Sizes and seeds* (:class:`~jaxim.reproduce.sizes.ReportSizes`: the
+    comparisons' ``eval_seeds``, the report's sensitivity seeds, each world's episodes, the
+    horizon, and the parameter study's ``seeds``, horizon and grid)."""
+    study_seeds = sizes.per_world_text("seeds", study=True)
+    study_horizon = sizes.per_world_text("horizon", study=True)
     L = ["## Sizes and seeds", "", "| item | value |", "|---|---|",
-         f"| comparison seeds | {sizes['seeds']} per method ({sizes['market_seeds']} on the "
-         f"market, as Fig 4.5); base seed {COMPARISON_SEED} for every method and setting, so "
-         "seed i is the same random stream everywhere and comparisons pair runs by seed |",
-         f"| sensitivity / count / two-goals c-sweep seeds | {sizes['sens_seeds']} |",
-         "| episodes | " + ", ".join(f"{k} {v}" for k, v in sizes["episodes"].items()) + " |",
-         f"| horizon | {sizes['horizon']} steps (comparisons, sensitivity, future work) |",
-         f"| parameter study | {sizes['study_seeds']} seed(s) per setting (base seed "
-         f"{STUDY_SEED}), horizon "
-         f"{sizes['study_horizon']}, grid {_grid_text(sizes)}"
+         f"| comparison seeds | {_comparison_seeds(sizes)}; base seed {COMPARISON_SEED} for every "
+         "method and setting, so seed i is the same random stream everywhere and comparisons "
+         "pair runs by seed |",
+         f"| sensitivity / count / two-goals c-sweep seeds | {sizes.sens_seeds} |",
+         "| episodes | " + ", ".join(f"{w} {s.episodes}" for w, s in sizes.worlds.items()) + " |",
+         f"| horizon | {sizes.per_world_text('horizon')} steps (comparisons, sensitivity, future "
+         "work) |",
+         f"| parameter study | {study_seeds} seed(s) per setting (base seed {STUDY_SEED}), "
+         f"horizon {study_horizon}, grid {_study_grids(sizes)}"
          + (" — chosen settings read from results/ where present (--use-study-results)"
             if args.use_study_results else "") + " |",
          "| best setting | jaxim.study.best_setting's default criterion (docs/design.md §3.9) |",
@@ -58,10 +80,11 @@ def _sizes(sizes, args):
          "for fractions of runs (and for per-run fractions that are all 0 or all 1), paired "
          "Student-t over common seeds for every comparison; runs that are all equal say \"no "
          "variation in n runs\"; n given with each |", ""]
-    if sizes["study_horizon"] < sizes["horizon"] or sizes["study_seeds"] < thesis.STUDY_SEEDS:
+    if any(sizes.study(w).horizon < s.horizon or sizes.study(w).seeds < thesis.STUDY_SEEDS
+           for w, s in sizes.worlds.items()):
         L += [f"The parameter study is smaller than the comparisons' sizes (the thesis: "
-              f"{thesis.STUDY_SEEDS} seeds, horizon {thesis.HORIZON}): {sizes['study_seeds']} "
-              f"seed(s), horizon {sizes['study_horizon']}.", ""]
+              f"{thesis.STUDY_SEEDS} seeds, horizon {thesis.HORIZON}): {study_seeds} "
+              f"seed(s), horizon {study_horizon}.", ""]
     return L
 
 
