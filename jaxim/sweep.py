@@ -57,9 +57,10 @@ def axis_values(name: str, values) -> list[float]:
 
 
 def grid_params(epsilon, alpha, gamma, seeds: int, base_seed: int = 0, c=None,
-                beta: float = 0.1):
+                beta: float = 0.1, precision: str = "float32"):
     """The Cartesian product ``epsilon x alpha x gamma (x c) x seeds`` as flat per-agent
-    :class:`engine.Params`, and the axes dict. Each axis takes a number or a list of numbers."""
+    :class:`engine.Params` (``precision`` floats), and the axes dict. Each axis takes a number
+    or a list of numbers."""
     seeds = engine.positive_int("seeds", seeds)
     axes = {"epsilon": axis_values("epsilon", epsilon), "alpha": axis_values("alpha", alpha),
             "gamma": axis_values("gamma", gamma)}
@@ -71,7 +72,7 @@ def grid_params(epsilon, alpha, gamma, seeds: int, base_seed: int = 0, c=None,
     params = engine.make_params(
         epsilon=flat["epsilon"], alpha=flat["alpha"], gamma=flat["gamma"],
         c=flat.get("c", -100.0), beta=beta,
-        seed=agent_seeds(base_seed, seeds)[flat["seed"].astype(np.int64)])
+        seed=agent_seeds(base_seed, seeds)[flat["seed"].astype(np.int64)], precision=precision)
     return params, axes
 
 
@@ -86,7 +87,8 @@ def run_grid(env: GridWorld, method: str = "sarsa", *, epsilon=(0.1,), alpha=(0.
     Every combination is an agent; the batch runs as one compiled call (split into calls of at
     most ``max_batch`` agents), sharded over ``devices`` (default: all of ``jax.devices()``).
     Extra keywords go to :class:`engine.Config` (``theta``, ``tau``, ``band``, ``random_ties``,
-    ``lanes``, ``return_q``). With ``cache_dir`` each finished call is saved there and reused
+    ``lanes``, ``return_q``, ``precision``: "float64" learns with float64 Q tables, returns and
+    per-agent numbers, and returns them as float64). With ``cache_dir`` each finished call is saved there and reused
     when the same call is asked for again (resume). Agents that cannot learn (``alpha = 0``) are
     identical for every gamma: they run once and are copied (exact).
     """
@@ -102,7 +104,7 @@ def run_grid(env: GridWorld, method: str = "sarsa", *, epsilon=(0.1,), alpha=(0.
                                               ("gamma", gamma), ("c", c)) if v is not None]))
     budget.check_fits(env, cfg, n, max_batch, what="this run",  # before any array is built
                       state=engine.spec.state_bytes(env, cfg))
-    params, axes = grid_params(epsilon, alpha, gamma, seeds, seed, c, beta)
+    params, axes = grid_params(epsilon, alpha, gamma, seeds, seed, c, beta, cfg.precision)
     res = run_agents(env, cfg, params, max_batch=max_batch, devices=devices,
                      cache_dir=cache_dir, progress=progress)
     return GridResult(axes=axes, results=res, method=method if isinstance(method, str) else "",
@@ -113,11 +115,15 @@ def run_grid(env: GridWorld, method: str = "sarsa", *, epsilon=(0.1,), alpha=(0.
 
 def _dedupe(params: engine.Params):
     """Unique agents and the map back. With alpha = 0 the Q table never changes, so gamma has no
-    effect on anything an agent does or reports: such agents share one run per other values."""
-    gamma = np.where(params.alpha == 0, 0.0, params.gamma).astype(np.float32)
-    keys = np.stack([params.epsilon.view(np.uint32), params.alpha.view(np.uint32),
-                     gamma.view(np.uint32), params.c.view(np.uint32),
-                     params.beta.view(np.uint32), params.seed], axis=1)
+    effect on anything an agent does or reports: such agents share one run per other values.
+    The numbers are compared bit for bit as float64 (exact for float32 parameters too)."""
+    gamma = np.where(params.alpha == 0, 0.0, params.gamma)
+
+    def bits(x):
+        return np.asarray(x, np.float64).view(np.uint64)
+
+    keys = np.stack([bits(params.epsilon), bits(params.alpha), bits(gamma), bits(params.c),
+                     bits(params.beta), params.seed.astype(np.uint64)], axis=1)
     _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
     order = np.argsort(first)  # unique rows by first appearance
     rank = np.empty_like(order)
@@ -263,10 +269,15 @@ _COUNTS = ("steps", "terminal", "relocations", "target_cell", "visits", "last_vi
 
 def _fingerprint(env, cfg, params, idx) -> str:
     """The name of a chunk: the world, the config (``return_q`` as the caller asked), and the
-    chunk's agents' parameters and seeds, in queue order."""
+    chunk's agents' parameters and seeds, in queue order. The precision is hashed where it is
+    float64 (the float32 default is left out, so float32 chunk names are those of the config's
+    other fields alone and files already written keep being found)."""
     h = hashlib.sha256(CHUNK_FORMAT.encode())
     h.update(repr(env.content_key).encode())
-    h.update(repr(dataclasses.asdict(cfg)).encode())
+    config = dataclasses.asdict(cfg)
+    if config["precision"] == "float32":
+        del config["precision"]
+    h.update(repr(config).encode())
     for p in params:
         h.update(np.ascontiguousarray(np.asarray(p)[idx]).tobytes())
     return h.hexdigest()[:20]

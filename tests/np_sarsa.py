@@ -39,7 +39,10 @@ Semantics (docs/design.md §3, §4; the engine module docstring):
   occupied.
 
 Arithmetic is float32 (``np.float32`` scalars) like the engine's, so that Q tables agree to
-rounding and, in practice, bit for bit.
+rounding and, in practice, bit for bit. ``float_type=np.float64`` does the learning arithmetic
+(Q, the returns, the intrinsic rewards and CPM's mean, the per-agent numbers) in float64, as
+the engine's ``Config(precision="float64")`` does; the uniforms, their scaling into actions and
+cells, TDE's epsilon and the misachievement (an integer) stay float32 there as in the engine.
 """
 
 from __future__ import annotations
@@ -183,11 +186,12 @@ def choose(qrow, eps, u, random_ties=True):
     return ties[min(int(F(u[1]) * F(len(ties))), len(ties) - 1)]
 
 
-def expected_value(qrow, eps, random_ties=True):
+def expected_value(qrow, eps, random_ties=True, ft=F):
     """sum_a pi(a|s) Q(s, a) under epsilon-greedy: each action with eps / A, the greedy part
     (1 - eps) on maximisers, all of which have the value max Q (so the tie rule drops out):
-    eps * mean Q + (1 - eps) * max Q, in float32 in the engine's order of operations."""
+    eps * mean Q + (1 - eps) * max Q, in ``ft`` in the engine's order of operations."""
     del random_ties
+    F = ft
     total = F(0)
     for v in qrow:
         total = F(total + F(v))
@@ -200,23 +204,26 @@ def misachievement(optimal, steps, band=0.0):
     return F(0.0 if l <= band else l)
 
 
-def guarded(c, d):
-    return F(c) if d == 0 else F(F(c) / F(d))
+def guarded(c, d, ft=F):
+    return ft(c) if d == 0 else ft(ft(c) / ft(d))
 
 
 def run_agent(world: RefWorld, stream, *, episodes, horizon, epsilon=0.1, alpha=0.5, gamma=0.5,
               c=-100.0, beta=0.1, td="sarsa", schedule="constant", intrinsic="none", theta=10,
-              tau=0.1, epsilon0=0.5, band=0.0, random_ties=True, bootstrap_timeout=True):
+              tau=0.1, epsilon0=0.5, band=0.0, random_ties=True, bootstrap_timeout=True,
+              float_type=np.float32):
     """One agent's whole learning life. ``stream.next()`` gives the uniforms of one loop step.
     ``bootstrap_timeout=False`` is a deliberately wrong variant (a time-out treated as a
-    terminal), for checking that the tests can tell the difference."""
+    terminal), for checking that the tests can tell the difference. ``float_type``: the
+    learning arithmetic's float type (the module docstring)."""
+    F = float_type
     E, H = int(episodes), int(horizon)
     S, A = world.num_states, world.num_actions
     eps_c, alpha, gamma, c, beta = F(epsilon), F(alpha), F(gamma), F(c), F(beta)
-    Q = np.zeros((S, A), np.float32)
-    out = dict(returns=np.zeros(E, np.float32), intrinsic=np.zeros(E, np.float32),
+    Q = np.zeros((S, A), F)
+    out = dict(returns=np.zeros(E, F), intrinsic=np.zeros(E, F),
                steps=np.zeros(E, np.int32), terminal=np.zeros(E, np.int32),
-               epsilon=np.zeros(E, np.float32), relocations=np.zeros(E, np.int32),
+               epsilon=np.zeros(E, F), relocations=np.zeros(E, np.int32),
                target_cell=np.full(E, -1, np.int32))
     arrivals = np.zeros(S, np.int64)      # steps into each state (the count bonus's n)
     last = np.full(S, -1, np.int64)
@@ -246,7 +253,8 @@ def run_agent(world: RefWorld, stream, *, episodes, horizon, epsilon=0.1, alpha=
                     tvisits += 1
                     if tvisits >= world.relocate_every:
                         cands = [cell for cell in world.free_cells if cell != target]
-                        target = cands[min(int(F(u[2]) * F(len(cands))), len(cands) - 1)]
+                        u2 = np.float32(u[2]) * np.float32(len(cands))
+                        target = cands[min(int(u2), len(cands) - 1)]
                         tvisits = 0
                         nreloc += 1
             t += 1
@@ -257,14 +265,14 @@ def run_agent(world: RefWorld, stream, *, episodes, horizon, epsilon=0.1, alpha=
             if terminated and intrinsic in ("im", "cm", "cpm"):
                 lg = misachievement(world.optimal[goal], t, band)
                 if intrinsic == "im":
-                    ri = guarded(c, lg)
+                    ri = guarded(c, lg, F)
                 elif intrinsic == "cm":
-                    ri = guarded(-c, lg)
+                    ri = guarded(-c, lg, F)
                 else:
                     prev = history[goal]
                     if prev:
                         mean = F(F(sum(prev)) / F(len(prev)))
-                        ri = guarded(c, F(mean - lg))
+                        ri = guarded(c, F(mean - lg), F)
                     prev.append(lg)
             elif intrinsic == "count":
                 ri = F(-beta * F(np.log1p(F(arrivals[s2]))))
@@ -285,7 +293,7 @@ def run_agent(world: RefWorld, stream, *, episodes, horizon, epsilon=0.1, alpha=
                 elif td == "qlearning":
                     boot = max(row)
                 else:
-                    boot = expected_value(row, eps_of(e_next), random_ties)
+                    boot = expected_value(row, eps_of(e_next), random_ties, F)
                 target_v = F(r_total + F(gamma * boot))
             Q[s, a] = F(Q[s, a] + F(alpha * F(target_v - Q[s, a])))
             ret, iret = F(ret + r), F(iret + ri)
@@ -310,12 +318,13 @@ def run_agent(world: RefWorld, stream, *, episodes, horizon, epsilon=0.1, alpha=
 
 
 def run_batch(world: RefWorld, seeds, make_stream=CounterStream, *, epsilon=0.1, alpha=0.5,
-              gamma=0.5, c=-100.0, beta=0.1, **kwargs):
-    """``run_agent`` for each seed (per-agent numbers may be arrays), results stacked."""
+              gamma=0.5, c=-100.0, beta=0.1, float_type=np.float32, **kwargs):
+    """``run_agent`` for each seed (per-agent numbers may be arrays, taken as ``float_type``),
+    results stacked."""
     seeds = np.atleast_1d(seeds)
     n = seeds.shape[0]
-    per = {k: np.broadcast_to(np.asarray(v, np.float32), (n,))
+    per = {k: np.broadcast_to(np.asarray(v, float_type), (n,))
            for k, v in dict(epsilon=epsilon, alpha=alpha, gamma=gamma, c=c, beta=beta).items()}
     runs = [run_agent(world, make_stream(int(seeds[i])), **{k: v[i] for k, v in per.items()},
-                      **kwargs) for i in range(n)]
+                      float_type=float_type, **kwargs) for i in range(n)]
     return {k: np.stack([r[k] for r in runs]) for k in runs[0]}

@@ -2,7 +2,9 @@
 
 All take the level of misachievement ``l_g`` of the terminal just reached and return ``r_i``,
 which the learner adds to the external reward of that step (``r = r_e + r_i``, §3.4). Every
-division is guarded as the algorithms say, so no NaN or inf can come out.
+division is guarded as the algorithms say, so no NaN or inf can come out. The rewards are
+computed in the float type of the constant ``c`` (``beta`` for the count bonus), float32 at the
+least: a float64 run's per-agent constants make them float64.
 """
 
 import jax.numpy as jnp
@@ -16,6 +18,12 @@ def misachievement(optimal_steps, steps, band=0.0):
     return jnp.where(l <= band, 0.0, l)
 
 
+def _float(x):
+    """``x`` as an array of its own float type, float32 at the least (a Python number or an
+    integer: float32)."""
+    return jnp.asarray(x, jnp.result_type(x, jnp.float32))
+
+
 def _guarded_ratio(c, d):
     """``c / d``, and ``c`` where ``d == 0`` (the guard of Alg. 4-6)."""
     zero = d == 0
@@ -24,12 +32,12 @@ def _guarded_ratio(c, d):
 
 def im_reward(l, c=-100.0):
     """Incompetence motivation (Alg. 4): ``c / l_g``, ``c`` if ``l_g = 0``; ``c < 0``."""
-    return _guarded_ratio(jnp.asarray(c, jnp.float32), l)
+    return _guarded_ratio(_float(c), l)
 
 
 def cm_reward(l, c=-100.0):
     """Competence motivation (Alg. 5): ``-c / l_g``, ``-c`` if ``l_g = 0``."""
-    return _guarded_ratio(-jnp.asarray(c, jnp.float32), l)
+    return _guarded_ratio(-_float(c), l)
 
 
 def cpm_reward(l, mean_previous, n_previous, c=-100.0, first_visit="zero-reward"):
@@ -39,7 +47,7 @@ def cpm_reward(l, mean_previous, n_previous, c=-100.0, first_visit="zero-reward"
     Alg. 6 leaves the first visit open (no previous visit, ``n_previous = 0``):
     ``first_visit="zero-reward"`` gives r_i = 0 there (docs/design.md §3.6, the default);
     ``"zero-mean"`` takes the empty mean as 0, so r_i = c / (0 - l_g) = -c / l_g (c if l_g = 0)."""
-    c = jnp.asarray(c, jnp.float32)
+    c = _float(c)
     if first_visit == "zero-mean":
         return _guarded_ratio(c, jnp.where(n_previous > 0, mean_previous, 0.0) - l)
     if first_visit != "zero-reward":
@@ -52,4 +60,5 @@ def count_reward(visits, beta=0.1):
     """Knowledge-based count bonus (the end of §4.2 suggests "a growing negative intrinsic reward
     for already explored states"): ``-beta * log(1 + n(s'))``, ``n(s')`` the agent's earlier
     visits to the state it enters. Given on every step, not only at terminals."""
-    return -jnp.asarray(beta, jnp.float32) * jnp.log1p(jnp.asarray(visits, jnp.float32))
+    beta = _float(beta)
+    return -beta * jnp.log1p(jnp.asarray(visits, beta.dtype))

@@ -10,7 +10,7 @@ from jax import lax
 from .. import rng
 
 # Loop-carried per-lane state. XLA:CPU gives every loop-carried array its own copy and update
-# kernel each iteration (~1 ns a lane each); the fields are therefore packed, as int32 bits, into
+# kernel each iteration (~1 ns a lane each); the fields are therefore packed, as int32 words, into
 # [W, <= 8] arrays (XLA:CPU fuses a concatenate of at most 8 operands into one kernel, measured:
 # 9 operands -> one kernel per operand plus the concatenate). Fields a configuration does not
 # use (the moving target outside the relocating world, the intrinsic return without an
@@ -39,45 +39,80 @@ AGENT_FIELDS = {"agent": jnp.int32, "key": jnp.uint32, "eps": jnp.float32,
 _MAX_CONCAT = 8
 
 
-def lane_types(intrinsic_return: bool, relocating: bool) -> dict:
+#: The fields that hold the learning arithmetic's floats (``spec.float_dtype``): float32 as
+#: above, float64 in a float64 run.
+FLOAT_LANE_FIELDS = ("qsa", "ret", "iret")
+FLOAT_AGENT_FIELDS = ("eps", "alpha", "gamma", "c", "beta")
+
+
+def _with_float(fields: dict, names: tuple, ft) -> dict:
+    return {k: (ft if k in names else v) for k, v in fields.items()}
+
+
+def lane_fields(ft=jnp.float32) -> dict:
+    """:data:`LANE_FIELDS` with the learning floats as ``ft``."""
+    return _with_float(LANE_FIELDS, FLOAT_LANE_FIELDS, ft)
+
+
+def agent_fields(ft=jnp.float32) -> dict:
+    """:data:`AGENT_FIELDS` with the per-agent parameters as ``ft``."""
+    return _with_float(AGENT_FIELDS, FLOAT_AGENT_FIELDS, ft)
+
+
+def lane_types(intrinsic_return: bool, relocating: bool, ft=jnp.float32) -> dict:
     """The lane fields a configuration carries (the others are constants)."""
-    return {k: v for k, v in LANE_FIELDS.items()
+    return {k: v for k, v in lane_fields(ft).items()
             if (k != "iret" or intrinsic_return) and (k not in RELOCATION_FIELDS or relocating)}
 
 
-def _to_bits(x, dtype):
+def _to_words(x, dtype) -> list:
+    """A ``[W]`` field as int32 words: one for a 32-bit type, two (low, high) for a 64-bit one
+    (float64 runs), so the packed arrays stay int32 in both precisions."""
     x = jnp.asarray(x).astype(dtype)
-    return x if dtype == jnp.int32 else lax.bitcast_convert_type(x, jnp.int32)
+    if dtype == jnp.int32:
+        return [x]
+    w = lax.bitcast_convert_type(x, jnp.int32)
+    return [w] if w.ndim == x.ndim else [w[..., 0], w[..., 1]]
 
 
-def _from_bits(x, dtype):
-    return x if dtype == jnp.int32 else lax.bitcast_convert_type(x, dtype)
+def _words(dtype) -> int:
+    return 2 if jnp.dtype(dtype).itemsize == 8 else 1
+
+
+def _from_words(cols: list, dtype):
+    if dtype == jnp.int32:
+        return cols[0]
+    return lax.bitcast_convert_type(cols[0] if len(cols) == 1 else jnp.stack(cols, -1), dtype)
 
 
 def pack(values: dict, types: dict) -> tuple:
-    """Fields (``[W]`` arrays) as a tuple of int32 ``[W, <= 8]`` arrays, in ``types`` order."""
-    names = list(types)
-    rows = [_to_bits(values[k], types[k]) for k in names]
+    """Fields (``[W]`` arrays) as a tuple of int32 ``[W, <= 8]`` arrays, in ``types`` order (a
+    64-bit field takes two columns)."""
+    rows = [w for k in types for w in _to_words(values[k], types[k])]
     return tuple(jnp.stack(rows[i:i + _MAX_CONCAT], axis=-1)
                  for i in range(0, len(rows), _MAX_CONCAT))
 
 
 def unpack(packed: tuple, types: dict) -> dict:
-    names = list(types)
     cols = [p[:, j] for p in packed for j in range(p.shape[1])]
-    return {k: _from_bits(c, types[k]) for k, c in zip(names, cols)}
+    out, i = {}, 0
+    for k, dtype in types.items():
+        out[k] = _from_words(cols[i:i + _words(dtype)], dtype)
+        i += _words(dtype)
+    return out
 
 
 def as_float32(bits):
     """An int32 word holding float32 bits (the world table's reward column) as float32."""
-    return _from_bits(bits, jnp.float32)
+    return _from_words([bits], jnp.float32)
 
 
-def agent_table(params, n: int) -> tuple:
-    """The packed ``[n + 1, ...]`` agent table; row ``n`` (idle lanes) is zeros but agent id n."""
+def agent_table(params, n: int, ft=jnp.float32) -> tuple:
+    """The packed ``[n + 1, ...]`` agent table; row ``n`` (idle lanes) is zeros but agent id n.
+    ``ft``: the parameters' float type (:func:`agent_fields`)."""
     ptab = pack(dict(agent=jnp.arange(n, dtype=jnp.int32), key=rng.seed_key(params.seed),
                      eps=params.epsilon, alpha=params.alpha, gamma=params.gamma,
-                     c=params.c, beta=params.beta), AGENT_FIELDS)
+                     c=params.c, beta=params.beta), agent_fields(ft))
     ptab = tuple(jnp.concatenate([p, jnp.zeros((1,) + p.shape[1:], p.dtype)]) for p in ptab)
     return (ptab[0].at[n, 0].set(n),) + ptab[1:]
 

@@ -39,7 +39,7 @@ from ..envs.grid import GridWorld
 from . import lanes as ln
 from .results import NSTAT
 from .rules import INTRINSIC_RULES, SCHEDULE_RULES, TD_TARGETS, Step, state_shapes
-from .spec import Config, Params
+from .spec import Config, Params, float_dtype
 
 
 class RunValues(NamedTuple):
@@ -65,8 +65,9 @@ class Carry(NamedTuple):
     lanes: tuple       # packed lane fields
     agents: tuple      # packed agent fields
     ptr: jax.Array     # next queue position
-    q: jax.Array       # f32 [(n + 1) * S, A]: every agent's Q table, row agent * S + state
-    stats: jax.Array   # f32 [n + 1, C + 1, NSTAT]: per-episode statistics, C >= E the
+    q: jax.Array       # ft [(n + 1) * S, A]: every agent's Q table, row agent * S + state (ft:
+    #                    the run's float type, spec.float_dtype)
+    stats: jax.Array   # ft [n + 1, C + 1, NSTAT]: per-episode statistics, C >= E the
     #                    capacity (spec.episode_capacity); column C: scratch
     visits: jax.Array  # int32 [(n + 1) * S]
     last: jax.Array    # int32 [(n + 1) * S]
@@ -115,7 +116,7 @@ def world_step(env: GridWorld, envtab, L, real, key):
     return s2, r, tid, goal, tvisits, target, relocated
 
 
-def _initial_carry(env, capacity: int, n: int, w0: int, lane_types, ishapes, ptab, queue):
+def _initial_carry(env, capacity: int, n: int, w0: int, lane_types, ishapes, ptab, queue, ft):
     """Every lane holds the next agent of the queue, about to choose its first action at S."""
     n_states, n_actions = env.num_states, env.num_actions
     target = tuple(int(v) for v in env.initial_target)
@@ -124,8 +125,8 @@ def _initial_carry(env, capacity: int, n: int, w0: int, lane_types, ishapes, pta
                  nreloc=zi, target_r=zi + target[0], target_c=zi + target[1], tvisits=zi)
     return Carry(
         lanes=ln.pack(lanes, lane_types), agents=ln.load(ptab, queue[:w0].astype(jnp.int32)),
-        ptr=jnp.int32(w0), q=jnp.zeros(((n + 1) * n_states, n_actions), jnp.float32),
-        stats=jnp.zeros((n + 1, capacity + 1, NSTAT), jnp.float32),
+        ptr=jnp.int32(w0), q=jnp.zeros(((n + 1) * n_states, n_actions), ft),
+        stats=jnp.zeros((n + 1, capacity + 1, NSTAT), ft),
         visits=jnp.zeros(((n + 1) * n_states,), jnp.int32),
         last=jnp.full(((n + 1) * n_states,), -1, jnp.int32),
         istate={k: jnp.zeros((n + 1,) + shape, dtype) for k, (shape, dtype) in ishapes.items()},
@@ -169,7 +170,7 @@ def _intrinsic_reward(rule, cfg: Config, n: int, pstar, istate, agent_params, go
     """``(r_i, state)`` of one iteration: the registered rule on the lanes it counts (every real
     step, or a step into a terminal, §3.4), zero elsewhere and when the method has none."""
     if rule.reward is None:
-        return jnp.zeros(real.shape, jnp.float32), istate
+        return jnp.zeros(real.shape, agent_params["c"].dtype), istate
     aid = agent_params["agent"]
     counts = real if rule.every_step else terminated
     g = jnp.maximum(goal, 0)
@@ -198,7 +199,9 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
     ishapes = state_shapes(rule, env, cfg)
     env_np = world_table(env)
     init_target = tuple(int(v) for v in env.initial_target)
-    lane_types = ln.lane_types(rule.reward is not None, reloc)
+    ft = float_dtype(cfg)
+    lane_types = ln.lane_types(rule.reward is not None, reloc, ft)
+    all_lane_types, agent_types = ln.lane_fields(ft), ln.agent_fields(ft)
     lane_consts = dict(iret=0.0, nreloc=0, target_r=init_target[0], target_c=init_target[1],
                        tvisits=0)
 
@@ -206,16 +209,16 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
         E, H = values.episodes, values.horizon
         envtab = jnp.asarray(env_np)
         pstar = jnp.asarray(env.optimal_steps, jnp.float32)
-        ptab = ln.agent_table(params, n)
+        ptab = ln.agent_table(params, n, ft)
         n_real = jnp.sum(queue < n, dtype=jnp.int32)
         one = ln.runtime_one(queue, n) if cpu else None
-        carry = _initial_carry(env, C, n, W0, lane_types, ishapes, ptab, queue)
+        carry = _initial_carry(env, C, n, W0, lane_types, ishapes, ptab, queue, ft)
 
         def body(cs: Carry, W):
             L = ln.unpack(cs.lanes, lane_types)
             for k, v in lane_consts.items():
-                L.setdefault(k, jnp.full((W,), v, ln.LANE_FIELDS[k]))
-            P_ = ln.unpack(cs.agents, ln.AGENT_FIELDS)
+                L.setdefault(k, jnp.full((W,), v, all_lane_types[k]))
+            P_ = ln.unpack(cs.agents, agent_types)
             aid = P_["agent"]
             live = aid < n
             real = live & (L["t"] >= 0)  # lanes that take an environment step
@@ -281,7 +284,8 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
                                   * jnp.ones((W,), jnp.float32),
                                   nreloc.astype(jnp.float32),
                                   (L["target_r"] * env.width + L["target_c"]).astype(jnp.float32)
-                                  if reloc else jnp.full((W,), -1.0, jnp.float32)], axis=-1)
+                                  if reloc else jnp.full((W,), -1.0, jnp.float32)],
+                                 axis=-1).astype(ft)
             stats = cs.stats.at[aid, jnp.where(ended, L["e"], C)].set(stat_row)
 
             # --- advance the lanes; a lane whose agent is done loads the next from the queue

@@ -93,7 +93,8 @@ def _cm(step, state, cfg):  # Alg. 5
 def _cpm_state(env, cfg):
     # the last theta misachievements of every goal (a ring buffer per goal), and how many
     # visits each goal has had
-    return {"hist": ((env.num_goals, cfg.theta), jnp.float32),
+    # (in the run's float type: the window's mean is where CPM's rounding happens)
+    return {"hist": ((env.num_goals, cfg.theta), np.dtype(cfg.precision)),
             "hist_n": ((env.num_goals,), jnp.int32)}
 
 

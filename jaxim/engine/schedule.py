@@ -15,7 +15,7 @@ from ..devices import configure_cpu_devices
 from ..envs.grid import GridWorld
 from .loop import local_loop, run_values
 from .results import Results, from_outputs, merge
-from .spec import Config, Params, compile_key, positive_int
+from .spec import Config, Params, compile_key, positive_int, precision_scope
 
 _ENVS: dict = {}
 
@@ -31,14 +31,30 @@ def _compiled_for(env_key, static: Config, capacity: int, n: int, devices: tuple
     run = jax.shard_map(local_loop(env, static, n, capacity, cpu=cpu), mesh=mesh,
                         in_specs=(P("agents"), P("agents"), P()), out_specs=P("agents"),
                         check_vma=False)
-    return jax.jit(run), mesh
+    return _scoped(jax.jit(run), static), mesh
+
+
+def _scoped(fn, cfg: Config):
+    """``fn`` traced and run in ``cfg``'s JAX mode (:func:`~jaxim.engine.spec.precision_scope`:
+    a float64 loop under a scoped ``jax.enable_x64``); float32 loops are ``fn`` itself."""
+    if cfg.precision == "float32":
+        return fn
+
+    @functools.wraps(fn)
+    def call(*args):
+        with precision_scope(cfg):
+            return fn(*args)
+
+    return call
 
 
 def compiled(env: GridWorld, cfg: Config, n: int, devices: tuple, capacity: int = 0):
     """The jitted, sharded loop for ``n`` agent slots per device, called as ``fn(params, queue,
     values)``; cached by the world's content (two equal worlds share one compile) and by
     :func:`~jaxim.engine.spec.compile_key` (runs that differ only in the values of
-    ``spec.RUN_VALUES`` or in ``return_q`` share one). ``capacity``: hold at least this many
+    ``spec.RUN_VALUES`` or in ``return_q`` share one; the two precisions never do). A float64
+    loop traces and runs under a scoped ``jax.enable_x64`` (its arguments should be made under
+    it too, or float64 parameters arrive as float32). ``capacity``: hold at least this many
     episode columns (default: the config's own capacity)."""
     key = env.content_key
     _ENVS.setdefault(key, env)
@@ -138,6 +154,13 @@ def run_chunk(env: GridWorld, config: Config, params: Params, idx: np.ndarray, d
     queue = np.where(filled, local_slot, per_dev).astype(np.int32)
     # Filled slots come first on each device (r // D increases), so the queue keeps idx's order.
     fn, mesh = compiled(env, config, per_dev, devices, capacity)
+    with precision_scope(config):  # float64 parameters reach the device as float64
+        out = _call(fn, mesh, config, local_params, queue)
+    return from_outputs(out, flat_pos, config.return_q, config.episodes)
+
+
+def _call(fn, mesh, config: Config, local_params: Params, queue) -> dict:
+    """One compiled call on the host arrays, its outputs brought back to the host."""
     sharding = NamedSharding(mesh, P("agents"))
     # make_array_from_callback builds the global arrays from each process's own shards, so the
     # same code serves one process and N cooperating ones (jax.distributed); every process
@@ -156,4 +179,4 @@ def run_chunk(env: GridWorld, config: Config, params: Params, idx: np.ndarray, d
         from jax.experimental import multihost_utils
 
         out = multihost_utils.process_allgather(out, tiled=True)
-    return from_outputs(jax.device_get(out), flat_pos, config.return_q, config.episodes)
+    return jax.device_get(out)

@@ -13,6 +13,8 @@ from .. import thesis
 from .rules import INTRINSICS, SCHEDULES, TD_RULES
 
 CPM_FIRST = ("zero-reward", "zero-mean")
+#: The engine's float precisions (:attr:`Config.precision`).
+PRECISIONS = ("float32", "float64")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,7 +51,8 @@ class Config:
     (§3.3.5: 0.5); band: ranged misachievement (0 = the thesis); random_ties: break argmax ties
     uniformly (else first index); lanes: size of the lane pool; return_q: bring Q tables back;
     cpm_first: CPM's first visit to a goal, "zero-reward" (r_i = 0) or "zero-mean" (the empty
-    mean taken as 0), see ``agents.intrinsic.cpm_reward``.
+    mean taken as 0), see ``agents.intrinsic.cpm_reward``; precision: the float type of the
+    learning arithmetic, "float32" or "float64" (see :func:`float_dtype`).
     """
 
     method: Method = Method()
@@ -63,6 +66,28 @@ class Config:
     lanes: int = 512
     return_q: bool = True
     cpm_first: str = "zero-reward"
+    precision: str = "float32"
+
+
+def float_dtype(cfg: Config) -> np.dtype:
+    """The float type of ``cfg``'s learning arithmetic: the Q tables and Q(s, a), the returns
+    and intrinsic returns, the intrinsic rewards and their state (CPM's window), the per-agent
+    epsilon, alpha, gamma, c and beta, and the per-episode statistics the loop writes. The
+    random numbers stay float32 (:mod:`jaxim.rng`) and TDE's epsilon is computed in float32,
+    so the two precisions draw the same random stream and differ only through that
+    arithmetic."""
+    return np.dtype(cfg.precision)
+
+
+def precision_scope(cfg: Config):
+    """The JAX mode ``cfg``'s loop is traced and run in: ``jax.enable_x64(True)`` for float64
+    (JAX has no float64 without it), scoped to the call so that the caller's own
+    ``jax_enable_x64`` setting is never changed; float32 runs in the caller's mode as it is."""
+    import contextlib
+
+    import jax
+
+    return jax.enable_x64(True) if cfg.precision == "float64" else contextlib.nullcontext()
 
 
 class Params(NamedTuple):
@@ -196,7 +221,15 @@ def validate_config(cfg: Config) -> Config:
             raise ValueError(f"{name} must be True or False, got {getattr(cfg, name)!r}")
     if cfg.cpm_first not in CPM_FIRST:
         raise ValueError(f"cpm_first must be one of {', '.join(CPM_FIRST)}, got {cfg.cpm_first!r}")
+    check_precision(cfg.precision)
     return cfg
+
+
+def check_precision(precision) -> str:
+    """``precision``, or a ``ValueError`` naming it and :data:`PRECISIONS`."""
+    if not isinstance(precision, str) or precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    return precision
 
 
 #: Window entries that cost about one plain step's work (measured: CPM with theta = 1000 ran
@@ -227,9 +260,11 @@ def step_cost(env, cfg: Config) -> float:
 
 
 def make_params(n: int | None = None, *, epsilon=0.1, alpha=0.5, gamma=0.5, c=-100.0, beta=0.1,
-                seed=0) -> Params:
+                seed=0, precision: str = "float32") -> Params:
     """Per-agent parameters, broadcast to ``[n]`` (n inferred from the longest argument), with
-    range checks that name the parameter, the bad value and the allowed range."""
+    range checks that name the parameter, the bad value and the allowed range. The numbers are
+    held as ``precision`` floats: a float64 run (``Config(precision="float64")``) given float32
+    parameters learns with their float32 values."""
     raw = dict(epsilon=epsilon, alpha=alpha, gamma=gamma, c=c, beta=beta, seed=seed)
     arrays = {k: np.atleast_1d(np.asarray(v)) for k, v in raw.items()}
     if n is None:
@@ -251,6 +286,7 @@ def make_params(n: int | None = None, *, epsilon=0.1, alpha=0.5, gamma=0.5, c=-1
         bad = seeds if not np.issubdtype(seeds.dtype, np.integer) else seeds[(seeds < 0)
                                                                              | (seeds >= 2**32)]
         raise ValueError(f"seed must be integers in [0, 2**32), got {bad.ravel()[0].item()!r}")
-    return Params(epsilon=out["epsilon"].astype(np.float32), alpha=out["alpha"].astype(np.float32),
-                  gamma=out["gamma"].astype(np.float32), c=out["c"].astype(np.float32),
-                  beta=out["beta"].astype(np.float32), seed=out["seed"].astype(np.uint32))
+    ft = np.dtype(check_precision(precision))
+    return Params(epsilon=out["epsilon"].astype(ft), alpha=out["alpha"].astype(ft),
+                  gamma=out["gamma"].astype(ft), c=out["c"].astype(ft),
+                  beta=out["beta"].astype(ft), seed=out["seed"].astype(np.uint32))
