@@ -48,16 +48,24 @@ def test_check_runner_runs_the_variants_and_the_doubled_seeds():
     sizes = _sizes(trim=False)
     fake = FakeRunner(sizes)
     cks = robustness.checks(fake, sizes)
-    assert [c[0] for c in cks] == ["layouts #1", "layouts #2", "8 seeds"]  # twice the 4 eval seeds
+    assert [c[0] for c in cks] == ["layouts #1", "layouts #2", "8 seeds",  # twice the 4
+                                   "float64"]
     _, _, lay = cks[0]
     s = thesis.published_setting("traps", "sarsa")
     lay.one("traps", "sarsa", s)
     assert fake.requests[-1][10] == (("variant", variants.names("traps")[0]),)
     assert lay.env("market").layout.text == variants.make_variant(
         "market", variants.names("market")[0]).layout.text
-    _, _, dbl = cks[-1]
+    _, _, dbl = cks[2]
     dbl.one("traps", "sarsa", s)
     assert fake.requests[-1][6] == 2 * fake.seeds_for("traps") and fake.requests[-1][10] == ()
+    assert ("precision", "float64") not in fake.requests[-1][11]
+    _, _, f64 = cks[3]
+    f64.one("traps", "sarsa", s)  # the report's own run, but in float64
+    assert fake.requests[-1][6] == fake.seeds_for("traps") and fake.requests[-1][10] == ()
+    assert ("precision", "float64") in fake.requests[-1][11]
+    f64.grid("market", "sarsa", [0.1], [0.5], [0.5], 2)
+    assert ("precision", "float64") in fake.requests[-1][11]
 
 
 def test_robustness_judges_every_finding_under_every_check(tmp_path):
@@ -69,7 +77,7 @@ def test_robustness_judges_every_finding_under_every_check(tmp_path):
 
     results = rp.run_findings(fake, _settings(), traps_study, sizes, fig=None)
     rob = robustness.run_robustness(fake, _settings(), traps_study, sizes, results)
-    assert list(rob.described) == ["layouts #1", "8 seeds"]  # twice the 4 eval seeds
+    assert list(rob.described) == ["layouts #1", "8 seeds", "float64"]  # twice the 4 seeds
     for f in results:
         for label in f.judgements:
             per = rob.verdicts[f.key][label]
@@ -79,6 +87,9 @@ def test_robustness_judges_every_finding_under_every_check(tmp_path):
     # the layout check re-ran the first grid world on its variant, nothing else
     varied = {k[0] for k in fake.requests if k[10]}
     assert varied == {"gridworld"}
+    # and the float64 check the first grid world only (trim), every finding there again
+    wide = {k[0] for k in fake.requests if ("precision", "float64") in k[11]}
+    assert wide == {"gridworld"}
 
 
 def test_picks_and_aggregate_sections_render(tmp_path):

@@ -1,10 +1,11 @@
 """Robustness of every verdict: the findings judged again on other layout reconstructions
-(jaxim.envs.variants) and on twice the seeds, at the same compared settings (the parameter study
-is not re-run per variant: the settings stay the ones chosen on the default layouts).
+(jaxim.envs.variants), on twice the seeds, and with float64 Q tables (``Config.precision``: the
+learning arithmetic in float64, the random stream the same), at the same compared settings (the
+parameter study is not re-run per check: the settings stay the ones chosen on the default
+layouts in float32).
 
 A verdict is *robust* when every check gives the same verdict; otherwise the report names the
-checks that differ. Float64 Q tables are not among the checks: the engine's lanes pack 32-bit
-words, so its Q tables are float32 (the report says so).
+checks that differ.
 """
 
 from __future__ import annotations
@@ -22,10 +23,12 @@ from .verdicts import final_mean
 class CheckRunner:
     """A view of a :class:`~jaxim.reproduce.runner.Runner` whose worlds are the variants in
     ``layouts`` (world -> variant name; others the default) and whose comparisons run on
-    ``seeds`` (world -> seeds; others the runner's). Runs are memoised in the runner."""
+    ``seeds`` (world -> seeds; others the runner's) and in ``precision`` (world -> "float64";
+    others float32). Runs are memoised in the runner."""
 
-    def __init__(self, runner, layouts=None, seeds=None):
+    def __init__(self, runner, layouts=None, seeds=None, precision=None):
         self.runner, self.layouts, self.seeds = runner, dict(layouts or {}), dict(seeds or {})
+        self.precision = dict(precision or {})
         self.sizes = runner.sizes
 
     def _kw(self, scen, env_kw):
@@ -41,6 +44,8 @@ class CheckRunner:
         return self.seeds.get(scen, self.runner.seeds_for(scen))
 
     def grid(self, scen, method, epsilon, alpha, gamma, seeds, *, env_kw=None, **kw):
+        if scen in self.precision:
+            kw["precision"] = self.precision[scen]
         return self.runner.grid(scen, method, epsilon, alpha, gamma, seeds,
                                 env_kw=self._kw(scen, env_kw), **kw)
 
@@ -48,13 +53,17 @@ class CheckRunner:
         seeds = self.seeds_for(scen) if seeds is None else seeds
         if scen in self.layouts:  # the progress line names the layout
             kw["label"] = f"{kw.get('label', '')} [{self.layouts[scen]} layout]"
+        if scen in self.precision:
+            kw["label"] = f"{kw.get('label', '')} [{self.precision[scen]}]"
+            kw["precision"] = self.precision[scen]
         return self.runner.one(scen, method, setting, seeds, env_kw=self._kw(scen, env_kw), **kw)
 
 
 def checks(runner, sizes) -> list:
     """``[(name, CheckRunner)]``: each layout variant (the i-th of every world at once; with
     ``sizes.trim`` only the first grid world's first, to keep --quick's compiles few), and
-    twice the comparison seeds (``eval_seeds``)."""
+    twice the comparison seeds (``eval_seeds``), and float64 Q tables (with ``trim`` on the first
+    grid world only)."""
     worlds = ("gridworld",) if sizes.trim else thesis.SCENARIOS
     count = 1 if sizes.trim else max(len(variants.names(w)) for w in worlds)
     out = []
@@ -67,6 +76,10 @@ def checks(runner, sizes) -> list:
     n = f"{other.pop()}" if len(other) == 1 else "twice the"
     out.append((f"{n} seeds", f"{n} seeds ({seeds['market']} on the market)",
                 CheckRunner(runner, seeds=seeds)))
+    out.append(("float64", "float64 Q tables on " + ", ".join(worlds) + " (Q, returns, "
+                "intrinsic rewards and per-agent numbers in float64; the same random stream, so "
+                "the runs differ from the report's only through rounding)",
+                CheckRunner(runner, precision=dict.fromkeys(worlds, "float64"))))
     return out
 
 

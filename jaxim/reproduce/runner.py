@@ -66,13 +66,15 @@ class Runner:
     def grid(self, scenario, method, epsilon, alpha, gamma, seeds, *, c=None,
              seed=COMPARISON_SEED, horizon=None, env_kw=None, td=None, beta=0.1, label="",
              **cfg):
-        """:func:`jaxim.sweep.run_grid` of one world and method, memoised on every argument."""
+        """:func:`jaxim.sweep.run_grid` of one world and method, memoised on every argument
+        (``precision``, the engine's float type, counted as float32 when not given)."""
         from .. import sweep
         from ..budget import default_max_batch
 
         env_kw = env_kw or {}
         episodes = self.sizes.of(scenario).episodes
         horizon = horizon or self.sizes.of(scenario).horizon
+        cfg["precision"] = cfg.get("precision", "float32")
         key = (scenario, tuple(sorted(env_kw.items())), method, td, tuple(epsilon), tuple(alpha),
                tuple(gamma), None if c is None else tuple(c), beta, seeds, seed, horizon,
                tuple(sorted(cfg.items())))

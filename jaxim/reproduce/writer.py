@@ -145,10 +145,10 @@ def _robustness(rob):
          "(the first half are the report's own runs). F3c reads the parameter study's arrays "
          "and is not re-run.", ""]
     L += [f"- **{k}**: {d}" for k, d in rob.described.items()]
-    L += ["", "Float64 Q tables are not checked: the engine packs its lanes' state in 32-bit "
-          "words, so its Q tables are float32; a verdict that hinges on exact ties between Q "
-          "values (F2c at the second CPM setting is the suspected case) can only be confirmed "
-          "in float64 by an independent implementation.", "",
+    L += ["", "The float64 check reruns the comparisons with float64 Q tables "
+          "(`Config(precision=\"float64\")`, docs/design.md §4.6): the random stream is the "
+          "same, so a verdict that hinges on exact ties or near-ties between float32 Q values "
+          "(F2c at the second CPM setting is the suspected case) differs there.", "",
           "Smallest difference the doubled seeds detect (paired final return, 80% power, 5% "
           "two-sided, from the spread of the paired differences SARSA − each method at the "
           "thesis's settings):", ""] + rob.seeds_note + [""]
