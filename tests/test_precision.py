@@ -27,6 +27,8 @@ import np_sarsa
 TWO = jaxim.make_from_layout("S.t.\n.#..\n...T", target_rewards={"T": 10.0, "t": 1.0})
 # A relocating target (every 2nd visit): CPM's goals are cells there.
 RELOC = jaxim.make_from_layout("S...\n.#..\n...T", relocate_every=2)
+# A tiny market: pick the apple (+10 at its merchant), with a trap on the way.
+MARKET = jaxim.make_from_layout("S.A\n.^.\na..")
 N = 12
 PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocations",
                "target_cell")
@@ -85,8 +87,10 @@ def run(env, cfg, params):
 
 # ----------------------------------------------------------------------------- against NumPy
 @pytest.mark.parametrize("env,method", [(TWO, "sarsa"), (TWO, "cpm"), (RELOC, "cpm"),
-                                        (TWO, "expected-sarsa"), (TWO, "count")],
-                         ids=["sarsa", "cpm", "cpm-relocating", "expected-sarsa", "count"])
+                                        (MARKET, "im"), (TWO, "expected-sarsa"),
+                                        (TWO, "count")],
+                         ids=["sarsa", "cpm", "cpm-relocating", "im-market", "expected-sarsa",
+                              "count"])
 def test_float64_agrees_with_the_float64_reference_far_more_tightly_than_float32(env, method):
     if method not in engine.METHODS:
         pytest.skip(f"no method {method!r}")
