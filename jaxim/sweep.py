@@ -88,8 +88,8 @@ def run_grid(env: GridWorld, method: str = "sarsa", *, epsilon=(0.1,), alpha=(0.
     most ``max_batch`` agents), sharded over ``devices`` (default: all of ``jax.devices()``).
     Extra keywords go to :class:`engine.Config` (``theta``, ``tau``, ``band``, ``random_ties``,
     ``lanes``, ``return_q``, ``precision``: "float64" learns with float64 Q tables, returns and
-    per-agent numbers, and returns them as float64). With ``cache_dir`` each finished call is saved there and reused
-    when the same call is asked for again (resume). Agents that cannot learn (``alpha = 0``) are
+    per-agent numbers, and returns them as float64). With ``cache_dir`` each finished call is
+    saved there and reused when the same call is asked for again (resume). Agents that cannot learn (``alpha = 0``) are
     identical for every gamma: they run once and are copied (exact).
     """
     from . import budget
