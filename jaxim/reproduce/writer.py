@@ -146,7 +146,7 @@ def _robustness(rob):
          "and is not re-run.", ""]
     L += [f"- **{k}**: {d}" for k, d in rob.described.items()]
     L += ["", "The float64 check reruns the comparisons with float64 Q tables "
-          "(`Config(precision=\"float64\")`, docs/design.md §4.6): the random stream is the "
+          "(`Config(precision=\"float64\")`, docs/design.md §4.5): the random stream is the "
           "same, so a verdict that hinges on exact ties or near-ties between float32 Q values "
           "(F2c at the second CPM setting is the suspected case) differs there.", "",
           "Smallest difference the doubled seeds detect (paired final return, 80% power, 5% "
