@@ -146,9 +146,10 @@ def _robustness(rob):
          "and is not re-run.", ""]
     L += [f"- **{k}**: {d}" for k, d in rob.described.items()]
     L += ["", "The float64 check reruns the comparisons with float64 Q tables "
-          "(`Config(precision=\"float64\")`, docs/design.md §4.5): the random stream is the "
-          "same, so a verdict that hinges on exact ties or near-ties between float32 Q values "
-          "(F2c at the second CPM setting is the suspected case) differs there.", "",
+          "(`Config(precision=\"float64\")`, docs/design.md §4.5) and the same random stream, "
+          "so it differs from the report's runs only through rounding: a verdict that hinges "
+          "on exact ties or near-ties between float32 Q values (F2c at the second CPM setting "
+          "is the suspected case) would come out differently there.", "",
           "Smallest difference the doubled seeds detect (paired final return, 80% power, 5% "
           "two-sided, from the spread of the paired differences SARSA − each method at the "
           "thesis's settings):", ""] + rob.seeds_note + [""]
