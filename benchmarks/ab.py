@@ -60,7 +60,7 @@ def _call(J, a):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="python -m benchmarks.ab")
+    p = argparse.ArgumentParser(prog="python -m benchmarks.ab", allow_abbrev=False)
     p.add_argument("versions", help="label=checkout[,label=checkout...]; the first is the base")
     p.add_argument("--world", default="gridworld")
     p.add_argument("--method", default="sarsa")

@@ -183,7 +183,7 @@ def print_width_rows(rows):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="python -m benchmarks.ablations")
+    p = argparse.ArgumentParser(prog="python -m benchmarks.ablations", allow_abbrev=False)
     p.add_argument("what", choices=("methods", "order", "widths"))
     p.add_argument("--worlds", default=",".join(WORLDS))
     p.add_argument("--methods", default="sarsa,tde,im,cm,cpm,qlearning,expected-sarsa,count")

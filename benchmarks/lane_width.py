@@ -71,7 +71,7 @@ def _call(env, method, width, agents, episodes, horizon):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="python -m benchmarks.lane_width")
+    p = argparse.ArgumentParser(prog="python -m benchmarks.lane_width", allow_abbrev=False)
     p.add_argument("--worlds", default="gridworld,market")
     p.add_argument("--method", default="sarsa")
     p.add_argument("--widths", default="32,64,128,256,512")

@@ -69,6 +69,7 @@ def run_config(nproc: int, devices_per_proc: int, quick: bool) -> dict:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m benchmarks.processes", description=__doc__,
+                                 allow_abbrev=False,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--quick", action="store_true")

@@ -135,6 +135,7 @@ def _names(text: str) -> list[str]:
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="python -m benchmarks.throughput", description=__doc__,
+                                allow_abbrev=False,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="tiny sizes (seconds), for the tests")
     p.add_argument("--out", metavar="FILE.json", help="write the report as JSON here")

@@ -37,7 +37,11 @@ EXAMPLES = f"""examples:
 
 class Parser(argparse.ArgumentParser):
     """An argparse parser whose errors are one line and a pointer to ``--help``, without the
-    usage block."""
+    usage block. Abbreviations are refused (``allow_abbrev=False``): ``--see 5`` must not quietly
+    mean ``--seeds 5``, nor change meaning when a later flag shares the prefix."""
+
+    def __init__(self, *args, allow_abbrev=False, **kwargs):
+        super().__init__(*args, allow_abbrev=allow_abbrev, **kwargs)
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n  (see {self.prog} --help for the options "
