@@ -148,14 +148,76 @@ def test_an_atomic_write_replaces_a_symlink_instead_of_following_it(tmp_path, vi
     assert (out / "summary.json").read_text() == "{}"
 
 
+def _temporaries(folder):
+    return sorted(str(p) for p in folder.iterdir() if p.name.startswith(io.TMP_PREFIX))
+
+
+def _write_like_a_library(target, data: bytes):
+    """What matplotlib's savefig or NumPy's save do with what they are given: write to a file
+    object, or open a path (and so follow whatever link is under it)."""
+    if hasattr(target, "write"):
+        target.write(data)
+    else:
+        with open(target, "wb") as f:
+            f.write(data)
+
+
 def test_an_atomic_write_refuses_a_temporary_swapped_while_writing(tmp_path, victim):
     out = tmp_path / "out"
     out.mkdir()
 
-    def swap(tmp):  # someone replaces the temporary by a link to the victim
+    def swap(target):  # someone replaces the temporary by a link to the victim, then we write
+        (tmp,) = _temporaries(out)
         os.remove(tmp)
         os.symlink(victim, tmp)
+        _write_like_a_library(target, b"not the victim's content")
 
     with pytest.raises(io.FileCheckError, match="was replaced by something else"):
         io.atomic_write(str(out / "x.txt"), swap)
-    assert not os.path.exists(out / "x.txt")
+    assert not os.path.exists(out / "x.txt")  # (the victim fixture checks the victim)
+
+
+def test_an_atomic_write_never_opens_its_temporary_by_name(tmp_path, victim):
+    """The writer gets the descriptor jaxim created, so a link planted under the temporary's
+    name between its creation and the write takes nothing; the planted link stays untouched
+    (jaxim removes only what it made)."""
+    out = tmp_path / "out"
+    out.mkdir()
+    planted = []
+
+    def swap_then_write(target):
+        (tmp,) = _temporaries(out)
+        os.remove(tmp)
+        os.symlink(victim, tmp)
+        planted.append(tmp)
+        assert not isinstance(target, (str, os.PathLike))
+        _write_like_a_library(target, b"data")
+
+    with pytest.raises(io.FileCheckError):
+        io.atomic_write(str(out / "y.bin"), swap_then_write)
+    assert os.path.islink(planted[0]) and os.readlink(planted[0]) == str(victim)
+
+
+def test_a_link_planted_under_the_next_temporary_name_is_skipped(tmp_path, victim, monkeypatch):
+    out = tmp_path / "out"
+    out.mkdir()
+    names = iter(["0" * 16, "1" * 16])
+    monkeypatch.setattr(io.secrets, "token_hex", lambda n: next(names))
+    trap = out / (io.TMP_PREFIX + "0" * 16 + ".txt")
+    os.symlink(victim, trap)
+    io.atomic_text(str(out / "z.txt"), "mine")
+    assert (out / "z.txt").read_text() == "mine"
+    assert os.path.islink(trap) and _temporaries(out) == [str(trap)]
+
+
+@pytest.mark.parametrize("mask", [0o022, 0o027, 0o077, 0o002])
+def test_an_atomic_write_gives_the_mode_the_umask_allows(tmp_path, mask):
+    old = os.umask(mask)
+    try:
+        io.atomic_text(str(tmp_path / "a.txt"), "x")
+        with open(tmp_path / "b.txt", "w") as f:  # what open() gives, the reference
+            f.write("x")
+    finally:
+        os.umask(old)
+    mode = os.stat(tmp_path / "a.txt").st_mode & 0o777
+    assert mode == os.stat(tmp_path / "b.txt").st_mode & 0o777 == 0o666 & ~mask

@@ -3,9 +3,9 @@ process 0 only; array files that record what they hold and are verified on load;
 gives a study its output folder to itself.
 
 A reader never sees a half-written file: every write goes to a temporary file in the same
-folder and is renamed over the target. ``tempfile.mkstemp`` creates files 0600; the mode is set
-to what ``open()`` would have given (0666 less the umask) before the rename, so a shared results
-folder stays readable to the people the user's umask allows.
+folder, created exclusively and written through its descriptor, and is renamed over the target.
+Its mode is what ``open()`` gives (0666 less the umask), so a shared results folder stays
+readable to the people the user's umask allows.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import json
 import math
 import os
 import stat
-import tempfile
-from typing import Callable
+import secrets
+from typing import BinaryIO, Callable
 class FileCheckError(ValueError):
     """A file jaxim wrote cannot be used as it is; ``path`` names it, ``reason`` says why."""
 
@@ -48,21 +48,37 @@ def umask() -> int:
 TMP_PREFIX = ".tmp-jaxim-"
 
 
-def atomic_write(path: str, write: Callable[[str], None]) -> None:
+def _create_temporary(folder: str, suffix: str) -> tuple[int, str]:
+    """A new file in ``folder`` under a random :data:`TMP_PREFIX` name, created by this call
+    (``O_CREAT | O_EXCL``: never an existing file; ``O_NOFOLLOW``: never through a link planted
+    under that name), mode 0666 less the umask as ``open()`` gives; its descriptor and path."""
+    flags = (os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+             | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0))
+    for _ in range(100):
+        tmp = os.path.join(folder, TMP_PREFIX + secrets.token_hex(8) + suffix)
+        try:
+            return os.open(tmp, flags, 0o666), tmp
+        except FileExistsError:  # taken (by anything: a file, a link, a folder): another name
+            continue
+    raise FileExistsError(f"{folder}: no free name for a temporary file after 100 tries")
+
+
+def atomic_write(path: str, write: Callable[[BinaryIO], None]) -> None:
     """Write through a temporary file in the same folder, then rename: a reader never sees a
     half-written file, and an interrupted write leaves nothing behind under ``path``.
 
-    The temporary file is created exclusively (``mkstemp``: never through an existing name or
-    link) and given its mode through its descriptor; before the rename it must still be that
-    same file, so one swapped under its name while it was written is refused, not moved into
-    place. The rename replaces ``path`` itself: a symlink there is replaced, not followed."""
+    ``write`` gets a binary file object on the temporary's descriptor, never its name, so no
+    byte can go through a link someone puts under that name; the temporary is created by
+    :func:`_create_temporary`. Before the rename the name must still be that same file, so one
+    swapped while it was written is refused, not moved into place. The rename replaces ``path``
+    itself: a symlink there is replaced, not followed."""
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX, suffix=os.path.splitext(path)[1])
+    fd, tmp = _create_temporary(folder, os.path.splitext(path)[1])
     try:
-        os.fchmod(fd, 0o666 & ~umask())
         made = os.fstat(fd)
-        write(tmp)
+        with open(os.dup(fd), "wb") as f:
+            write(f)
         now = os.lstat(tmp)
         if not os.path.samestat(made, now):
             raise FileCheckError(tmp, "was replaced by something else while jaxim wrote it; "
@@ -80,13 +96,8 @@ def atomic_write(path: str, write: Callable[[str], None]) -> None:
 
 
 def atomic_text(path: str, text: str) -> None:
-    """:func:`atomic_write` of a text file."""
-
-    def write(tmp):
-        with open(tmp, "w") as f:
-            f.write(text)
-
-    atomic_write(path, write)
+    """:func:`atomic_write` of a UTF-8 text file."""
+    atomic_write(path, lambda f: f.write(text.encode("utf-8")))
 
 
 def strict_json(obj, default=None, **kw) -> str:

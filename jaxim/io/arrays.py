@@ -114,10 +114,9 @@ def write_arrays(path: str, arrays: dict, meta: dict, compressed: bool = False) 
     record = {"format": FORMAT, "meta": meta, "checksum": checksum(arrays),
               "arrays": {k: [list(a.shape), a.dtype.str] for k, a in arrays.items()}}
 
-    def write(tmp):
-        with open(tmp, "wb") as f:
-            save = np.savez_compressed if compressed else np.savez
-            save(f, **{RECORD: np.array(json.dumps(record, allow_nan=False))}, **arrays)
+    def write(f):
+        save = np.savez_compressed if compressed else np.savez
+        save(f, **{RECORD: np.array(json.dumps(record, allow_nan=False))}, **arrays)
 
     _files.atomic_write(path, write)
 
