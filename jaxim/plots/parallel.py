@@ -13,7 +13,9 @@ which would cost 2 CPU-seconds of every worker's start. A job that cannot be pic
 or a function defined in ``__main__``) is drawn here. A worker ends as soon as its parent does
 (it watches its parent's pid, :func:`_die_with`), and Ctrl-C in the parent kills the workers,
 so a study stopped by any signal leaves no process writing into its folder (the last worker to
-go removes the jobs folder of a killed parent). Called without a ``path``, or outside a block,
+go removes the jobs folder of a killed parent). A jobs folder holds an owner file naming the
+process that made it; one left by a process that no longer runs (every worker killed with it)
+is removed by the next :func:`draw_all` (:func:`remove_stale_folders`). Called without a ``path``, or outside a block,
 a figure function draws at once and returns the Figure. An error in a worker is raised
 here with its traceback, after every worker has ended. Files are the same byte for byte
 whichever process draws them.
@@ -108,7 +110,8 @@ def draw_all(jobs: list, workers: int) -> None:
         for job in jobs:
             _run(job)
         return
-    folder = tempfile.mkdtemp(prefix="jaxim-figures-")
+    remove_stale_folders()
+    folder = _make_folder()
     try:
         import matplotlib
 
@@ -140,9 +143,88 @@ def draw_all(jobs: list, workers: int) -> None:
         if failures:
             raise RuntimeError("a figure worker failed:\n" + "\n".join(failures))
     finally:
-        for name in os.listdir(folder):  # only what this function wrote there
-            os.remove(os.path.join(folder, name))
+        _remove_folder(folder)
+
+
+#: Every jobs folder's name starts with this, in the temporary directory; its owner file holds
+#: ``OWNER_TAG pid`` of the process that made it.
+FOLDER_PREFIX = "jaxim-figures-"
+OWNER = "owner"
+OWNER_TAG = "jaxim figure jobs of process"
+
+
+def _make_folder() -> str:
+    folder = tempfile.mkdtemp(prefix=FOLDER_PREFIX)  # 0700, a name no one had
+    fd = os.open(os.path.join(folder, OWNER), os.O_WRONLY | os.O_CREAT | os.O_EXCL
+                 | getattr(os, "O_NOFOLLOW", 0), 0o600)
+    with open(fd, "w") as f:
+        f.write(f"{OWNER_TAG} {os.getpid()}\n")
+    return folder
+
+
+def _ours(name: str) -> bool:
+    """A name :func:`draw_all` or a worker writes into a jobs folder."""
+    return name in ("jobs.pkl", OWNER) or (name.endswith(".taken") and name[:-6].isdigit())
+
+
+def _remove_folder(folder: str) -> None:
+    """Remove ``folder``'s files that jaxim writes there, then the folder if that emptied it
+    (anything else in it stays, and so does the folder)."""
+    for name in os.listdir(folder):
+        path = os.path.join(folder, name)
+        if _ours(name) and not os.path.islink(path):
+            os.remove(path)
+    with contextlib.suppress(OSError):
         os.rmdir(folder)
+
+
+def _owner_pid(folder: str) -> int | None:
+    """The pid in ``folder``'s owner file; None where it is not a jobs folder jaxim made (not
+    this user's, a link, no owner file, other content)."""
+    try:
+        st = os.lstat(folder)
+        if not os.path.isdir(folder) or os.path.islink(folder) or st.st_uid != os.getuid():
+            return None
+        fd = os.open(os.path.join(folder, OWNER), os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0)
+                     | os.O_NONBLOCK)
+        with open(fd, "rb") as f:
+            text = f.read(200).decode("ascii")
+    except (OSError, UnicodeDecodeError, AttributeError):
+        return None
+    head, _, pid = text.strip().rpartition(" ")
+    return int(pid) if head == OWNER_TAG and pid.isdigit() else None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # someone else's process: alive
+        return True
+    return True
+
+
+def remove_stale_folders(root: str | None = None) -> list[str]:
+    """Remove the jobs folders in ``root`` (the temporary directory) whose owner process no
+    longer runs: what a study killed with all its workers leaves. Only folders jaxim made (this
+    user's, with an owner file) and only the files it writes there; returns the folders."""
+    root = tempfile.gettempdir() if root is None else root
+    removed = []
+    try:
+        names = [n for n in os.listdir(root) if n.startswith(FOLDER_PREFIX)]
+    except OSError:
+        return removed
+    for name in sorted(names):
+        folder = os.path.join(root, name)
+        pid = _owner_pid(folder)
+        if pid is None or pid == os.getpid() or _alive(pid):
+            continue
+        with contextlib.suppress(OSError):
+            _remove_folder(folder)
+        if not os.path.lexists(folder):
+            removed.append(folder)
+    return removed
 
 
 def _take_jobs(folder: str, jobs: list) -> None:
@@ -170,10 +252,7 @@ def _die_with(parent: int, folder: str, interval: float = 0.1) -> None:
 
     def orphaned():
         try:
-            for name in os.listdir(folder):
-                if name == "jobs.pkl" or name.endswith(".taken"):
-                    os.remove(os.path.join(folder, name))
-            os.rmdir(folder)
+            _remove_folder(folder)
         except OSError:  # another worker got there first, or the parent is still at it
             pass
         os._exit(1)

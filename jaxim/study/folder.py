@@ -8,6 +8,11 @@ record :func:`jaxim.io.write_arrays` writes, of kind ``chunk``, named by its own
 and temporaries named :data:`jaxim.io.TMP_PREFIX`. Anything else under a name the study writes
 is refused by name, before anything is removed; a name read from ``summary.json`` is never
 trusted. Links are never followed and never removed.
+
+Figures are listed under ``intended`` before they are drawn (their content is not known yet): a
+study killed while drawing leaves figures that ``--force`` still proves its own, if each is a
+regular PNG file under a figure name the study writes. The final manifest replaces the list
+with the figures' checksums.
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ OWN_FIGURE_PREFIXES = ("study_", "heatmap_", "policy_")
 _CHUNK = re.compile(r"chunk-([0-9a-f]{20})\.npz")
 _REJECTED = re.compile(r"chunk-[0-9a-f]{20}\.npz\.rejected")
 _LISTED = re.compile(r"(chunks/)?[^/\\]+")
+_PNG = b"\x89PNG\r\n\x1a\n"
 #: The largest manifest read back (a study lists tens of files, a resumed one some thousands).
 _MANIFEST_MAX = 16 << 20
 
@@ -45,6 +51,25 @@ def own_name(name: str) -> bool:
     if name in OWN_FILES or name in OWN_DIRS or name in OWN_FIGURES:
         return True
     return name.endswith(".png") and name.startswith(OWN_FIGURE_PREFIXES)
+
+
+def _is_figure_name(name: str) -> bool:
+    """A figure name a study may write: a ``.png`` under a study's name, in --out itself (no
+    registered figure may be named after a results file)."""
+    return (name.endswith(".png") and own_name(name) and _LISTED.fullmatch(name) is not None
+            and "/" not in name)
+
+
+def _is_png(path: str) -> bool:
+    """Whether ``path`` is a regular file (not followed if a link) that starts as a PNG does."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | os.O_NONBLOCK)
+    except OSError:
+        return False
+    try:
+        return stat.S_ISREG(os.fstat(fd).st_mode) and os.read(fd, len(_PNG)) == _PNG
+    finally:
+        os.close(fd)
 
 
 def _regular(path: str) -> bool:
@@ -71,6 +96,17 @@ def sha256_file(path: str) -> str:
 def read_manifest(out: str) -> dict | None:
     """``{relative path: sha256}`` of ``out``'s manifest, None without one; a manifest that is
     a link, no regular file, too large or not this format raises :class:`StudyError`."""
+    record = _read_record(out)
+    return None if record is None else record["files"]
+
+
+def read_intended(out: str) -> list[str]:
+    """The figure names ``out``'s manifest lists as about to be drawn (none without one)."""
+    record = _read_record(out)
+    return [] if record is None else list(record.get("intended", []))
+
+
+def _read_record(out: str) -> dict | None:
     path = os.path.join(out, MANIFEST)
     if not os.path.lexists(path):
         return None
@@ -81,17 +117,18 @@ def read_manifest(out: str) -> dict | None:
     try:
         with open(path, "rb") as f:
             record = json.loads(f.read().decode("utf-8"))
-        files = record["files"]
+        files, intended = record["files"], record.get("intended", [])
         ok = record["format"] == MANIFEST_FORMAT and isinstance(files, dict) and all(
             isinstance(k, str) and _LISTED.fullmatch(k) and k not in ("chunks/.", "chunks/..")
             and k not in (".", "..") and isinstance(v, str) and re.fullmatch(r"[0-9a-f]{64}", v)
-            for k, v in files.items())
+            for k, v in files.items()) and isinstance(intended, list) and all(
+            isinstance(n, str) and _is_figure_name(n) for n in intended)
     except (OSError, ValueError, KeyError, TypeError):
         ok = False
     if not ok:
         raise StudyError(f"{bad} ({MANIFEST_FORMAT} with relative names and SHA-256 sums); "
                          "--force will not trust it: move it away or choose another --out")
-    return files
+    return record
 
 
 def is_jaxim_chunk(path: str) -> bool:
@@ -149,6 +186,9 @@ def force_plan(out: str) -> list[str]:
             same = False
         (proven.add(rel) if same else foreign.append(f"{rel} (changed since the study wrote "
                                                      "it)"))
+    for name in read_intended(out):  # drawn, or half-drawn, by a study killed while drawing
+        if name not in listed and _is_png(os.path.join(out, name)):
+            proven.add(name)
     if listed or os.path.lexists(os.path.join(out, MANIFEST)):
         proven.add(MANIFEST)
     for name in sorted(os.listdir(out)):
@@ -218,10 +258,13 @@ def clean_leftovers(out: str) -> list[str]:
     return sorted(removed)
 
 
-def write_manifest(out: str, names, pending: dict | None = None) -> None:
+def write_manifest(out: str, names, pending: dict | None = None, intended=()) -> None:
     """Write ``out``'s manifest: the SHA-256 of each file in ``names`` (relative to ``out``)
     and of every chunk in ``chunks/``, plus ``pending`` (``{name: text}`` of files about to be
-    written, hashed from that text), so that ``--force`` can later prove each its own."""
+    written, hashed from that text), so that ``--force`` can later prove each its own; and the
+    figure names ``intended`` to be drawn next. Only names under a study's figure names are
+    kept there (a registered figure's own name is proven by its checksum once drawn)."""
+    intended = sorted({n for n in intended if _is_figure_name(n)})
     files = {}
     for rel in list(names) + sorted(f"chunks/{n}" for n in _listdir(os.path.join(out, "chunks"))
                                     if _CHUNK.fullmatch(n)):
@@ -230,8 +273,11 @@ def write_manifest(out: str, names, pending: dict | None = None) -> None:
             files[rel] = sha256_file(path)
     for rel, text in (pending or {}).items():
         files[rel] = hashlib.sha256(text.encode()).hexdigest()
-    io.atomic_text(os.path.join(out, MANIFEST), json.dumps(
-        {"format": MANIFEST_FORMAT, "files": files}, indent=1, sort_keys=True, allow_nan=False))
+    record = {"format": MANIFEST_FORMAT, "files": files}
+    if intended:
+        record["intended"] = intended
+    io.atomic_text(os.path.join(out, MANIFEST), json.dumps(record, indent=1, sort_keys=True,
+                                                           allow_nan=False))
 
 
 def _listdir(folder: str) -> list:

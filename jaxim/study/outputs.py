@@ -165,10 +165,10 @@ def register_figure(name: str, draw) -> None:
     FIGURES[name] = draw
 
 
-def write_figures(result, out) -> list:
+def write_figures(result, out, intend=None) -> list:
     """Every figure of :data:`FIGURES` of ``result`` into ``out``; returns the file names.
     Titles name the world, the method and its setting; the parameter-study figure rings the
-    chosen cell."""
+    chosen cell. ``intend(names)`` is called with every name before any is drawn."""
     from .. import plots
 
     files = []
@@ -180,6 +180,8 @@ def write_figures(result, out) -> list:
     with plots.batch():  # drawn at the block's end, on every usable core
         for draw in FIGURES.values():
             draw(result, path)
+        if intend is not None:
+            intend(list(files))
     return files
 
 
@@ -288,5 +290,10 @@ def write_files(result, out: str, figures: bool = True) -> tuple[list, list]:
                      meta={"kind": "study arrays"}, compressed=True)
     jio.atomic_text(paths[1], curves_csv(result.compare))
     jio.atomic_text(paths[2], episodes_csv(result.compare, result.chosen, env.terminal_names))
-    names = write_figures(result, out) if figures else []
+    from .folder import write_manifest
+
+    def intend(names):  # a study killed while drawing leaves figures --force proves its own
+        write_manifest(out, [os.path.basename(p) for p in paths], intended=names)
+
+    names = write_figures(result, out, intend) if figures else []
     return paths + [os.path.join(out, n) for n in names], names
