@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 import socket
+import sys
 import time
 
 DEFAULT_TIMEOUT_S = 60
@@ -273,3 +274,44 @@ def describe() -> str:
 
     return (f"process {jax.process_index()} of {jax.process_count()}: "
             f"{len(jax.local_devices())} of {len(jax.devices())} devices")
+
+
+#: What the runtime's error says when a collective lost a peer process (gloo's TCP pairs).
+_LOST_PEER = ("Connection closed by peer", "Connection reset by peer", "Broken pipe",
+              "heartbeat", "unhealthy")
+
+
+def lost_peer(error: BaseException) -> str | None:
+    """The one line to show when ``error`` is the runtime's report that another process of
+    the study is gone (killed, crashed, its machine lost) in the middle of a run; None for
+    any other error."""
+    text = str(error)
+    if not isinstance(error, RuntimeError) or not any(m in text for m in _LOST_PEER):
+        return None
+    try:
+        import jax
+
+        me = f"process {jax.process_index()} of {jax.process_count()}"
+    except Exception:  # the runtime may be past answering
+        me = "this process"
+    first = next((ln.strip() for ln in text.splitlines() if ln.strip()), text)[:200]
+    return (f"{me}: another process of this study stopped in the middle of the run ({first}); "
+            "see that process's own output for why, then start every process again with "
+            "--resume (the finished chunks are kept)")
+
+
+def abandon(message: str, code: int = 1):
+    """Print ``message`` and end this process at once, without JAX's shutdown: its barrier
+    would wait for the processes that are gone, then abort this one with a C++ stack (exit
+    134) a heartbeat timeout later. Files are written atomically and the output folder's
+    lock is released before this is called, so nothing is lost by skipping it."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    try:
+        os.write(2, message.encode("utf-8", "replace"))
+    except OSError:
+        pass
+    os._exit(code)

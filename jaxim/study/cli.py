@@ -285,6 +285,12 @@ def _run(parser, args) -> None:
                        f"{e.strerror or e}; finished chunks are kept: fix it and run again "
                        "with --resume\n")
     except Exception as e:  # not foreseen: still one line, the traceback on request
+        from ..distributed import abandon, lost_peer
+
+        joined = args.coordinator or args.num_processes or os.environ.get("JAXIM_DISTRIBUTED")
+        line = lost_peer(e) if joined else None
+        if line is not None:  # the runtime's shutdown would abort this process (exit 134)
+            abandon(f"{parser.prog}: error: {line}\n")
         if os.environ.get("JAXIM_TRACEBACK"):
             raise
         parser.exit(1, f"{parser.prog}: error: {type(e).__name__}: {e} (unexpected; "
