@@ -33,7 +33,7 @@ def stop_after_parse(monkeypatch):
     (study.main, ["--scenario", "market", "--met", "sarsa"],
      ["--scenario", "market", "--methods", "sarsa"]),
     (study.main, ["--scenario", "gridworld", "--no-fig"], ["--scenario", "gridworld", "--no-figures"]),
-    (reproduce_cli.main, ["--market", "5"], ["--market-seeds", "5"]),
+    (reproduce_cli.main, ["--sens", "5"], ["--sens-seeds", "5"]),
     (reproduce_cli.main, ["--use-study"], ["--use-study-results"]),
     (ab.main, ["a=.", "--worl", "market"], ["a=.", "--world", "market"]),
     (ablations.main, ["methods", "--world", "market"], ["methods", "--worlds", "market"]),
