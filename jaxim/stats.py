@@ -29,7 +29,22 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy import stats as _sp
+from scipy import special as _special
+
+
+class _ScipyStats:
+    """``scipy.stats``, imported at its first use: its import takes about 1.5 s, which every
+    study and every figure worker would pay for the Student-t quantile alone (that one comes
+    from ``scipy.special``, the function ``scipy.stats.t`` calls, so the numbers are the
+    same)."""
+
+    def __getattr__(self, name):
+        from scipy import stats
+
+        return getattr(stats, name)
+
+
+_sp = _ScipyStats()
 
 #: Two-sided confidence level of every interval jaxim reports.
 LEVEL = 0.95
@@ -40,7 +55,7 @@ BOOTSTRAP_SEED = 0
 
 def t_cdf(t: float, df: float) -> float:
     """P(T <= t) for Student's t with ``df`` degrees of freedom (``scipy.stats.t``)."""
-    return float(_sp.t.cdf(t, df))
+    return float(_special.stdtr(df, t))
 
 
 def t_quantile(p: float, df: float) -> float:
@@ -49,7 +64,7 @@ def t_quantile(p: float, df: float) -> float:
         raise ValueError(f"p must be in (0, 1), got {p!r}")
     if not df > 0:
         raise ValueError(f"df must be positive, got {df!r}")
-    return float(_sp.t.ppf(p, df))
+    return float(_special.stdtrit(df, p))
 
 
 class Interval(NamedTuple):

@@ -91,6 +91,12 @@ def test_t_and_wilson_are_scipy_s():
 
     for df in (2, 7, 30):
         assert stats.t_quantile(0.9, df) == pytest.approx(sp.t.ppf(0.9, df), rel=1e-12)
+    # the same numbers bit for bit, not only close: every interval jaxim printed before stays
+    for df in (1, 2, 3, 4, 9, 19, 49, 199, 2.5):
+        for p in (0.975, 0.025, 0.9, 0.5):
+            assert stats.t_quantile(p, df) == float(sp.t.ppf(p, df))
+        for t in (-2.0, 0.0, 1.3, 8.0):
+            assert stats.t_cdf(t, df) == float(sp.t.cdf(t, df))
     # Wilson against its closed form through scipy's normal quantile
     w = stats.wilson(7, 20)
     z = sp.norm.ppf(0.975)
@@ -204,3 +210,20 @@ def test_final_scores_normalise_any_results():
 
     np.testing.assert_allclose(stats.final_scores(R, 100.0, window=2), [0.2, 1.0])
     np.testing.assert_allclose(stats.final_scores(R, 100.0, -100.0, window=1), [0.65, 1.0])
+
+
+def test_importing_the_study_and_the_figures_leaves_scipy_stats_unimported():
+    """``scipy.stats`` takes about 1.5 s to import: a study's start and every figure worker
+    (which needs only the t quantile of its bands) would pay it; it is imported at its first
+    use (a bootstrap, a normal quantile)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, jaxim.study, jaxim.plots, jaxim.plots.report, jaxim.stats as s; "
+            "assert 'scipy.stats' not in sys.modules, 'imported'; "
+            "s.mean_ci([[1.0, 2.0], [3.0, 5.0]]); "
+            "assert 'scipy.stats' not in sys.modules, 'mean_ci'; "
+            "s.wilson(3, 10); assert 'scipy.stats' in sys.modules, 'wilson'")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
