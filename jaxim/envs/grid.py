@@ -93,7 +93,7 @@ class GridWorld:
                    "wall_reward": wall_reward, "trap_reward": trap_reward}
         for what, v in rewards.items():
             try:
-                ok = math.isfinite(float(v)) and abs(float(v)) <= np.finfo(np.float32).max
+                ok = math.isfinite(float(v)) and abs(float(v)) <= float(np.finfo(np.float32).max)
             except (TypeError, ValueError):
                 ok = False
             if not ok:  # the engine computes in float32: a larger number would become inf
