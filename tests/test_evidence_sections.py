@@ -35,6 +35,14 @@ def test_verdict_names_the_worse_measures_and_the_trade():
     assert "traded for: final return 2.0" in v and "time-outs" not in v
     v = picks._verdict({"final steps": (worse_steps, -1), "final return": (inside, +1)})
     assert "traded for: no measure better" in v
+    crit_better, crit_inside = iv(0.05, 0.01, 0.09, 20), iv(0.02, -0.01, 0.05, 20)
+    v = picks._verdict({"final steps": (worse_steps, -1)}, ("efficient-rate", crit_better))
+    assert v.endswith("only the criterion's score, efficient-rate 0.05 [0.01, 0.09] (n = 20)")
+    v = picks._verdict({"final steps": (worse_steps, -1)}, ("efficient-rate", crit_inside))
+    assert "nothing:" in v and "winner's curse" in v
+    v = picks._verdict({"final steps": (worse_steps, -1), "final return": (better_return, +1)},
+                       ("efficient-rate", crit_inside))
+    assert "traded for: final return 2.0" in v and "criterion" not in v
 
 
 def test_robust_text():

@@ -89,16 +89,28 @@ def is_better(d: stats.Interval, sign: int) -> bool:
     return is_worse(d, -sign)
 
 
-def _verdict(diffs):
+def _verdict(diffs, crit=None):
     """"at least as good on every measure", or the measures on which the pick is worse and,
-    as the reason the criterion still preferred it, those on which it is better."""
+    as the reason the criterion still preferred it, those on which it is better. ``crit``:
+    (name, paired difference of the criterion's score on the same seeds), named where no
+    thesis measure is better: then the criterion alone preferred the pick, or (its difference
+    inside its interval too) nothing did on fresh seeds, the winner's curse of the study."""
     worse = [f"{k} {itext(d, 1)}" for k, (d, sign) in diffs.items() if is_worse(d, sign)]
     if not worse:
         return "at least as good on every measure"
     better = [f"{k} {itext(d, 1)}" for k, (d, sign) in diffs.items() if is_better(d, sign)]
-    return ("**worse**: " + "; ".join(worse) + " — traded for: "
-            + ("; ".join(better) if better else "no measure better beyond its interval "
-               "(the criterion's own score)"))
+    if better:
+        why = "; ".join(better)
+    elif crit is None:
+        why = "no measure better beyond its interval"
+    elif is_better(crit[1], +1):
+        why = (f"no measure better beyond its interval; only the criterion's score, "
+               f"{crit[0]} {itext(crit[1], 2)}")
+    else:
+        why = (f"nothing: no measure better beyond its interval, nor the criterion's score "
+               f"({crit[0]} {itext(crit[1], 2)}), so the study's pick does not hold on fresh "
+               f"seeds (the winner's curse)")
+    return "**worse**: " + "; ".join(worse) + " — traded for: " + why
 
 
 def picks_section(runner, settings, sizes) -> list:
@@ -117,7 +129,9 @@ def picks_section(runner, settings, sizes) -> list:
          f"noisy cells). Where the study ran here, the pick of a second criterion, `{ALTERNATIVE}` "
          f"({CRITERION_TEXT[ALTERNATIVE]}), is shown beside it when it differs. Where a pick is "
          "worse on a measure, the verdict also names the measures on which it is better: the "
-         "trade the criterion made.", ""]
+         "trade the criterion made; where none is, the criterion's own score on the same fresh "
+         "seeds, paired: better, the criterion alone preferred the pick; not better, the pick "
+         "was the study's luck (the winner's curse).", ""]
     for scen in thesis.SCENARIOS:
         env = runner.env(scen)
         names = _measures(env)
@@ -163,8 +177,10 @@ def _row(runner, env, scen, m, names, label, s, study_text, th, r_th) -> str:
     else:
         diffs = {k: (stats.paired_difference(MEASURES[k][0](res, env), MEASURES[k][0](r_th, env)),
                      MEASURES[k][2]) for k in names}
+        crit = (criterion(None).name,
+                stats.paired_difference(score, run_scores(r_th, env)[0]))
         cells += ["; ".join(f"{k} {itext(d, 1)}" for k, (d, _) in diffs.items()),
-                  _verdict(diffs)]
+                  _verdict(diffs, crit)]
     return "| " + " | ".join(cells) + " |"
 
 
