@@ -7,7 +7,8 @@ For each finding the report gives the thesis's claim, jaxim's numbers (mean over
 with the best settings of a parameter study run here at the comparisons' horizon and the thesis's
 20 seeds (or read from ``results/<scenario>/summary.json`` with ``--use-study-results``) and, for
 the comparisons, with every method at one setting; a figure; a verdict computed in code, with
-its primary interval and whether it survives other layout reconstructions and twice the seeds.
+its primary interval and whether it survives other layout reconstructions, twice the seeds and
+float64 Q tables.
 Beside the findings: each chosen setting against the thesis's on the thesis's measures, and an
 aggregate of the methods across worlds (IQM, probability of improvement, performance profiles).
 Then the sensitivity to the choices the thesis leaves open (docs/design.md §3) and the thesis's

@@ -109,7 +109,8 @@ def _settings(settings):
 def _findings(findings, robustness=None):
     L = ["## Verdicts", "", "Primary interval: the interval the verdict rests on most, with its "
          "n. Robust: the same verdict under every check of the section *Robustness* (other "
-         "layout reconstructions, twice the seeds), else the checks that differ.", "",
+         "layout reconstructions, twice the seeds, float64 Q tables), else the checks that "
+         "differ.", "",
          "| finding | thesis | jaxim | primary interval | verdict | robust |",
          "|---|---|---|---|---|---|"]
     for f in findings:
