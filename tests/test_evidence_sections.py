@@ -142,3 +142,17 @@ def test_picks_show_the_alternative_criterions_pick_where_the_study_ran_here():
             + text.count(f"{picks.ALTERNATIVE}'s pick |")) == n_methods
     assert "from results/" not in text
     assert runner_mod.STUDY_SEED in {k[7] for k in fake.requests}
+
+
+def test_differing_lists_the_verdicts_each_check_changes():
+    from types import SimpleNamespace as NS
+    fs = [NS(key="F1", judgements={"thesis": NS(verdict=REPRODUCED), "study": NS(verdict=NOT)}),
+          NS(key="F3c", judgements={"arrays": NS(verdict=REPRODUCED)})]
+    rob = robustness.Robustness(
+        {"F1": {"thesis": {"a": REPRODUCED, "b": PARTLY}, "study": {"a": PARTLY, "b": NOT}},
+         "F3c": {"arrays": {"a": None, "b": None}}},
+        {"a": "layouts", "b": "float64"}, [])
+    d = robustness.differing(fs, rob)
+    assert d == {"a": [f"F1 (study): {NOT} → {PARTLY}"], "b": [f"F1 (thesis): {REPRODUCED} → {PARTLY}"]}
+    rob.verdicts["F1"]["thesis"]["b"] = REPRODUCED
+    assert robustness.differing(fs, rob)["b"] == []

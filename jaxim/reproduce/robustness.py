@@ -122,6 +122,18 @@ def robust_text(main_verdict: str, per_check: dict) -> str:
     return "yes" if not differ else "no — " + "; ".join(differ)
 
 
+def differing(findings, rob: Robustness) -> dict:
+    """Per check, the verdicts it changes: ``{check: ["F2c (label): main -> other", ...]}``,
+    in finding order; a check that changes none maps to []."""
+    out = {k: [] for k in rob.described}
+    for f in findings:
+        for label, j in f.judgements.items():
+            for k, v in rob.verdicts[f.key][label].items():
+                if v is not None and v != j.verdict:
+                    out.setdefault(k, []).append(f"{f.key} ({label}): {j.verdict} → {v}")
+    return out
+
+
 def _seeds_note(runner, settings, sizes) -> list:
     """The smallest paired difference of final return the doubled seeds detect (80% power,
     5% two-sided), per world at the thesis's settings: SARSA against each other method."""

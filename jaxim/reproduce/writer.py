@@ -11,7 +11,7 @@ from .. import thesis
 from ..io import atomic_text
 from .findings import TITLES
 from .picks import table_setting
-from .robustness import robust_text
+from .robustness import differing, robust_text
 from .runner import COMPARISON_SEED, SOURCE_LABEL, SOURCES, STUDY_SEED
 
 #: Section headings of the report, in order (the tests check each is present).
@@ -132,7 +132,7 @@ def _findings(findings, robustness=None):
     return L
 
 
-def _robustness(rob):
+def _robustness(rob, findings):
     if rob is None:
         return []
     L = ["## Robustness", "",
@@ -148,9 +148,12 @@ def _robustness(rob):
     L += [f"- **{k}**: {d}" for k, d in rob.described.items()]
     L += ["", "The float64 check reruns the comparisons with float64 Q tables "
           "(`Config(precision=\"float64\")`, docs/design.md §4.5) and the same random stream, "
-          "so it differs from the report's runs only through rounding: a verdict that hinges "
-          "on exact ties or near-ties between float32 Q values (F2c at the second CPM setting "
-          "is the suspected case) would come out differently there.", "",
+          "so it differs from the report's runs only through rounding: a verdict that changes "
+          "there hinges on exact ties or near-ties between float32 Q values.", "",
+          "Verdicts each check changes (the report's verdict → the check's):", ""]
+    for k, changed in differing(findings, rob).items():
+        L.append(f"- **{k}**: " + ("; ".join(changed) if changed else "none"))
+    L += ["",
           "Smallest difference the doubled seeds detect (paired final return, 80% power, 5% "
           "two-sided, from the spread of the paired differences SARSA − each method at the "
           "thesis's settings):", ""] + rob.seeds_note + [""]
@@ -185,7 +188,7 @@ def write_report(path, args, argv, sizes, settings, findings, sens, future, runn
     L += _findings(findings, extra.get("robustness"))
     if "aggregate" in extra:
         L += ["## Across worlds", ""] + extra["aggregate"]
-    L += _robustness(extra.get("robustness"))
+    L += _robustness(extra.get("robustness"), findings)
     L += ["## Sensitivity to the open choices", "",
           "docs/design.md §3 lists the choices the thesis leaves open. Each table: final return "
           "and steps (last 20% of episodes, mean [95% CI] (n runs)), the fraction of those "
