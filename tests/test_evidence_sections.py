@@ -156,3 +156,25 @@ def test_differing_lists_the_verdicts_each_check_changes():
     assert d == {"a": [f"F1 (study): {NOT} → {PARTLY}"], "b": [f"F1 (thesis): {REPRODUCED} → {PARTLY}"]}
     rob.verdicts["F1"]["thesis"]["b"] = REPRODUCED
     assert robustness.differing(fs, rob)["b"] == []
+
+
+def test_a_pick_is_scored_on_fresh_seeds_by_the_criterion_that_picked_it(monkeypatch):
+    from jaxim.study import select
+    seen = []
+
+    def spy(res, env, name=None):
+        seen.append(name)
+        return select.run_scores(res, env, name)
+
+    monkeypatch.setattr(picks, "run_scores", spy)
+    fake = FakeRunner(_sizes())
+    env = fake.env("two-goals")
+    th, other = thesis.published_setting("two-goals", "sarsa"), (0.05, 0.25, 0.75, "test")
+    r_th = fake.one("two-goals", "sarsa", th, label="thesis")
+    names = picks._measures(env)
+    for label, want in ((f"{picks.ALTERNATIVE}'s pick", picks.ALTERNATIVE),
+                        ("chosen", select.DEFAULT_CRITERION)):
+        seen.clear()
+        row = picks._row(fake, env, "two-goals", "sarsa", names, label, other, "", th, r_th)
+        assert seen == [want, want]  # the pick's runs and the thesis's, by one criterion
+        assert (f"| {picks.ALTERNATIVE} " in row) == (want == picks.ALTERNATIVE)

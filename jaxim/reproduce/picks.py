@@ -166,10 +166,13 @@ def _row(runner, env, scen, m, names, label, s, study_text, th, r_th) -> str:
     its paired differences to the thesis's runs ``r_th`` and the verdict."""
     res = r_th if label == "thesis" else runner.one(scen, m, s, label=label)
     vals = [MEASURES[k][1](MEASURES[k][0](res, env)) for k in names]
-    score, _ = run_scores(res, env)
+    # the criterion that picked the row's setting, scored on the comparison seeds (not the study's)
+    name = ALTERNATIVE if label.startswith(ALTERNATIVE) else criterion(None).name
+    score, _ = run_scores(res, env, name)
     cells = [f"{m.upper()} {label}", table_setting(s, m)] + [
         itext(v, 1 if k == "final steps" else 2) for k, v in zip(names, vals)]
-    cells += [study_text, itext(interval(score))]
+    alt = f"{name} " if name == ALTERNATIVE else ""
+    cells += [study_text, alt + itext(interval(score))]
     if label == "thesis":
         cells += ["", ""]
     elif _same(s, th, m):
@@ -177,8 +180,7 @@ def _row(runner, env, scen, m, names, label, s, study_text, th, r_th) -> str:
     else:
         diffs = {k: (stats.paired_difference(MEASURES[k][0](res, env), MEASURES[k][0](r_th, env)),
                      MEASURES[k][2]) for k in names}
-        crit = (criterion(None).name,
-                stats.paired_difference(score, run_scores(r_th, env)[0]))
+        crit = (name, stats.paired_difference(score, run_scores(r_th, env, name)[0]))
         cells += ["; ".join(f"{k} {itext(d, 1)}" for k, (d, _) in diffs.items()),
                   _verdict(diffs, crit)]
     return "| " + " | ".join(cells) + " |"
