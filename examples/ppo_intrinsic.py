@@ -271,7 +271,7 @@ def table(rows) -> str:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], allow_abbrev=False)
     ap.add_argument("--seeds", type=int, default=8, help="seeds per method (default 8)")
     ap.add_argument("--steps", type=int, default=Config().total_steps,
                     help="environment steps per agent (default 2^17)")

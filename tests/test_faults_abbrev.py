@@ -4,12 +4,22 @@ a different study than the one asked for, silently, and a flag added later chang
 command means."""
 
 import argparse
+import importlib.util
+from pathlib import Path
 
 import pytest
 
 from benchmarks import ab, ablations, lane_width, processes, throughput
 from jaxim import study
 from jaxim.reproduce import cli as reproduce_cli
+
+
+def _example_main(argv):
+    path = Path(__file__).resolve().parent.parent / "examples" / "ppo_intrinsic.py"
+    spec = importlib.util.spec_from_file_location("ppo_intrinsic_abbrev", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.main(argv)
 
 
 class Parsed(Exception):
@@ -40,6 +50,7 @@ def stop_after_parse(monkeypatch):
     (lane_width.main, ["--width", "32"], ["--widths", "32"]),
     (processes.main, ["--proc", "2"], ["--processes", "2"]),
     (throughput.main, ["--quic"], ["--quick"]),
+    (_example_main, ["--see", "2"], ["--seeds", "2"]),
 ])
 def test_an_abbreviated_flag_is_an_error_naming_it(main, abbreviated, full, stop_after_parse,
                                                    capsys):
