@@ -4,8 +4,6 @@ a different study than the one asked for, silently, and a flag added later chang
 command means."""
 
 import argparse
-import importlib.util
-from pathlib import Path
 
 import pytest
 
@@ -15,11 +13,12 @@ from jaxim.reproduce import cli as reproduce_cli
 
 
 def _example_main(argv):
-    path = Path(__file__).resolve().parent.parent / "examples" / "ppo_intrinsic.py"
-    spec = importlib.util.spec_from_file_location("ppo_intrinsic_abbrev", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.main(argv)
+    """examples/ppo_intrinsic.py's command line (skipped without its flax and optax)."""
+    pytest.importorskip("flax")
+    pytest.importorskip("optax")
+    from test_ppo_example import load
+
+    return load().main(argv)
 
 
 class Parsed(Exception):
