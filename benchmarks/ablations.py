@@ -1,4 +1,4 @@
-"""Engine ablations, measured side by side in one process (issue 12 items 4 and 6).
+"""Engine ablations, measured side by side in one process (docs/design.md §4: what each engine choice buys).
 
 ``python -m benchmarks.ablations methods``: per-agent-step cost of every method on every world,
 and its ratio to SARSA's on the same world (the target: every ratio <= 2).

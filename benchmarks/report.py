@@ -6,7 +6,7 @@ saved report can be re-printed (``python -m benchmarks.throughput --show FILE.js
 
 from __future__ import annotations
 
-#: key -> (op, bound, description): issue 12's targets
+#: key -> (op, bound, description): the speed targets (benchmarks/README.md, Targets)
 TARGETS = {
     "headline_all_cores": (">=", 1.2, "headline, all cores: run_grid (no flags) / numba"),
     "market_all_cores": (">=", 1.0, "market IM grid, all cores: run_grid (no flags) / numba"),
@@ -183,7 +183,7 @@ def format_report(report: dict) -> str:
         out.append("")
     methods = format_methods(report)
     out += methods + ([""] if methods else [])
-    out.append("Targets (issue 12)" + (" -- quick sizes, NOT the issue's workloads: the "
+    out.append("Targets" + (" -- quick sizes, NOT the targets' workloads: the "
                                        "verdicts only show the wiring" if report["mode"] ==
                                        "quick" else ""))
     for t in report["targets"].values():

@@ -1,4 +1,4 @@
-"""jaxim against numba at equal cores, as a user runs it, in one command (issues 5 and 12).
+"""jaxim against numba at equal cores, as a user runs it, in one command.
 
 Run from the repository root::
 
@@ -17,7 +17,7 @@ in a fresh process (:mod:`benchmarks.harness`, :mod:`benchmarks.workloads`):
 
 then the default ``python -m jaxim.study --scenario market`` (``--all-studies``: all five),
 optionally the per-method x world cost rows (``--methods-rows``) and the NumPy loop
-(``--numpy``); then the table, the ratios and issue 12's targets, met or not.
+(``--numpy``); then the table, the ratios and the speed targets (benchmarks/README.md), met or not.
 """
 
 from __future__ import annotations
@@ -97,7 +97,7 @@ def run_benchmark(args) -> dict:
     machine = harness.machine_info()
     cores = machine["usable_cores"]
     report = dict(
-        benchmark="jaxim vs numba at equal cores (issue 12)", mode="quick" if args.quick
+        benchmark="jaxim vs numba at equal cores", mode="quick" if args.quick
         else "full", date=datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
         command=" ".join(["python -m benchmarks.throughput", *map(shlex.quote, args.argv)]),
         machine=machine, versions=harness.versions(), git=harness.git_info(),
@@ -150,7 +150,7 @@ def parse_args(argv=None):
                    help="time each study a second time on the compilation cache its first run "
                         "filled (always with --quick)")
     p.add_argument("--methods-rows", action="store_true",
-                   help="add the per-method x world cost rows (issue 12 item 6)")
+                   help="add the per-method x world cost rows")
     p.add_argument("--worlds", type=_names, default=None, help="worlds of the method rows")
     p.add_argument("--methods", type=_names, default=None, help="methods of the method rows")
     p.add_argument("--numpy", action="store_true",

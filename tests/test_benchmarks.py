@@ -1,4 +1,4 @@
-"""The benchmark (issues 5 and 12): its baselines do the engine's work, its one command prints
+"""The benchmark: its baselines do the engine's work, its one command prints
 a table whose every row is there and whose ratios and verdicts follow from its own numbers.
 
 * The NumPy and numba loops use other random generators than the engine, so they cannot agree

@@ -1,4 +1,4 @@
-"""The engine's speed changes keep every number (issue 12 items 3 and 6).
+"""The engine's speed changes keep every number.
 
 ``GridWorld.visit_target`` finds the current target's candidate index by a gather from
 ``relocation_index`` instead of a search over every relocation cell; the engine runs the

@@ -1,4 +1,4 @@
-"""Nothing a user has is lost or silently wrong (issue 15), the API half: every chunk fault,
+"""Nothing a user has is lost or silently wrong, the API half: every chunk fault,
 save/load misuse, non-finite reward, oversized run and lock case below ends in the right result
 or a clear error naming the problem. The CLI half is ``test_faults_cli.py``."""
 

@@ -1,4 +1,4 @@
-"""Nothing a user has is lost or silently wrong (issue 15), the CLI half: bad arguments, bad
+"""Nothing a user has is lost or silently wrong, the CLI half: bad arguments, bad
 output folders, failures mid-run, kill and resume (in-process and a real ``kill -9``), a second
 run into a busy folder, and the permission bits of every file a study writes."""
 

@@ -1,5 +1,5 @@
 """Grid labels: the agent stored at a grid index ran with that index's epsilon, alpha, gamma, c
-and seed (issue 16 item 1). Each cell of a grid run is rerun alone and compared bit for bit; the
+and seed. Each cell of a grid run is rerun alone and compared bit for bit; the
 seed from the documented rule, computed here; the per-episode epsilon record read back."""
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""A user-defined intrinsic reward is one pure function registered once (issue 13 item 4): it
+"""A user-defined intrinsic reward is one pure function registered once: it
 then runs through ``engine.learn``, ``sweep.run_grid`` and the study's ``--methods``, exactly as
 the NumPy reference learner computes it; bad registrations are refused with clear errors."""
 

@@ -179,7 +179,7 @@ def _reduced_study(tmp_path, scenario, select_name, episodes):
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario, episodes", [("market", 300), ("two-goals", 200)])
 def test_chosen_settings_converge_on_a_reduced_study(tmp_path, scenario, episodes):
-    """Issue 11's acceptance on a reduced study: the agents chosen by the default criterion
+    """On a reduced study the agents chosen by the default criterion
     converge (the convergence test recomputed from the saved arrays); in the market the old
     mean-return criterion picks agents that do not (so this test can fail)."""
     env = jaxim.make(scenario)
