@@ -10,6 +10,7 @@ import sys
 
 from .. import compile_cache, io, thesis
 from ..devices import configure_cpu_devices
+from . import child
 from .args import QUICK, QUICK_TEXT, SCENARIOS, SEED_MAX, Parser, build_parser  # noqa: F401
 from .folder import StudyError, check_force_target, own_name
 from .spec import resolve_sizes  # noqa: F401 (the sizes of parsed arguments live in spec)
@@ -230,6 +231,7 @@ def main(argv=None) -> int:
 
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
+    args = None
     try:
         args = parser.parse_args(config_argv(parser, argv))
         args.argv = argv
@@ -239,10 +241,18 @@ def main(argv=None) -> int:
             check_args(args)
         except StudyError as e:
             parser.error(str(e))  # exit code 2
+        if child.wanted(args):  # the runtime may abort a process: the work runs in a child
+            return child.supervise(parser.prog, args, argv)
+        child.watch_parent()
         _start(parser, args)
         _run(parser, args)
     except KeyboardInterrupt:
-        parser.exit(130, f"{parser.prog}: stopped; --resume continues\n")
+        line = f"{parser.prog}: stopped; --resume continues\n"
+        if args is not None and child.distributed(args):  # JAX's shutdown would wait for
+            from ..distributed import abandon  # the other processes, then abort
+
+            abandon(line, 130)
+        parser.exit(130, line)
     return 0
 
 
@@ -263,6 +273,7 @@ def _start(parser, args) -> None:
         parser.exit(2, f"{parser.prog}: error: {e}\n")
     except RuntimeError as e:  # a peer missing, doubled or unreachable; JAX's own start-up
         parser.exit(1, f"{parser.prog}: error: {e}\n")
+    child.announce_joined()
 
 
 def _run(parser, args) -> None:
