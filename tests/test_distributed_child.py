@@ -210,3 +210,15 @@ def test_a_process_whose_coordinator_never_starts_ends_in_one_line(tmp_path):
     assert line.startswith(f"{PROG}: error: process 1 of 2: could not join the other processes "
                            f"through the coordinator at {addr} within the start-up timeout of "
                            "3 s"), line
+
+
+def test_a_child_whose_parent_is_gone_ends_at_once():
+    """Even when the parent died before the child started to watch it (a pid not its parent)."""
+    code = ("import time; from jaxim.study import child; child.watch_parent(); time.sleep(30); "
+            "print('ran on')")
+    env = {**_env(), "JAXIM_STUDY_CHILD": str(2**22 + 12345)}  # not this child's parent
+    t0 = time.monotonic()
+    p = subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 1 and "ran on" not in p.stdout, p.stderr[-2000:]
+    assert time.monotonic() - t0 < 20

@@ -20,7 +20,7 @@ import sys
 import threading
 import time
 
-#: Set in the child's environment: the process that runs the study's work itself.
+#: Set in the child's environment to the parent's pid: the process that runs the study's work.
 CHILD_ENV = "JAXIM_STUDY_CHILD"
 #: The line the child writes on stderr once it has joined the other processes.
 JOINED = "jaxim-study-child: joined"
@@ -61,9 +61,10 @@ def announce_joined() -> None:
 def watch_parent() -> None:
     """In the child: end at once when the parent is gone (killed with SIGKILL, which it cannot
     hand on), so no study runs on without the command that started it."""
-    if not os.environ.get(CHILD_ENV):
+    try:  # the parent's pid, from the parent: it may be gone before this child gets here
+        parent = int(os.environ.get(CHILD_ENV, ""))
+    except ValueError:
         return
-    parent = os.getppid()
 
     def watch():  # not SIGTERM: JAX's runtime catches it in a multi-process run
         while os.getppid() == parent:
@@ -183,7 +184,8 @@ def supervise(prog: str, args, argv: list[str], timeout_s: float | None = None) 
     here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     path = os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH")) if p)
     # the child runs this same jaxim, and its lines keep their order with the parent's
-    env = dict(os.environ, **{CHILD_ENV: "1", "PYTHONUNBUFFERED": "1", "PYTHONPATH": path})
+    env = dict(os.environ, **{CHILD_ENV: str(os.getpid()), "PYTHONUNBUFFERED": "1",
+                              "PYTHONPATH": path})
     child = subprocess.Popen([sys.executable, "-m", "jaxim.study", *argv], env=env,
                              stderr=subprocess.PIPE, process_group=0)
     relay = _Relay(child.stderr, bool(os.environ.get("JAXIM_TRACEBACK")), prog)
