@@ -99,6 +99,9 @@ def _host_roll_call(address: str, num_processes: int, deadline: float) -> None:
                 conn.close()
                 continue
             pid, n = hello.get("id"), hello.get("n")
+            if not isinstance(n, int) or isinstance(n, bool):  # not a jaxim process (a port
+                conn.close()  # probe, a health check): ignore it, keep waiting
+                continue
             why = None
             if n != num_processes:
                 why = (f"it was given --num-processes {n}, process 0 {num_processes}: give every "

@@ -222,3 +222,47 @@ def test_a_child_whose_parent_is_gone_ends_at_once():
                        text=True, timeout=60)
     assert p.returncode == 1 and "ran on" not in p.stdout, p.stderr[-2000:]
     assert time.monotonic() - t0 < 20
+
+
+def _listening(port):
+    with open("/proc/net/tcp") as f:
+        return any(row.split()[1].endswith(f":{port:04X}") and row.split()[3] == "0A"
+                   for row in f.readlines()[1:])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_to_the_command_stops_its_child(tmp_path, sig, code):
+    """Ctrl-C reaches the child through the parent (it has its own process group); SIGTERM,
+    which JAX's runtime catches and ignores, ends it too."""
+    port = _free_port()
+    p = _study(str(tmp_path / "o"), f"127.0.0.1:{port}", 0)  # process 0 waits for process 1
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not _listening(port):  # the child's roll call
+        time.sleep(0.2)
+    kids = open(f"/proc/{p.pid}/task/{p.pid}/children").read().split()
+    t0 = time.monotonic()
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == code, err[-3000:]
+    assert time.monotonic() - t0 < 15
+    assert err.splitlines()[-1] == f"{PROG}: stopped; --resume continues", err[-3000:]
+    assert len(kids) == 1 and not os.path.exists(f"/proc/{kids[0]}")
+
+
+def test_a_stray_connection_does_not_end_the_roll_call():
+    """A port probe or health check on process 0's port is not a process of the study."""
+    from jaxim import distributed
+
+    addr = f"127.0.0.1:{_free_port()}"
+    host = threading.Thread(target=distributed.roll_call, args=(addr, 2, 0, 20))
+    host.start()
+    deadline = time.monotonic() + 10
+    while not _listening(int(addr.rsplit(":", 1)[1])) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    for junk in (b"{}\n", b"GET / HTTP/1.0\r\n\r\n", b""):
+        with socket.create_connection(("127.0.0.1", int(addr.rsplit(":", 1)[1]))) as c:
+            c.sendall(junk)
+    distributed.roll_call(addr, 2, 1, 20)  # raises if process 0 gave up on the junk
+    host.join(20)
+    assert not host.is_alive()
