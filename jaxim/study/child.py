@@ -186,8 +186,10 @@ def supervise(prog: str, args, argv: list[str], timeout_s: float | None = None) 
     # the child runs this same jaxim, and its lines keep their order with the parent's
     env = dict(os.environ, **{CHILD_ENV: str(os.getpid()), "PYTHONUNBUFFERED": "1",
                               "PYTHONPATH": path})
+    # its own process group, so a Ctrl-C at the terminal reaches it once, through the parent
+    group = {"process_group": 0} if sys.version_info >= (3, 11) else {"start_new_session": True}
     child = subprocess.Popen([sys.executable, "-m", "jaxim.study", *argv], env=env,
-                             stderr=subprocess.PIPE, process_group=0)
+                             stderr=subprocess.PIPE, **group)
     relay = _Relay(child.stderr, bool(os.environ.get("JAXIM_TRACEBACK")), prog)
     forwarded: list[int] = []
 
