@@ -26,6 +26,22 @@ import time
 DEFAULT_TIMEOUT_S = 60
 
 
+def startup_timeout() -> float:
+    """The start-up timeout in seconds: ``JAXIM_DISTRIBUTED_TIMEOUT`` (default 60);
+    ValueError naming the value when it is not a positive number."""
+    text = os.environ.get("JAXIM_DISTRIBUTED_TIMEOUT", "")
+    if not text.strip():
+        return float(DEFAULT_TIMEOUT_S)
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value < 1e6:
+        raise ValueError(f"JAXIM_DISTRIBUTED_TIMEOUT must be a number of seconds in (0, 1e6), "
+                         f"got {text!r}")
+    return value
+
+
 def parse_address(address: str) -> tuple[str, int]:
     """``(host, port)`` of ``HOST:PORT``; ValueError naming the address otherwise."""
     host, _, port = str(address).rpartition(":")
@@ -186,7 +202,7 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
     """
     import jax
 
-    timeout_s = float(timeout_s or os.environ.get("JAXIM_DISTRIBUTED_TIMEOUT", DEFAULT_TIMEOUT_S))
+    timeout_s = float(timeout_s or startup_timeout())
     if coordinator is not None:
         if num_processes is None or process_id is None:
             raise ValueError("--coordinator needs --num-processes and --process-id")

@@ -266,3 +266,16 @@ def test_a_stray_connection_does_not_end_the_roll_call():
     distributed.roll_call(addr, 2, 1, 20)  # raises if process 0 gave up on the junk
     host.join(20)
     assert not host.is_alive()
+
+
+@pytest.mark.parametrize("value", ["abc", "0", "-5", "nan", "inf"])
+def test_a_bad_start_up_timeout_is_named_before_anything_starts(monkeypatch, capsys, value):
+    from jaxim import study
+
+    monkeypatch.setenv("JAXIM_DISTRIBUTED_TIMEOUT", value)
+    with pytest.raises(SystemExit) as e:
+        study.main(["--scenario", "market", "--coordinator", "127.0.0.1:1", "--num-processes",
+                    "2", "--process-id", "1"])
+    assert e.value.code == 2
+    assert (f"JAXIM_DISTRIBUTED_TIMEOUT must be a number of seconds in (0, 1e6), got {value!r}"
+            in capsys.readouterr().err)

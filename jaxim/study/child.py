@@ -177,10 +177,10 @@ def supervise(prog: str, args, argv: list[str], timeout_s: float | None = None) 
     """Run the study ``argv`` in a child process and return the exit code for this command:
     the child's own (its error lines pass through), or, for a child the runtime aborted or a
     signal ended, 1 after one line from :func:`explain` (130 for Ctrl-C, 143 for SIGTERM)."""
-    from ..distributed import DEFAULT_TIMEOUT_S
+    from ..distributed import startup_timeout
 
     if timeout_s is None:
-        timeout_s = float(os.environ.get("JAXIM_DISTRIBUTED_TIMEOUT", DEFAULT_TIMEOUT_S))
+        timeout_s = startup_timeout()  # checked with the arguments
     here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     path = os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH")) if p)
     # the child runs this same jaxim, and its lines keep their order with the parent's
@@ -191,7 +191,7 @@ def supervise(prog: str, args, argv: list[str], timeout_s: float | None = None) 
     child = subprocess.Popen([sys.executable, "-m", "jaxim.study", *argv], env=env,
                              stderr=subprocess.PIPE, **group)
     relay = _Relay(child.stderr, bool(os.environ.get("JAXIM_TRACEBACK")), prog)
-    forwarded: list[int] = []
+    forwarded: list[tuple[int, float]] = []  # (signal, when)
 
     def forward(signum, frame):  # the child has its own process group: hand the signal on
         forwarded.append((signum, time.monotonic()))

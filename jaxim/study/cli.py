@@ -120,9 +120,13 @@ def _check_grid(grid) -> None:
 def check_processes(args) -> None:
     """The multi-process arguments: all three, or ``--num-processes`` alone on a cluster JAX
     detects by itself."""
-    from ..distributed import detected_cluster
+    from ..distributed import detected_cluster, parse_address, startup_timeout
 
-    from ..distributed import parse_address
+    if child.distributed(args):
+        try:
+            startup_timeout()
+        except ValueError as e:
+            raise StudyError(str(e)) from None
 
     if args.coordinator is not None and (args.num_processes is None or args.process_id is None):
         raise StudyError("--coordinator needs --num-processes and --process-id")
