@@ -77,6 +77,7 @@ def _child(env):
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_a_second_process_loads_what_the_first_compiled(tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
     env.update(XDG_CACHE_HOME=str(tmp_path), PYTHONPATH=ROOT,

@@ -36,6 +36,7 @@ def _gone(pid):
         return True
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads /proc")
 def test_figure_workers_die_with_a_killed_parent(tmp_path):
     (tmp_path / "slowjob.py").write_text(JOB)

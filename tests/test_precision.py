@@ -86,11 +86,16 @@ def run(env, cfg, params):
 
 
 # ----------------------------------------------------------------------------- against NumPy
-@pytest.mark.parametrize("env,method", [(TWO, "sarsa"), (TWO, "cpm"), (RELOC, "cpm"),
-                                        (MARKET, "im"), (TWO, "expected-sarsa"),
-                                        (TWO, "count")],
-                         ids=["sarsa", "cpm", "cpm-relocating", "im-market", "expected-sarsa",
-                              "count"])
+_SLOW = pytest.mark.slow  # the fast subset keeps SARSA; the others compile a loop each
+
+
+@pytest.mark.parametrize("env,method", [
+    pytest.param(TWO, "sarsa", id="sarsa"),
+    pytest.param(TWO, "cpm", id="cpm", marks=_SLOW),
+    pytest.param(RELOC, "cpm", id="cpm-relocating", marks=_SLOW),
+    pytest.param(MARKET, "im", id="im-market", marks=_SLOW),
+    pytest.param(TWO, "expected-sarsa", id="expected-sarsa", marks=_SLOW),
+    pytest.param(TWO, "count", id="count", marks=_SLOW)])
 def test_float64_agrees_with_the_float64_reference_far_more_tightly_than_float32(env, method):
     if method not in engine.METHODS:
         pytest.skip(f"no method {method!r}")
@@ -117,6 +122,7 @@ def test_float64_agrees_with_the_float64_reference_far_more_tightly_than_float32
     np.testing.assert_allclose(res32.q, ref32["q"], rtol=1e-6, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_the_random_stream_is_the_same_in_both_precisions():
     """Agents that always explore (epsilon = 1) choose by the uniforms alone: both precisions
     take the same actions, so the same steps, terminals, visits; only Q's rounding differs."""
@@ -207,6 +213,7 @@ def test_chunk_names_and_compiled_loops_are_the_precisions_own():
     assert engine.spec.compile_key(cfg32) != engine.spec.compile_key(cfg64)
 
 
+@pytest.mark.slow
 def test_run_grid_in_float64_resumes_from_its_own_chunks(tmp_path):
     kw = dict(epsilon=(0.1,), alpha=(0.3, 0.7), gamma=(0.9,), seeds=2, episodes=10, horizon=40,
               lanes=8, cache_dir=str(tmp_path))

@@ -173,7 +173,8 @@ def rollout(env, params, num_agents, num_steps, cs):
     return jax.jit(jax.vmap(agent))(keys, jnp.asarray(cs, jnp.float32))
 
 
-@pytest.mark.parametrize("reward", ["im", "cpm", "count"])
+@pytest.mark.parametrize("reward", [pytest.param("im", marks=pytest.mark.slow),
+                                    pytest.param("cpm", marks=pytest.mark.slow), "count"])
 def test_wrapper_rewards_are_the_pure_functions_on_random_trajectories(reward):
     base, params = jg.make("S.T\n.t.", max_steps_in_episode=12)
     env = rewards.wrap(base, reward, theta=3)
