@@ -121,3 +121,24 @@ def test_sigterm_during_the_figures_leaves_no_writer_and_the_next_run_cleans_up(
     with open(os.path.join(out, "summary.json")) as f:
         figures = set(json.load(f)["figures"])
     assert {f for f in _files(out) if f.endswith(".png")} == figures
+
+
+def test_a_ctrl_c_python_could_not_raise_reaches_the_main_thread(monkeypatch, capsys):
+    """A KeyboardInterrupt inside a finaliser (as in JAX's garbage-collection callback) is
+    'ignored' by Python, traceback printed and the run going on; the CLIs hand it back."""
+    from jaxim.study.args import keep_ctrl_c
+
+    monkeypatch.setattr(sys, "unraisablehook", sys.__unraisablehook__)
+    keep_ctrl_c()
+    keep_ctrl_c()  # once only: a second call does not wrap the hook again
+
+    class Interrupted:
+        def __del__(self):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        Interrupted()  # garbage at once: its __del__ runs inside Python, not in this frame
+        for _ in range(200):
+            time.sleep(0.005)
+    assert "Exception ignored" not in capsys.readouterr().err
+    assert not getattr(sys.__unraisablehook__, "keeps_ctrl_c", False)

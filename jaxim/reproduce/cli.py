@@ -150,6 +150,9 @@ def main(argv=None) -> int:
     if not args.quiet:
         for note in notes:
             print(f"== {note}", file=sys.stderr)
+    from ..study.args import keep_ctrl_c
+
+    keep_ctrl_c()
     try:
         return _run(args, argv, sizes)
     except KeyboardInterrupt:

@@ -4,8 +4,11 @@ numbers are float32, its counters int32; the comparison runs on base seed + 1)."
 
 from __future__ import annotations
 
+import _thread
 import argparse
 import math
+import sys
+import threading
 
 from .. import __version__, compile_cache, thesis
 from .spec import Sizes, quick_text
@@ -46,6 +49,29 @@ class Parser(argparse.ArgumentParser):
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n  (see {self.prog} --help for the options "
                      "and examples)\n")
+
+
+def keep_ctrl_c() -> None:
+    """Hand a Ctrl-C that Python cannot raise back to the main thread. One that lands in a
+    callback (JAX's garbage-collection callback, a finaliser) goes to ``sys.unraisablehook``,
+    which prints "Exception ignored in ..." with a traceback and drops it, so the run went on;
+    from here it interrupts the main thread again, which stops in the command's one line."""
+    previous = sys.unraisablehook
+    if getattr(previous, "keeps_ctrl_c", False):
+        return
+
+    def hook(unraisable):
+        if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+            # a moment later, from another thread, so that it lands after this hook has
+            # returned (raised in the hook, it would be "ignored" once more)
+            timer = threading.Timer(0.05, _thread.interrupt_main)
+            timer.daemon = True
+            timer.start()
+        else:
+            previous(unraisable)
+
+    hook.keeps_ctrl_c = True
+    sys.unraisablehook = hook
 
 
 # ----------------------------------------------------------------------------- value types

@@ -11,7 +11,8 @@ import sys
 from .. import compile_cache, io, thesis
 from ..devices import configure_cpu_devices
 from . import child
-from .args import QUICK, QUICK_TEXT, SCENARIOS, SEED_MAX, Parser, build_parser  # noqa: F401
+from .args import (QUICK, QUICK_TEXT, SCENARIOS, SEED_MAX, Parser, build_parser,  # noqa: F401
+                   keep_ctrl_c)
 from .folder import StudyError, check_force_target, own_name
 from .spec import resolve_sizes  # noqa: F401 (the sizes of parsed arguments live in spec)
 
@@ -236,6 +237,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     args = None
+    keep_ctrl_c()
     try:
         args = parser.parse_args(config_argv(parser, argv))
         args.argv = argv
