@@ -183,6 +183,18 @@ def _intrinsic_reward(rule, cfg: Config, n: int, pstar, istate, agent_params, go
     return jnp.where(counts, ri, 0.0), istate
 
 
+def _stat_row(env, L, ret, iret, t1, terminal, eps, nreloc, reloc, ft):
+    """An episode's statistics row ``[W, 7]`` as the lanes stand at its last step: return,
+    intrinsic return, steps, terminal (-1: time-out), epsilon, relocations, the target's cell
+    (-1 outside the relocating world)."""
+    W = t1.shape[0]
+    cell = ((L["target_r"] * env.width + L["target_c"]).astype(jnp.float32) if reloc
+            else jnp.full((W,), -1.0, jnp.float32))
+    return jnp.stack([ret, iret, t1.astype(jnp.float32), terminal.astype(jnp.float32),
+                      eps * jnp.ones((W,), jnp.float32), nreloc.astype(jnp.float32), cell],
+                     axis=-1).astype(ft)
+
+
 def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = True):
     """The per-device learning loop over ``n`` agent slots: ``(params, queue, values) ->
     outputs``, for any episode count up to ``capacity`` (``cfg``'s ``spec.RUN_VALUES`` are not
@@ -278,14 +290,8 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
             ret = L["ret"] + r
             iret = L["iret"] + ri
             nreloc = L["nreloc"] + relocated.astype(jnp.int32)
-            stat_row = jnp.stack([ret, iret, t1.astype(jnp.float32),
-                                  jnp.where(terminated, tid, -1).astype(jnp.float32),
-                                  schedule(P_["eps"], L["e"], cfg, values)
-                                  * jnp.ones((W,), jnp.float32),
-                                  nreloc.astype(jnp.float32),
-                                  (L["target_r"] * env.width + L["target_c"]).astype(jnp.float32)
-                                  if reloc else jnp.full((W,), -1.0, jnp.float32)],
-                                 axis=-1).astype(ft)
+            stat_row = _stat_row(env, L, ret, iret, t1, jnp.where(terminated, tid, -1),
+                                 schedule(P_["eps"], L["e"], cfg, values), nreloc, reloc, ft)
             stats = cs.stats.at[aid, jnp.where(ended, L["e"], C)].set(stat_row)
 
             # --- advance the lanes; a lane whose agent is done loads the next from the queue
