@@ -7,8 +7,6 @@ with the grid flattened into the engine's agent axis).
 ...                gamma=[0.5, 1.0], seeds=3, episodes=5, horizon=200)
 >>> res.returns.shape        # [epsilon, alpha, gamma, seed, episode]
 (2, 1, 2, 3, 5)
->>> res.sel(epsilon=0.1, gamma=1.0).returns.shape
-(1, 3, 5)
 >>> res.sel(epsilon=[0.1, 0.01]).isel(seed=0).returns.shape   # a list keeps the axis
 (2, 1, 2, 5)
 """
@@ -24,7 +22,8 @@ import numpy as np
 
 from . import engine, io
 from .envs.grid import GridWorld
-from .results import GridResult, provenance  # noqa: F401  (GridResult's home is jaxim.results; kept importable here)
+# GridResult's home is jaxim.results; importable here too
+from .results import GridResult, provenance  # noqa: F401
 
 
 def agent_seeds(base_seed: int, n: int) -> np.ndarray:
@@ -89,8 +88,8 @@ def run_grid(env: GridWorld, method: str = "sarsa", *, epsilon=(0.1,), alpha=(0.
     Extra keywords go to :class:`engine.Config` (``theta``, ``tau``, ``band``, ``random_ties``,
     ``lanes``, ``return_q``, ``precision``: "float64" learns with float64 Q tables, returns and
     per-agent numbers, and returns them as float64). With ``cache_dir`` each finished call is
-    saved there and reused when the same call is asked for again (resume). Agents that cannot learn (``alpha = 0``) are
-    identical for every gamma: they run once and are copied (exact).
+    saved there and reused when the same call is asked for again (resume). Agents that cannot
+    learn (``alpha = 0``) are identical for every gamma: they run once and are copied (exact).
     """
     from . import budget
 
@@ -118,12 +117,9 @@ def _dedupe(params: engine.Params):
     effect on anything an agent does or reports: such agents share one run per other values.
     The numbers are compared bit for bit as float64 (exact for float32 parameters too)."""
     gamma = np.where(params.alpha == 0, 0.0, params.gamma)
-
-    def bits(x):
-        return np.asarray(x, np.float64).view(np.uint64)
-
-    keys = np.stack([bits(params.epsilon), bits(params.alpha), bits(gamma), bits(params.c),
-                     bits(params.beta), params.seed.astype(np.uint64)], axis=1)
+    keys = np.stack([np.asarray(x, np.float64).view(np.uint64) for x in (
+        params.epsilon, params.alpha, gamma, params.c, params.beta)]
+        + [params.seed.astype(np.uint64)], axis=1)
     _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
     order = np.argsort(first)  # unique rows by first appearance
     rank = np.empty_like(order)
@@ -446,9 +442,8 @@ def _check_plausible(res: engine.Results, env, cfg, bad) -> None:
     if not (np.isfinite(res.returns).all() and (np.abs(res.returns) <= bound + 1e-3 * bound
                                                 + 1e-3).all()):
         bad("returns beyond what this world's rewards allow")
-    for k in ("intrinsic", "q"):
-        a = getattr(res, k)
-        if a is not None and not np.isfinite(a).all():
+    for k in [k for k in ("intrinsic", "q") if getattr(res, k) is not None]:
+        if not np.isfinite(getattr(res, k)).all():
             bad(f"{k} not finite")
     if res.useful_steps != int(steps.sum()) or res.lane_steps < res.useful_steps:
         bad("step counters do not match the steps")
