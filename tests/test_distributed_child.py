@@ -14,6 +14,7 @@ import time
 import pytest
 
 from test_distributed import ROOT, _env, _free_port
+from test_distributed_peer import kill_in_stage_a
 
 pytestmark = pytest.mark.early(10)
 
@@ -143,20 +144,8 @@ def test_the_coordinator_killed_mid_run_ends_process_1_in_one_line(tmp_path):
 
     out, addr = str(tmp_path / "o"), f"127.0.0.1:{_free_port()}"
     procs = [_study(out, addr, i) for i in range(2)]
-    try:
-        for line in procs[0].stderr:  # process 0 is in stage (a): kill it there
-            if "(a) parameter study" in line:
-                break
-        time.sleep(1.0)
-        procs[0].kill()  # its command: the child running its work follows within a second
-        t0 = time.monotonic()
-        _, err = procs[1].communicate(timeout=120)
-        elapsed = time.monotonic() - t0
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-            p.wait()
+    # kill process 0's command in stage (a): the child running its work follows within a second
+    (_, err), elapsed = kill_in_stage_a(procs, victim=0, lines=procs[0].stderr, timeout=120)
     assert procs[1].returncode == 1, err[-3000:]
     assert elapsed < 30, elapsed
     line = _no_runtime_lines(err)

@@ -14,6 +14,26 @@ from test_distributed import ROOT, _env, _free_port
 pytestmark = pytest.mark.early(10)
 
 
+def kill_in_stage_a(procs, victim, lines, timeout):
+    """Kill ``procs[victim]`` a second after ``lines`` (its output) shows stage (a) running;
+    return the other process's ``(stdout, stderr)`` and the seconds it took to end after the
+    kill. Every process is reaped whatever happens."""
+    survivor = procs[1 - victim]
+    try:
+        for line in lines:
+            if "(a) parameter study" in line:
+                break
+        time.sleep(1.0)
+        procs[victim].kill()
+        t0 = time.monotonic()
+        return survivor.communicate(timeout=timeout), time.monotonic() - t0
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+            p.wait()
+
+
 @pytest.mark.slow
 def test_a_peer_killed_mid_run_ends_the_others_in_one_line(tmp_path):
     addr = f"127.0.0.1:{_free_port()}"
@@ -24,20 +44,7 @@ def test_a_peer_killed_mid_run_ends_the_others_in_one_line(tmp_path):
                                "--process-id", str(i)], env=_env(), cwd=ROOT,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
              for i in range(2)]
-    try:
-        for line in procs[1].stdout:  # process 1 is in stage (a): kill it there
-            if "(a) parameter study" in line:
-                break
-        time.sleep(1.0)
-        procs[1].kill()
-        t0 = time.monotonic()
-        out, _ = procs[0].communicate(timeout=60)
-        elapsed = time.monotonic() - t0
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-            p.wait()
+    (out, _), elapsed = kill_in_stage_a(procs, victim=1, lines=procs[1].stdout, timeout=60)
     assert procs[0].returncode == 1, out[-3000:]
     assert elapsed < 30, elapsed
     errors = [ln for ln in out.splitlines() if "error" in ln.lower()]
