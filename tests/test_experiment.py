@@ -224,6 +224,11 @@ def test_run_study_passes_the_spec_to_every_grid_and_tde_studies_one_epsilon():
         assert k["max_batch"] == budget.default_max_batch(spec.world, 4)
     assert [k["seeds"] for k in calls] == [2, 2, 3, 3]
     assert res.timings[0].useful_fraction == 0.5
+    # the steps run (the grid's useful steps), not the steps of its rows, which hold copies of
+    # the alpha = 0 agents: the stage's rate and useful fraction are of the work done
+    first = res.timings[0]
+    assert first.agent_steps == 10 * first.agents != int(res.grids["sarsa"].results.agent_steps)
+    assert first.agent_steps / first.lane_steps == first.useful_fraction
     only = run_study(spec, progress=jaxim.study.Progress(quiet=True), compare=False,
                      run_grid=_fake_grid([]))
     assert only.compare == {} and set(only.chosen) == {"sarsa", "tde"}

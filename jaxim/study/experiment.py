@@ -22,8 +22,9 @@ from .spec import StudySpec
 class StageTiming:
     """Where one stage's time went: ``seconds`` in all, of them ``compile_seconds`` compiling
     (tracing, lowering, XLA) and ``run_seconds`` the rest; the ``agents`` it ran, its
-    ``chunks`` (``reused`` of them loaded from finished chunk files), ``agent_steps`` (real
-    steps), ``lane_steps`` (lanes x loop iterations) and ``useful_fraction`` (their ratio)."""
+    ``chunks`` (``reused`` of them loaded from finished chunk files), ``agent_steps`` (the
+    steps run: an ``alpha = 0`` agent run once and copied to the other gammas counts once),
+    ``lane_steps`` (lanes x loop iterations) and ``useful_fraction`` (their ratio)."""
 
     stage: str
     method: str
@@ -132,7 +133,7 @@ class _Runner:
                      **self.kw, **kw)
         self.result.timings.append(StageTiming(
             stage=stage, method=method, agents=agents, **meter.totals(),
-            agent_steps=int(g.results.agent_steps), lane_steps=int(g.results.lane_steps),
+            agent_steps=int(g.results.useful_steps), lane_steps=int(g.results.lane_steps),
             useful_fraction=float(g.results.useful_fraction)))
         return g
 

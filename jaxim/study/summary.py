@@ -12,13 +12,14 @@ AGENT_SEED_RULE = "base * 1000003 + index (mod 2**32), see jaxim.sweep"
 
 
 def _parameter_study(result) -> dict:
-    """Per studied method: the best cell, the top 5, the grid's axes and the stage's cost."""
+    """Per studied method: the best cell, the top 5, the grid's axes and the stage's cost (the
+    steps run, as in the stages table: a copied ``alpha = 0`` agent's count once)."""
     out = {}
     for m, g in result.grids.items():
         top, t = result.ranked[m], result.timing("study", m)
         out[m] = {"best": top[0]["setting"], "best_score": top[0]["score"],
                   "best_steps": top[0]["steps"], "top5": top, "seconds": t.seconds,
-                  "agent_steps": g.agent_steps, "useful_fraction": g.useful_fraction,
+                  "agent_steps": g.useful_steps, "useful_fraction": g.useful_fraction,
                   "grid": {k: v for k, v in g.axes.items() if k != "seed"}}
     return out
 
