@@ -120,6 +120,48 @@ def test_quick_summary_makes_sense(quick_runs, scenario):
     assert [t["score"] for t in top] == sorted((t["score"] for t in top), reverse=True)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_stage_accounting_is_the_work_done(quick_runs, scenario):
+    """Each parameter-study stage counts the steps it ran (an alpha = 0 agent once, not once
+    per gamma), so its useful fraction is agent_steps / lane_steps; and benchmarks.queues'
+    lane-pool simulation, fed the saved arrays, gives the engine's lane_steps exactly (a quick
+    study is too small for the learned order: the queue is in its natural order)."""
+    from benchmarks import queues
+
+    out = quick_runs[scenario]
+    with open(os.path.join(out, "summary.json")) as f:
+        s = json.load(f)
+    agents = queues.study_agents(out)
+    stages = {t["method"]: t for t in s["stages"] if t["stage"] == "study"}
+    assert set(agents) == set(stages) == set(s["parameter_study"])
+    for m, t in stages.items():
+        assert t["agent_steps"] == agents[m]["steps"] == s["parameter_study"][m]["agent_steps"]
+        assert t["useful_fraction"] == pytest.approx(t["agent_steps"] / t["lane_steps"])
+        assert queues.lane_steps(agents[m]["iters"], s["devices"]) == t["lane_steps"], m
+
+
+def test_a_stage_counts_an_alpha_0_agent_once(tmp_path):
+    """With alpha = 0 in the grid, the agents of the other gammas are copies (sweep runs one):
+    the stage counts the steps run, which the saved arrays (copies included) exceed, and the
+    lane-pool simulation finds them and the engine's lane_steps."""
+    from benchmarks import queues
+
+    out = str(tmp_path / "o")
+    assert study.main(["--scenario", "gridworld", "--quick", "--methods", "sarsa",
+                       "--grid", "epsilon=0.1;alpha=0,0.5;gamma=0.5,1", "--no-figures",
+                       "--out", out, "--quiet"]) == 0
+    with open(os.path.join(out, "summary.json")) as f:
+        s = json.load(f)
+    t = s["stages"][0]
+    with np.load(os.path.join(out, "arrays.npz")) as z:
+        st = z["study_sarsa_steps"].astype(np.int64)  # [epsilon, alpha, gamma, seed, episode]
+    assert t["agent_steps"] == st.sum() - st[:, 0, 1].sum() < st.sum()
+    assert queues.study_agents(out)["sarsa"]["steps"] == t["agent_steps"]
+    assert queues.lane_steps(queues.study_agents(out)["sarsa"]["iters"], s["devices"]) \
+        == t["lane_steps"]
+
+
 class _Killed(Exception):
     pass
 
