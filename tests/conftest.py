@@ -20,22 +20,31 @@ import tempfile
 
 import pytest
 
-# One XLA compilation cache for the interpreters the tests start (the benchmark's workers,
-# distributed processes, killed and resumed studies, the notebook's kernel, the background
-# runs), so that they compile each program once, not once per process. It starts empty (a clean
-# run compiles everything once) and is removed at the end; a user's own cache setting is left as
-# it is. JAX reads the setting when it is imported, so importing it first keeps this process off
-# the cache (in a serial run its programs never repeat: engine.compiled caches them, and writing
-# each entry cost 7% of the fast subset's time). The xdist workers inherit the setting and use
-# it; keeping them off it too changed nothing measurable (7m09 with, 7m10 without).
-import jax  # noqa: E402,F401
+# The suite's time is mostly XLA compiling learning loops, so the suite keeps its programs where
+# the tools keep theirs (jaxim.compile_cache: JAXIM_COMPILE_CACHE, else ~/.cache/jaxim/xla) and a
+# second run loads them instead of compiling: this process, the xdist workers (who inherit the
+# setting) and the interpreters the tests start (benchmark workers, distributed processes,
+# killed and resumed studies, the notebook's kernel) alike. JAXIM_COMPILE_CACHE=off gives the
+# run an empty folder of its own, removed at the end: a clean run that compiles every program
+# once. A user's own JAX setting (JAX_COMPILATION_CACHE_DIR) is left as it is. JAX reads the
+# setting when it is imported, so it is made first.
+from jaxim import compile_cache  # noqa: E402  (imports no JAX)
 
-_XLA_CACHE = None
+_XLA_CACHE = None  # the run's own folder, removed at the end
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
-    _XLA_CACHE = tempfile.mkdtemp(prefix="jaxim-tests-xla-cache-")
-    os.environ.update(JAX_COMPILATION_CACHE_DIR=_XLA_CACHE,
+    _folder = (compile_cache.resolve(None)[0] if os.environ.get(compile_cache.ENV)
+               else compile_cache.default_folder())
+    if _folder is not None:
+        try:
+            os.makedirs(_folder, mode=0o700, exist_ok=True)
+        except OSError:  # no cache folder to be had: a clean run, as with 'off'
+            _folder = None
+    if _folder is None:
+        _folder = _XLA_CACHE = tempfile.mkdtemp(prefix="jaxim-tests-xla-cache-")
+    os.environ.update(JAX_COMPILATION_CACHE_DIR=_folder,
                       JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
                       JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
+import jax  # noqa: E402,F401
 
 # The test process runs on the CPU layout a user's first run gets (one XLA device per usable
 # core, docs/design.md §4.9), chosen here, before a test module can start JAX's backend.

@@ -79,7 +79,7 @@ def _child(env):
 
 @pytest.mark.slow
 def test_a_second_process_loads_what_the_first_compiled(tmp_path):
-    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_") and k != cc.ENV}
     env.update(XDG_CACHE_HOME=str(tmp_path), PYTHONPATH=ROOT,
                JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0")
     first = _child(env)
