@@ -181,6 +181,12 @@ def format_report(report: dict) -> str:
             out.append(f"  {s['command']:70s} {s['wall_s']:8.1f} s"
                        + (f"  second {s['warm_s']:8.1f} s" if "warm_s" in s else ""))
         out.append("")
+        from jaxim.study.summary import format_stages  # the table summary.json's reader sees
+
+        for name, s in report["studies"].items():
+            for run, key in (("first run", "stages"), ("second run", "warm_stages")):
+                if s.get(key):  # reports saved before stages were recorded have none
+                    out += [f"{name}, {run}:", format_stages(s[key]), ""]
     methods = format_methods(report)
     out += methods + ([""] if methods else [])
     out.append("Targets" + (" -- quick sizes, NOT the targets' workloads: the "

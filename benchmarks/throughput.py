@@ -49,9 +49,10 @@ def measure_study(scenario: str, quick: bool, warm: bool = False) -> dict:
     flags, writing into a temporary folder (``--out``, removed afterwards), with an empty
     compilation cache of its own (a first run, as from a fresh clone: ``wall_s``); with
     ``warm``, run again on that cache (``warm_s``: a second run, its loops loaded, not
-    compiled)."""
+    compiled). ``stages`` (and ``warm_stages``): the run's ``summary.json`` stages, where its
+    time went (compile apart from run, agent-steps, lane-steps, useful fraction)."""
     extra = list(QUICK_STUDY) if quick else []
-    walls = []
+    walls, stages = [], []
     with tempfile.TemporaryDirectory(prefix="jaxim-bench-study-") as tmp:
         env = dict(harness.worker_env(), JAXIM_COMPILE_CACHE=os.path.join(tmp, "xla"))
         for k in range(2 if warm else 1):
@@ -63,8 +64,11 @@ def measure_study(scenario: str, quick: bool, warm: bool = False) -> dict:
             walls.append(time.perf_counter() - t0)
             if proc.returncode != 0:
                 raise RuntimeError(f"study {scenario} failed:\n{proc.stderr[-3000:]}")
+            with open(os.path.join(out, "summary.json")) as f:
+                stages.append(json.load(f)["stages"])
     shown = " ".join(["python -m jaxim.study --scenario", scenario, *extra])
-    return dict(command=shown, wall_s=walls[0], **({"warm_s": walls[1]} if warm else {}))
+    return dict(command=shown, wall_s=walls[0], stages=stages[0],
+                **({"warm_s": walls[1], "warm_stages": stages[1]} if warm else {}))
 
 
 def plan(args, cores: int) -> list[tuple[str, dict]]:

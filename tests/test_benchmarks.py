@@ -384,6 +384,12 @@ def test_quick_targets_follow_from_their_figures(quick_run):
         "useful_fraction"]
     assert t["market_study_s"]["value"] == r["studies"]["market"]["wall_s"] > 0
     assert r["studies"]["market"]["warm_s"] > 0  # the second run, on the first one's cache
+    # each run's stages, as its summary.json has them, and printed as the study prints them
+    first, second = (r["studies"]["market"][k] for k in ("stages", "warm_stages"))
+    assert [(t["stage"], t["method"]) for t in first] == [("study", "im"), ("compare", "im")]
+    assert [t["agent_steps"] for t in second] == [t["agent_steps"] for t in first]
+    assert sum(t["compile_seconds"] for t in second) < sum(t["compile_seconds"] for t in first)
+    assert "market, second run:\ntime per stage" in quick_run()["log"]
     assert t["five_studies_s"]["value"] is None and t["five_studies_s"]["met"] is None
     for k, (op, bound, _) in report.TARGETS.items():
         v = t[k]["value"]
