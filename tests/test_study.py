@@ -141,6 +141,7 @@ def test_stage_accounting_is_the_work_done(quick_runs, scenario):
         assert queues.lane_steps(agents[m]["iters"], s["devices"]) == t["lane_steps"], m
 
 
+@pytest.mark.slow
 def test_a_stage_counts_an_alpha_0_agent_once(tmp_path):
     """With alpha = 0 in the grid, the agents of the other gammas are copies (sweep runs one):
     the stage counts the steps run, which the saved arrays (copies included) exceed, and the
