@@ -9,6 +9,7 @@ import matplotlib.colors as mcolors
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+from PIL import Image
 from matplotlib.collections import PathCollection
 from matplotlib.patches import Rectangle
 from matplotlib.quiver import Quiver
@@ -237,3 +238,122 @@ def test_relocation_boxes_take_the_method_colours():
     assert np.allclose(boxes[0].get_facecolor()[:3], _rgb(plots.METHOD_COLOURS["sarsa"]))
     assert np.allclose(boxes[1].get_facecolor()[:3], _rgb(plots.METHOD_COLOURS["cpm"]))
     plt.close(fig)
+
+
+def _every_study_figure(path=lambda: None):
+    """One of each figure the study draws (saved at ``path()``), with a log axis spanning one
+    decade (labelled between decades) and one spanning four, and a market policy of eight
+    panels."""
+    two, market = jaxim.make("two-goals"), jaxim.make("market")
+    few = RNG.integers(6, 60, size=(3, 8))
+    many = RNG.integers(1, 20000, size=(3, 8))
+    yield plots.comparison({"sarsa": (RNG.normal(size=(3, 8)), few),
+                            "cm": (RNG.normal(size=(3, 8)), many)}, "t", path())
+    axes = {"epsilon": [0.01, 0.1], "alpha": [0.5, 1.0], "seed": [0, 1]}
+    yield plots.parameter_study(RNG.normal(size=(2, 2, 2, 8)),
+                                RNG.integers(6, 60, size=(2, 2, 2, 8)), axes, "t", path(),
+                                chosen={"epsilon": 0.1, "alpha": 0.5},
+                                scores=RNG.normal(size=(2, 2)), ranking=["#1 x"])
+    for env in (two, market):
+        yield from _maps(env.layout, 8 if env is market else 1, path)
+    yield plots.relocations({"sarsa": [1, 2, 3], "cm": [4, 5, 6]}, "t", path(), optimum=9)
+
+
+def _maps(lay, combos, path):
+    cells = lay.walls.size
+    yield plots.layout(lay, "a world", path())
+    yield plots.heatmaps(lay, RNG.integers(-1, 8, size=cells),
+                         RNG.integers(0, 50, size=(3, cells)), 8, "t", path())
+    yield plots.policy(lay, RNG.uniform(size=(cells * combos, 10)), "t", path())
+
+
+def test_no_figure_uses_math_text(monkeypatch, tmp_path):
+    """Math text (``10^2`` tick labels, a ``$\\rightarrow$`` marker) costs matplotlib's parser
+    per figure: no study figure starts it, and the log axes' labels are plain numbers."""
+    import matplotlib.mathtext
+
+    parsed = []
+    real = matplotlib.mathtext.MathTextParser.parse
+
+    def spy(self, s, *args, **kwargs):
+        parsed.append(s)
+        return real(self, s, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.mathtext.MathTextParser, "parse", spy)
+    log_labels = []
+    for fig in _every_study_figure(lambda: str(tmp_path / "f.png")):
+        for ax in fig.axes:
+            if ax.get_yscale() == "log":
+                log_labels.append({t.get_text() for t in ax.get_yticklabels(which="both")
+                                   if t.get_visible() and t.get_text()})
+    assert parsed == []
+    # the labels of the one-decade axis are numbers, some between the decades
+    assert all(float(t) > 0 for labels in log_labels for t in labels)
+    assert any({"20", "30"} <= labels for labels in log_labels), log_labels
+
+
+def _drawn_texts(fig, monkeypatch):
+    """The non-empty texts ``fig`` draws (tick labels out of view are not drawn), with their
+    boxes in pixels."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.text import Text
+
+    if not hasattr(fig.canvas, "get_renderer"):  # saved, so closed: a canvas of its own
+        FigureCanvasAgg(fig)
+    drawn = []
+    real = Text.draw
+
+    def draw(self, renderer):
+        if self.get_visible() and self.get_text().strip():
+            drawn.append(self)
+        return real(self, renderer)
+
+    with monkeypatch.context() as m:
+        m.setattr(Text, "draw", draw)
+        fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    return [(t.get_text(), t.get_window_extent(renderer)) for t in drawn]
+
+
+def _odd_worlds(path):
+    """Maps of a tall, a one-row and a large grid (cells smaller than their tick labels)."""
+    from jaxim.envs.layouts import parse_layout
+
+    for text in ("T..\n.#.\n...\n...\n.#.\n...\n...\n...\n...\n..S\n", "T" + "." * 28 + "S\n",
+                 "T" + "." * 39 + "\n" + ("." * 40 + "\n") * 28 + "." * 39 + "S\n"):
+        yield from _maps(parse_layout(text), 8, path)
+
+
+def test_every_text_lies_on_the_page_and_apart_from_the_others(monkeypatch, tmp_path):
+    """The pages are laid out from their known structure and saved as they are, without a
+    pass that crops or grows the page to what was drawn: each is saved at its page's size,
+    and every text drawn on it lies on the page and overlaps no other, in the study's figures
+    and on maps of odd shapes."""
+    png = tmp_path / "f.png"
+    figures = itertools.chain(_every_study_figure(lambda: str(png)), _odd_worlds(lambda: str(png)))
+    for k, fig in enumerate(figures):  # each just saved at png
+        if fig.axes[0].get_xlabel() == "method":  # relocations: the tight box's page
+            continue
+        want = (fig.get_size_inches() * 110).astype(int)
+        assert np.abs(np.subtract(Image.open(png).size, want)).max() <= 1, k
+        boxes = _drawn_texts(fig, monkeypatch)
+        page = fig.bbox
+        off = [t for t, b in boxes if b.x0 < -1 or b.y0 < -1 or b.x1 > page.x1 + 1
+               or b.y1 > page.y1 + 1]
+        assert off == [], (k, off)
+        apart = [(s, t) for i, (s, a) in enumerate(boxes) for t, b in boxes[i + 1:]
+                 if a.overlaps(b)]
+        assert apart == [], (k, apart[:5])
+
+
+def test_a_page_a_text_leaves_is_saved_at_what_was_drawn(tmp_path):
+    """A page laid out for its texts is saved as it is; one a text still leaves is saved at
+    the box of what was drawn (the tight bounding box), the text in it whole."""
+    for x, on_page in ((0.5, True), (0.9, False)):
+        fig = plt.figure(figsize=(4, 3))
+        text = fig.text(x, 0.5, "a text of some length")
+        plots.save_figure(fig, str(tmp_path / "f.png"), fits=[text])
+        size = Image.open(tmp_path / "f.png").size
+        assert (size == (440, 330)) == on_page, (x, size)
+        if not on_page:
+            assert size[0] > 0.1 * 440 * 2  # the whole text, not the part left on the page

@@ -15,11 +15,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.colors import ListedColormap  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import Patch, Rectangle  # noqa: E402
+from matplotlib import ticker  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
 
-from ..envs.layouts import FRUITS, MOVES, Layout  # noqa: E402
 from ..stats import mean_ci  # noqa: E402
 from ..setting import setting_text  # noqa: E402
 from .parallel import batch, deferrable  # noqa: E402,F401  (plots.batch(): figures on every core)
@@ -56,15 +54,88 @@ def method_label(key: str) -> str:
     return _METHOD_NAMES.get(key, key)
 
 
-def save_figure(fig, path):
-    """Save ``fig`` as PNG at ``path`` (atomically; nothing when ``path`` is None) and return it."""
+def inches(fig, artist) -> tuple[float, float]:
+    """(wide, high) in inches of ``artist`` (a text, a legend) as drawn: measures its texts
+    only, not the figure's."""
+    box = artist.get_window_extent(fig.canvas.get_renderer())
+    return box.width / fig.dpi, box.height / fig.dpi
+
+
+def on_page(fig, artists) -> bool:
+    """Whether every one of ``artists`` lies on ``fig``'s page (within a pixel)."""
+    renderer = fig.canvas.get_renderer()
+    page = fig.bbox
+    for artist in artists:
+        box = artist.get_window_extent(renderer)
+        if (box.x0 < page.x0 - 1 or box.y0 < page.y0 - 1 or box.x1 > page.x1 + 1
+                or box.y1 > page.y1 + 1):
+            return False
+    return True
+
+
+def save_figure(fig, path, fits=None):
+    """Save ``fig`` as PNG at ``path`` (atomically; nothing when ``path`` is None) and return it.
+    The page is cropped or grown to its drawn content (``bbox_inches="tight"``, an extra
+    drawing pass), unless ``fits`` lists the artists that could reach past a page laid out
+    for them and every one of them lies on it."""
     if path is not None:
         from ..io import atomic_write
 
-        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight",
-                                                    format="png"))
+        tight = fits is None or not on_page(fig, fits)
+        kw = {"bbox_inches": "tight"} if tight else {}
+        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png", **kw))
         plt.close(fig)
     return fig
+
+
+def suptitle(fig, title: str):
+    """``fig``'s title, its top 0.12 inch under the page's top edge (wherever the page ends up
+    after sizing: call it once the page has its size)."""
+    return fig.suptitle(title, y=1 - 0.12 / fig.get_size_inches()[1])
+
+
+def adjust(fig, rows: int, cols: int, left: float, right: float, top: float, bottom: float,
+           wgap: float, hgap: float) -> None:
+    """A ``rows`` x ``cols`` grid of subplots with margins and gaps in inches: the figure's
+    known structure (tick labels, axis labels, titles, legends) sets them, in place of
+    ``tight_layout``, which measures every text of the figure to find them."""
+    wide, high = fig.get_size_inches()
+    aw = (wide - left - right - (cols - 1) * wgap) / cols
+    ah = (high - top - bottom - (rows - 1) * hgap) / rows
+    fig.subplots_adjust(left=left / wide, right=1 - right / wide, top=1 - top / high,
+                        bottom=bottom / high, wspace=wgap / aw, hspace=hgap / ah)
+
+
+class _PlainLogLabels(ticker.Formatter):
+    """Tick labels of a log axis as plain numbers (10, 20, 100, 1000), on the ticks matplotlib's
+    log formatter labels (the decades; the 2, 3, 4, 6 between them where the axis spans about a
+    decade or less). Its default labels, ``10^2``, are math text, whose parser was a tenth of a
+    parameter-study figure's drawing time."""
+
+    def __init__(self, minor: bool):
+        self._log = ticker.LogFormatter(labelOnlyBase=not minor)
+
+    def set_axis(self, axis):
+        super().set_axis(axis)
+        self._log.set_axis(axis)
+
+    def set_locs(self, locs):
+        self._log.set_locs(locs)
+
+    def __call__(self, x, pos=None):
+        return f"{x:g}" if self._log(x, pos) else ""
+
+
+def _log_y(ax):
+    """``ax``'s y axis on a log scale, its ticks labelled by :class:`_PlainLogLabels`."""
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(_PlainLogLabels(minor=False))
+    ax.yaxis.set_minor_formatter(_PlainLogLabels(minor=True))
+
+
+#: Inches of the text around a panel of curves: below it its x tick labels and axis label,
+#: above it a 12-point title.
+_BELOW, _TITLE = 0.55, 0.35
 
 
 def _band(ax, y, label, colour, log=False, ls="-"):
@@ -133,14 +204,16 @@ def comparison(curves: dict, title: str, path: str | None = None, labels: dict |
     n_text = ", ".join(str(v) for v in sorted(n))
     a.set(xlabel="episode", ylabel="external return per episode",
           title=f"return (mean of n = {n_text} runs, 95% t-interval)")
-    b.set(xlabel="episode", ylabel="steps per episode (log scale)", yscale="log",
+    _log_y(b)
+    b.set(xlabel="episode", ylabel="steps per episode (log scale)",
           title=f"steps to terminate (mean of n = {n_text} runs, 95% t-interval)")
-    ncol = min(len(texts), 3)
-    rows = -(-len(texts) // ncol)
-    fig.legend(handles, texts, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
-    fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0.045 * rows + 0.01, 1, 1))
-    return save_figure(fig, path)
+    legend = fig.legend(handles, texts, loc="lower center", ncol=min(len(texts), 3),
+                        fontsize=8, frameon=False)
+    sup = suptitle(fig, title)
+    th, lh = inches(fig, sup)[1], inches(fig, legend)[1]
+    adjust(fig, 1, 2, left=0.8, right=0.2, top=0.2 + th + _TITLE, bottom=_BELOW + lh + 0.1,
+           wgap=0.95, hgap=0)
+    return save_figure(fig, path, fits=[sup, legend, a.title, b.title])
 
 
 def _score_panel(ax, scores, axes, chosen, score_name):
@@ -200,6 +273,7 @@ def parameter_study(returns: np.ndarray, steps: np.ndarray, axes: dict, title: s
                              squeeze=False)
     all_axes = list(axes)
     n_seeds = len(axes["seed"]) if "seed" in axes else 1
+    legends = []
     for row, name in enumerate(names):
         k = all_axes.index(name)
         cmap = plt.get_cmap("viridis", len(axes[name]))
@@ -218,174 +292,28 @@ def parameter_study(returns: np.ndarray, steps: np.ndarray, axes: dict, title: s
             grid[row, 0].plot(r, label=label, **kw)
             grid[row, 1].plot(s, label=label, **kw)
         grid[row, 0].set(xlabel="episode", ylabel="external return per episode",
-                         title=f"{name}: return, mean of {n_avg} runs per value "
-                               f"({n_seeds} seeds x the other parameters)")
-        grid[row, 1].set(xlabel="episode", ylabel="steps per episode (log scale)", yscale="log",
+                         title=f"{name}: return")
+        _log_y(grid[row, 1])
+        grid[row, 1].set(xlabel="episode", ylabel="steps per episode (log scale)",
                          title=f"{name}: steps")
-        # one legend per row, right of its two panels (off the data)
-        grid[row, 1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0),
-                            frameon=False)
+        # one legend per row, right of its two panels (off the data), saying what a curve is
+        legends.append(grid[row, 1].legend(
+            fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False,
+            title=f"mean of {n_avg} runs per value\n({n_seeds} seeds x the other parameters)",
+            title_fontsize=7, alignment="left"))
+    fits = list(legends)
     if extra:
         _score_panel(grid[-1, 0], scores, axes, chosen, score_name)
         grid[-1, 1].axis("off")
         text = "\n".join([f"chosen: {setting_text(chosen)}"] + list(ranking or []))
-        grid[-1, 1].text(0, 0.5, text, fontsize=9, va="center", family="monospace")
-    fig.suptitle(title)
-    fig.tight_layout()
-    return save_figure(fig, path)
-
-
-#: Fill colours of the lettered cells, by character.
-_CELL_FILL = {"T": "green", "t": "seagreen", "S": "gold", "A": "lightblue", "O": "lightblue",
-              "B": "lightblue", "a": "plum", "o": "plum", "b": "plum"}
-_CELL_TEXT = {"T": "T0", "t": "T1", "a": "AM", "o": "OM", "b": "BM"}
-
-
-def _draw_layout(ax, layout: Layout, shade=True):
-    """Walls grey and hatched, traps hatched red, targets, fruits and merchants lettered, S."""
-    h, w = layout.shape
-    if shade:
-        ax.imshow(np.where(layout.walls, 1.0, np.nan), cmap=ListedColormap([WALL_COLOUR]),
-                  vmin=0, vmax=1, extent=(-0.5, w - 0.5, h - 0.5, -0.5))
-    rows = layout.rows
-    for x in range(h):
-        for y in range(w):
-            ch = rows[x][y]
-            if layout.walls[x, y] and shade:
-                ax.add_patch(plt.Rectangle((y - 0.5, x - 0.5), 1, 1, fill=False, hatch="///",
-                                           edgecolor="white", lw=0))
-            elif ch == "^":
-                ax.add_patch(plt.Rectangle((y - 0.5, x - 0.5), 1, 1, fill=False, hatch="xx",
-                                           edgecolor="darkred", lw=0))
-            elif ch in _CELL_FILL:
-                ax.text(y, x, _CELL_TEXT.get(ch, ch), ha="center", va="center", fontsize=7,
-                        weight="bold", color="white" if ch in "Tt" else "black",
-                        bbox=dict(boxstyle="round,pad=0.1", fc=_CELL_FILL[ch], alpha=0.8, lw=0))
-    ax.set_xticks(range(w))
-    ax.set_yticks(range(h))
-    ax.tick_params(labelsize=6)
-    ax.set_xlim(-0.5, w - 0.5)
-    ax.set_ylim(h - 0.5, -0.5)
-    ax.set_xlabel("y (column, east →)")
-    ax.set_ylabel("x (row, south ↓)")
-
-
-def layout_legend(layout_: Layout) -> list:
-    """Legend handles for the cell kinds this world has (and only those)."""
-    text = layout_.text
-    kinds = [(layout_.walls.any(), Patch(fc=WALL_COLOUR, ec="white", hatch="///", label="wall")),
-             ("^" in text, Patch(fc="white", ec="darkred", hatch="xx", label="trap (-1)")),
-             ("T" in text, Patch(fc="green", label="target T0")),
-             ("t" in text, Patch(fc="seagreen", label="target T1")),
-             ("S" in text, Patch(fc="gold", label="start S")),
-             (any(c in text for c in "AOB"), Patch(fc="lightblue", label="fruit A/O/B")),
-             (any(c in text for c in "aob"), Patch(fc="plum", label="merchant AM/OM/BM"))]
-    return [p for has, p in kinds if has]
-
-
-@deferrable
-def layout(layout_: Layout, title: str = "", path: str | None = None):
-    """The world drawn with its legend."""
-    fig, ax = plt.subplots(figsize=(8, 2.8))
-    _draw_layout(ax, layout_)
-    handles = layout_legend(layout_)
-    ax.legend(handles=handles, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.3),
-              ncol=len(handles))
-    ax.set_title(title)
-    return save_figure(fig, path)
-
-
-@deferrable
-def heatmaps(layout_: Layout, last_visit: np.ndarray, visits: np.ndarray, episodes: int,
-             title: str, path: str | None = None):
-    """Fig 3.3 top / A.2 bottom: the last episode each cell was visited (one run) and the visit
-    counts (mean over runs, log scale), over the drawn layout. ``last_visit``: [cells] of one
-    run; ``visits``: [runs, cells]. Walls are drawn grey, never coloured by the data."""
-    h, w = layout_.shape
-    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 5.6))
-    lv = np.where(last_visit < 0, np.nan, last_visit).reshape(h, w).astype(float)
-    late = ListedColormap(plt.get_cmap("magma_r")(np.linspace(0.15, 1.0, 256)))  # 0 not white
-    im = a.imshow(np.where(layout_.walls, np.nan, lv), cmap=late, vmin=0, vmax=episodes - 1)
-    fig.colorbar(im, ax=a, label="last episode visited", fraction=0.025)
-    _draw_layout(a, layout_)
-    a.set_title("last visit, run 0 (darker = later; blank = never visited)", fontsize=9)
-    counts = np.asarray(visits, float).mean(axis=0).reshape(h, w)
-    n = np.shape(visits)[0]
-    im2 = b.imshow(np.where(layout_.walls, np.nan, np.log10(1 + counts)), cmap="viridis")
-    fig.colorbar(im2, ax=b, label="log10(1 + visits)", fraction=0.025)
-    _draw_layout(b, layout_)
-    b.set_title(f"visits per cell over {episodes} episodes, mean of n = {n} runs", fontsize=9)
-    fig.suptitle(title)
-    fig.tight_layout()
-    return save_figure(fig, path)
-
-
-_CONFIDENT, _UNSURE = "red", "tab:blue"
-
-
-def _arrows(ax, layout_: Layout, q_cells: np.ndarray, threshold: float):
-    """One arrow per free cell, centred on it and pointing along the argmax-Q move; a dot for
-    wait or pick. Drawn as one ``quiver`` and one set of dots per panel: a market policy has
-    about 700 cells, and an annotation per cell made it 3.3 s to draw instead of 2.4 s."""
-    h, w = layout_.shape
-    best = q_cells.argmax(axis=-1)
-    x, y = np.nonzero(~layout_.walls)
-    a = best[x * w + y]
-    colours = np.where(q_cells.max(axis=-1)[x * w + y] > threshold, _CONFIDENT, _UNSURE)
-    moves = np.asarray(MOVES)
-    dot = (a == 0) | (a >= len(moves))  # wait or pick
-    step = moves[np.where(dot, 0, a)]  # [cells, (dx, dy)]
-    arrow = ~dot
-    ax.quiver(y[arrow], x[arrow], 0.6 * step[arrow, 1], 0.6 * step[arrow, 0],
-              color=colours[arrow], angles="xy", scale_units="xy", scale=1,
-              pivot="middle", units="xy", width=0.05, headwidth=4, headlength=4,
-              headaxislength=3.5, zorder=3)
-    ax.scatter(y[dot], x[dot], s=9, c=colours[dot], zorder=3)
-
-
-def _policy_legend(threshold):
-    return [Line2D([], [], color=_CONFIDENT, marker=r"$\rightarrow$", ls="", ms=9,
-                   label=f"argmax Q, max Q > {threshold:g}"),
-            Line2D([], [], color=_UNSURE, marker=r"$\rightarrow$", ls="", ms=9,
-                   label=f"argmax Q, max Q ≤ {threshold:g}"),
-            Line2D([], [], color="grey", marker="o", ls="", ms=3,
-                   label="dot: argmax is wait / pick (coloured as arrows)")]
-
-
-@deferrable
-def policy(layout_: Layout, q: np.ndarray, title: str, path: str | None = None,
-           threshold: float = 0.01):
-    """Fig 3.3 bottom: argmax-Q arrows per cell, red where max Q exceeds ``threshold``.
-    ``q``: [cells, A]; in the market ``[cells * 8, A]`` and one panel per fruit-bit combination
-    (Fig 3.21)."""
-    h, w = layout_.shape
-    n_cells = h * w
-    combos = q.shape[0] // n_cells
-    if combos == 1:
-        fig, ax = plt.subplots(figsize=(8, 3.2))
-        _draw_layout(ax, layout_)
-        _arrows(ax, layout_, q, threshold)
-        ax.set_title(title, fontsize=9)
-        ax.legend(handles=_policy_legend(threshold) + layout_legend(layout_), fontsize=7,
-                  loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=4)
-        return save_figure(fig, path)
-    # The panels share their axes, coordinates on the outer panels only: tight_layout, the tight
-    # bounding box and the drawing each measure every text again, and with fewer tick labels a
-    # market policy figure takes 2.9 CPU-seconds instead of 3.7.
-    fig, axes = plt.subplots(4, 2, figsize=(14, 10.5), sharex=True, sharey=True)
-    q5 = q.reshape(n_cells, combos, -1)
-    for bits in range(combos):
-        ax = axes.flat[bits]
-        _draw_layout(ax, layout_)
-        _arrows(ax, layout_, q5[:, bits], threshold)
-        held = [f for i, f in enumerate(FRUITS) if bits & (1 << i)] or ["nothing"]
-        ax.set_title("holding " + ", ".join(held), fontsize=9)
-        ax.label_outer()
-    fig.suptitle(title)
-    fig.legend(handles=_policy_legend(threshold) + layout_legend(layout_), fontsize=8,
-               loc="lower center", ncol=5)
-    fig.tight_layout(rect=(0, 0.04, 1, 1))
-    return save_figure(fig, path)
+        fits.append(grid[-1, 1].text(0, 0.5, text, fontsize=9, va="center",
+                                     family="monospace"))
+    fits.append(suptitle(fig, title))
+    right = max(inches(fig, legend)[0] for legend in legends) + 0.3
+    adjust(fig, len(names) + extra, 2, left=0.8, right=right,
+           top=0.2 + inches(fig, fits[-1])[1] + _TITLE, bottom=_BELOW, wgap=0.95,
+           hgap=_BELOW + _TITLE + 0.1)
+    return save_figure(fig, path, fits=fits)
 
 
 @deferrable
@@ -408,3 +336,6 @@ def relocations(per_method: dict, title: str, path: str | None = None, optimum: 
     ax.set_ylim(-0.05 * top - 0.5, 1.08 * top + 0.5)  # all-zero data: no offset axis
     ax.set(ylabel="target relocations per run (count)", xlabel="method", title=title)
     return save_figure(fig, path)
+
+
+from .maps import heatmaps, layout, layout_legend, policy  # noqa: E402,F401
