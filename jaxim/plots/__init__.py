@@ -88,6 +88,13 @@ def save_figure(fig, path, fits=None):
     return fig
 
 
+def panel_title(ax, text: str, **kw):
+    """``ax``'s title at its fixed place above the panel. Left to place itself, a title checks
+    on every drawing whether x tick labels at the panel's top push it up (no panel here has
+    any), measuring the axis's texts: a fifth of a parameter-study figure's drawing time."""
+    return ax.set_title(text, y=1.0, **kw)
+
+
 def suptitle(fig, title: str):
     """``fig``'s title, its top 0.12 inch under the page's top edge (wherever the page ends up
     after sizing: call it once the page has its size)."""
@@ -202,11 +209,11 @@ def comparison(curves: dict, title: str, path: str | None = None, labels: dict |
         texts.append(label)
     n = {r.shape[0] for r, _ in curves.values()}
     n_text = ", ".join(str(v) for v in sorted(n))
-    a.set(xlabel="episode", ylabel="external return per episode",
-          title=f"return (mean of n = {n_text} runs, 95% t-interval)")
+    a.set(xlabel="episode", ylabel="external return per episode")
+    panel_title(a, f"return (mean of n = {n_text} runs, 95% t-interval)")
     _log_y(b)
-    b.set(xlabel="episode", ylabel="steps per episode (log scale)",
-          title=f"steps to terminate (mean of n = {n_text} runs, 95% t-interval)")
+    b.set(xlabel="episode", ylabel="steps per episode (log scale)")
+    panel_title(b, f"steps to terminate (mean of n = {n_text} runs, 95% t-interval)")
     legend = fig.legend(handles, texts, loc="lower center", ncol=min(len(texts), 3),
                         fontsize=8, frameon=False)
     sup = suptitle(fig, title)
@@ -248,9 +255,9 @@ def _score_panel(ax, scores, axes, chosen, score_name):
                     fontsize=9 if s.size <= 36 else 7, fontweight="bold",
                     color="black" if light else "white")
     fixed = [n for n in names if n not in show]
-    ax.set_title(f"{score_name} per cell" + (f" at {setting_text({n: chosen[n] for n in fixed})}"
-                                             if fixed else "") + " (chosen cell framed)",
-                 fontsize=9)
+    panel_title(ax, f"{score_name} per cell" + (f" at {setting_text({n: chosen[n] for n in fixed})}"
+                                                if fixed else "") + " (chosen cell framed)",
+                fontsize=9)
 
 
 @deferrable
@@ -291,11 +298,11 @@ def parameter_study(returns: np.ndarray, steps: np.ndarray, axes: dict, title: s
                       ls="--" if j in same else "-")
             grid[row, 0].plot(r, label=label, **kw)
             grid[row, 1].plot(s, label=label, **kw)
-        grid[row, 0].set(xlabel="episode", ylabel="external return per episode",
-                         title=f"{name}: return")
+        grid[row, 0].set(xlabel="episode", ylabel="external return per episode")
+        panel_title(grid[row, 0], f"{name}: return")
         _log_y(grid[row, 1])
-        grid[row, 1].set(xlabel="episode", ylabel="steps per episode (log scale)",
-                         title=f"{name}: steps")
+        grid[row, 1].set(xlabel="episode", ylabel="steps per episode (log scale)")
+        panel_title(grid[row, 1], f"{name}: steps")
         # one legend per row, right of its two panels (off the data), saying what a curve is
         legends.append(grid[row, 1].legend(
             fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False,

@@ -19,7 +19,7 @@ from matplotlib.patches import Patch
 from matplotlib.path import Path
 
 from ..envs.layouts import FRUITS, MOVES, Layout
-from . import WALL_COLOUR, inches, plt, save_figure
+from . import WALL_COLOUR, inches, panel_title, plt, save_figure
 from .parallel import deferrable
 
 #: The largest map, inches wide and high; a smaller or narrower grid gets smaller cells.
@@ -109,7 +109,7 @@ def _one_map(fig, ax, layout_, title, handles, ncol, fontsize):
     (both measured), the map centred; returns the texts that could reach past the page."""
     mw, mh = map_size(layout_)
     slot = max(mh, _SLOT)
-    title = ax.set_title(title, **({} if fontsize is None else {"fontsize": fontsize}))
+    title = panel_title(ax, title, **({} if fontsize is None else {"fontsize": fontsize}))
     legend = ax.legend(handles=handles, fontsize=7, loc="upper center", ncol=ncol)
     (tw, th), (lw, lh) = inches(fig, title), inches(fig, legend)
     wide = max(_PAGE, mw + 2 * _LEFT + 0.2, tw + 0.3, lw + 0.3)
@@ -150,12 +150,12 @@ def heatmaps(layout_: Layout, last_visit: np.ndarray, visits: np.ndarray, episod
     late = ListedColormap(plt.get_cmap("magma_r")(np.linspace(0.15, 1.0, 256)))  # 0 not white
     im = a.imshow(np.where(layout_.walls, np.nan, lv), cmap=late, vmin=0, vmax=episodes - 1)
     _draw_layout(a, layout_)
-    a.set_title("last visit, run 0 (darker = later; blank = never visited)", fontsize=9)
+    panel_title(a, "last visit, run 0 (darker = later; blank = never visited)", fontsize=9)
     counts = np.asarray(visits, float).mean(axis=0).reshape(h, w)
     n = np.shape(visits)[0]
     im2 = b.imshow(np.where(layout_.walls, np.nan, np.log10(1 + counts)), cmap="viridis")
     _draw_layout(b, layout_)
-    b.set_title(f"visits per cell over {episodes} episodes, mean of n = {n} runs", fontsize=9)
+    panel_title(b, f"visits per cell over {episodes} episodes, mean of n = {n} runs", fontsize=9)
     sup = fig.suptitle(title)
     mw, mh = map_size(layout_)
     slot = max(mh, _SLOT)
@@ -239,7 +239,7 @@ def policy(layout_: Layout, q: np.ndarray, title: str, path: str | None = None,
         _draw_layout(ax, layout_, ticks=bits == 0)
         _arrows(ax, layout_, q5[:, bits], threshold)
         held = [f for i, f in enumerate(FRUITS) if bits & (1 << i)] or ["nothing"]
-        ax.set_title("holding " + ", ".join(held), fontsize=9)
+        panel_title(ax, "holding " + ", ".join(held), fontsize=9)
         ax.label_outer()
     for ax in axes.flat[combos:]:
         ax.axis("off")
