@@ -6,6 +6,13 @@ alone: a title naming world, method and setting (the caller's ``title``), axis l
 on every panel with curves, one colour per method in every figure (:func:`method_colour`; a band
 has its line's colour), Student-t bands that stay positive on log axes, walls in a grey no
 colour map uses, and a layout legend listing only the cell kinds the world has.
+
+A page is laid out once, from its known structure: margins in inches for the tick labels, axis
+labels and titles, the legends and titles measured (their texts only; :func:`adjust`, and the
+map pages of :mod:`jaxim.plots.maps`), and saved as it is when every text lies on it
+(:func:`save_figure`), instead of ``tight_layout`` and a tight bounding box, which each measure
+every text of the figure again. No text is math text: its parser is slow, and plain numbers
+label the log axes (:class:`_PlainLogLabels`).
 """
 
 from __future__ import annotations

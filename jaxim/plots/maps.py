@@ -58,10 +58,9 @@ _CELL_FILL = {"T": "green", "t": "seagreen", "S": "gold", "A": "lightblue", "O":
 _CELL_TEXT = {"T": "T0", "t": "T1", "a": "AM", "o": "OM", "b": "BM"}
 
 
-def _draw_layout(ax, layout: Layout, shade=True, ticks=True):
-    """Walls grey and hatched, traps hatched red, targets, fruits and merchants lettered, S.
-    ``ticks=False`` for a panel sharing its axes with one drawn already (their ticks and limits
-    are shared; setting them again on each of eight panels cost a second per figure)."""
+def _draw_layout(ax, layout: Layout, shade=True):
+    """Walls grey and hatched, traps hatched red, targets, fruits and merchants lettered, S;
+    a tick on every cell, or every k-th where the cells are smaller than their labels."""
     h, w = layout.shape
     if shade:
         ax.imshow(np.where(layout.walls, 1.0, np.nan), cmap=ListedColormap([WALL_COLOUR]),
@@ -81,12 +80,11 @@ def _draw_layout(ax, layout: Layout, shade=True, ticks=True):
                         weight="bold", color="white" if ch in "Tt" else "black",
                         bbox=dict(boxstyle="round,pad=0.1", fc=_CELL_FILL[ch], alpha=0.8, lw=0))
     ax.tick_params(labelsize=6)
-    if ticks:  # every cell, or every k-th where the cells are smaller than their labels
-        cell = map_size(layout)[0] / w
-        ax.set_xticks(range(0, w, int(np.ceil(_TICK_X / cell))))
-        ax.set_yticks(range(0, h, int(np.ceil(_TICK_Y / cell))))
-        ax.set_xlim(-0.5, w - 0.5)
-        ax.set_ylim(h - 0.5, -0.5)
+    cell = map_size(layout)[0] / w
+    ax.set_xticks(range(0, w, int(np.ceil(_TICK_X / cell))))
+    ax.set_yticks(range(0, h, int(np.ceil(_TICK_Y / cell))))
+    ax.set_xlim(-0.5, w - 0.5)
+    ax.set_ylim(h - 0.5, -0.5)
     ax.set_xlabel("y (column, east →)")
     ax.set_ylabel("x (row, south ↓)")
 
@@ -236,7 +234,7 @@ def policy(layout_: Layout, q: np.ndarray, title: str, path: str | None = None,
     q5 = q.reshape(n_cells, combos, -1)
     for bits in range(combos):
         ax = axes.flat[bits]
-        _draw_layout(ax, layout_, ticks=bits == 0)
+        _draw_layout(ax, layout_)
         _arrows(ax, layout_, q5[:, bits], threshold)
         held = [f for i, f in enumerate(FRUITS) if bits & (1 << i)] or ["nothing"]
         panel_title(ax, "holding " + ", ".join(held), fontsize=9)
