@@ -267,31 +267,6 @@ def _maps(lay, combos, path):
     yield plots.policy(lay, RNG.uniform(size=(cells * combos, 10)), "t", path())
 
 
-def test_no_figure_uses_math_text(monkeypatch, tmp_path):
-    """Math text (``10^2`` tick labels, a ``$\\rightarrow$`` marker) costs matplotlib's parser
-    per figure: no study figure starts it, and the log axes' labels are plain numbers."""
-    import matplotlib.mathtext
-
-    parsed = []
-    real = matplotlib.mathtext.MathTextParser.parse
-
-    def spy(self, s, *args, **kwargs):
-        parsed.append(s)
-        return real(self, s, *args, **kwargs)
-
-    monkeypatch.setattr(matplotlib.mathtext.MathTextParser, "parse", spy)
-    log_labels = []
-    for fig in _every_study_figure(lambda: str(tmp_path / "f.png")):
-        for ax in fig.axes:
-            if ax.get_yscale() == "log":
-                log_labels.append({t.get_text() for t in ax.get_yticklabels(which="both")
-                                   if t.get_visible() and t.get_text()})
-    assert parsed == []
-    # the labels of the one-decade axis are numbers, some between the decades
-    assert all(float(t) > 0 for labels in log_labels for t in labels)
-    assert any({"20", "30"} <= labels for labels in log_labels), log_labels
-
-
 def _drawn_texts(fig, monkeypatch):
     """The non-empty texts ``fig`` draws (tick labels out of view are not drawn), with their
     boxes in pixels."""
@@ -324,14 +299,31 @@ def _odd_worlds(path):
         yield from _maps(parse_layout(text), 8, path)
 
 
-def test_every_text_lies_on_the_page_and_apart_from_the_others(monkeypatch, tmp_path):
+def test_every_text_is_plain_and_lies_on_the_page_apart_from_the_others(monkeypatch, tmp_path):
     """The pages are laid out from their known structure and saved as they are, without a
     pass that crops or grows the page to what was drawn: each is saved at its page's size,
     and every text drawn on it lies on the page and overlaps no other, in the study's figures
-    and on maps of odd shapes."""
+    and on maps of odd shapes. And none is math text (``10^2`` tick labels, a
+    ``$\\rightarrow$`` marker), which costs matplotlib's parser per figure: the log axes'
+    labels are plain numbers. (One drawing of every figure checks both: drawing is the cost.)"""
+    import matplotlib.mathtext
+
+    parsed = []
+    real = matplotlib.mathtext.MathTextParser.parse
+
+    def spy(self, s, *args, **kwargs):
+        parsed.append(s)
+        return real(self, s, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.mathtext.MathTextParser, "parse", spy)
     png = tmp_path / "f.png"
     figures = itertools.chain(_every_study_figure(lambda: str(png)), _odd_worlds(lambda: str(png)))
+    log_labels = []
     for k, fig in enumerate(figures):  # each just saved at png
+        for ax in fig.axes:
+            if ax.get_yscale() == "log":
+                log_labels.append({t.get_text() for t in ax.get_yticklabels(which="both")
+                                   if t.get_visible() and t.get_text()})
         if fig.axes[0].get_xlabel() == "method":  # relocations: the tight box's page
             continue
         want = (fig.get_size_inches() * 110).astype(int)
@@ -344,6 +336,10 @@ def test_every_text_lies_on_the_page_and_apart_from_the_others(monkeypatch, tmp_
         apart = [(s, t) for i, (s, a) in enumerate(boxes) for t, b in boxes[i + 1:]
                  if a.overlaps(b)]
         assert apart == [], (k, apart[:5])
+    assert parsed == []
+    # the labels of the one-decade axis are numbers, some between the decades
+    assert all(float(t) > 0 for labels in log_labels for t in labels)
+    assert any({"20", "30"} <= labels for labels in log_labels), log_labels
 
 
 def test_a_page_a_text_leaves_is_saved_at_what_was_drawn(tmp_path):
