@@ -34,16 +34,15 @@ import numpy as np
 
 from .ablations import agent_iterations, pool_lane_steps
 
-LANES = 512  # engine.Config.lanes: a pool starts at min(lanes, the loop's slots per device)
-
-
 def _widths(per_device: int) -> tuple:
-    """The phase widths of a loop holding ``per_device`` agents per device (its slots rounded
-    up as ``sweep`` rounds them, so that calls of nearby sizes share one compiled loop)."""
+    """The phase widths of a study's loop holding ``per_device`` agents per device: the pool
+    starts at the smaller of the default lanes and the loop's slots, which ``sweep`` rounds up
+    so that calls of nearby sizes share one compiled loop."""
     from jaxim.engine.lanes import phase_widths
+    from jaxim.engine.spec import Config
     from jaxim.sweep import _slots
 
-    return phase_widths(min(LANES, _slots(per_device)))
+    return phase_widths(min(Config.lanes, _slots(per_device)))
 
 
 def study_agents(folder: str) -> dict:
