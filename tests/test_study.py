@@ -158,9 +158,9 @@ def test_a_stage_counts_an_alpha_0_agent_once(tmp_path):
     with np.load(os.path.join(out, "arrays.npz")) as z:
         st = z["study_sarsa_steps"].astype(np.int64)  # [epsilon, alpha, gamma, seed, episode]
     assert t["agent_steps"] == st.sum() - st[:, 0, 1].sum() < st.sum()
-    assert queues.study_agents(out)["sarsa"]["steps"] == t["agent_steps"]
-    assert queues.lane_steps(queues.study_agents(out)["sarsa"]["iters"], s["devices"]) \
-        == t["lane_steps"]
+    agents = queues.study_agents(out)["sarsa"]
+    assert agents["steps"] == t["agent_steps"]
+    assert queues.lane_steps(agents["iters"], s["devices"]) == t["lane_steps"]
 
 
 class _Killed(Exception):
