@@ -104,17 +104,13 @@ def run_settle(returns, window: int = 10, tol: float = 0.1) -> np.ndarray:
     return np.array([r.shape[1] if v is None else v for v in out], float)
 
 
-def bootstrap_ci(stat, *arrays, reps: int = 200, seed: int = 0):
-    """Percentile 95% interval of ``stat(*arrays)`` over resampled runs (first axis; each array
-    resampled independently). ``None`` results (never) count as +inf."""
-    rng = np.random.default_rng(seed)
-    vals = []
-    for _ in range(reps):
-        res = [a[rng.integers(0, a.shape[0], a.shape[0])] for a in arrays]
-        v = stat(*res)
-        vals.append(np.inf if v is None else float(v))
-    lo, hi = np.percentile(vals, [2.5, 97.5], method="nearest")
-    return float(lo), float(hi)
+def bootstrap_ci(stat, runs, reps: int = 200, seed: int = 0):
+    """Percentile 95% interval of ``stat(runs)`` over resampled runs (first axis;
+    jaxim.stats.bootstrap_interval). ``None`` results (never) count as +inf."""
+    iv = bootstrap_interval(np.asarray(runs), lambda r: np.inf if (v := stat(r)) is None
+                            else float(v), method="percentile", reps=reps, seed=seed,
+                            vectorized=False)
+    return (iv.value, iv.value) if iv.n == 1 else (iv.low, iv.high)
 
 
 # ----------------------------------------------------------------------------- parameter studies
