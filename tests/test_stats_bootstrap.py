@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from jaxim import stats
+from jaxim.stats import bootstrap
 
 NORMAL7 = [3.305, 1.96, 3.75, 3.941, 1.049, 1.698, 3.128]
 SKEW50 = [20.0] * 45 + [2000.0, 2600.0, 3200.0, 3800.0, 4400.0]
@@ -40,15 +41,15 @@ def test_batches_change_no_number(monkeypatch):
     x = rng.exponential(size=300)
     whole = stats.bootstrap_interval(x)
     med = stats.bootstrap_interval(x, np.median)
-    monkeypatch.setattr(stats, "BOOTSTRAP_BATCH_BYTES", 16 * 300 * 7)  # 7 resamples a batch
+    monkeypatch.setattr(bootstrap, "BOOTSTRAP_BATCH_BYTES", 16 * 300 * 7)  # 7 resamples a batch
     assert stats.bootstrap_interval(x) == whole
     assert stats.bootstrap_interval(x, np.median) == med
 
 
 def test_the_mean_s_closed_form_jackknife_agrees_with_leaving_each_out(monkeypatch):
-    x = np.random.default_rng(6).lognormal(size=stats.EXACT_JACKKNIFE + 1)
+    x = np.random.default_rng(6).lognormal(size=bootstrap.EXACT_JACKKNIFE + 1)
     fast = stats.bootstrap_interval(x)
-    monkeypatch.setattr(stats, "EXACT_JACKKNIFE", x.size)
+    monkeypatch.setattr(bootstrap, "EXACT_JACKKNIFE", x.size)
     exact = stats.bootstrap_interval(x)
     assert fast.low == pytest.approx(exact.low, rel=1e-12)
     assert fast.high == pytest.approx(exact.high, rel=1e-12)
@@ -57,7 +58,7 @@ def test_the_mean_s_closed_form_jackknife_agrees_with_leaving_each_out(monkeypat
 def test_memory_does_not_grow_with_n_squared(monkeypatch):
     """200 000 values once took 6.4 GB: the resamples and the jackknife now come in batches of
     BOOTSTRAP_BATCH_BYTES (here 4 MiB, so that the unbatched 640 MB would show)."""
-    monkeypatch.setattr(stats, "BOOTSTRAP_BATCH_BYTES", 1 << 22)
+    monkeypatch.setattr(bootstrap, "BOOTSTRAP_BATCH_BYTES", 1 << 22)
     x = np.random.default_rng(7).exponential(size=20000)
     tracemalloc.start()
     try:
