@@ -70,6 +70,12 @@ def test_weighted_iqm_by_hand():
     assert stats.weighted_iqm(np.array([0.0, 1.0, 2.0]), [0.5, 0.25, 0.25]) == 0.5
     # a value straddling both quartiles is the IQM
     assert stats.weighted_iqm(np.array([0.0, 7.0, 9.0]), [0.2, 0.7, 0.1]) == 7.0
+    with pytest.raises(ValueError, match="one weight per value"):
+        stats.weighted_iqm(np.array([1.0, 2.0]), [1.0])
+    with pytest.raises(ValueError, match="sum to 1, got sum 0.9"):
+        stats.weighted_iqm(np.array([1.0, 2.0]), [0.5, 0.4])
+    with pytest.raises(ValueError, match=">= 0"):
+        stats.weighted_iqm(np.array([1.0, 2.0]), [1.5, -0.5])
 
 
 def test_probability_of_improvement_memory_is_linear():

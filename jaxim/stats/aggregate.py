@@ -28,9 +28,16 @@ def weighted_iqm(values, weights) -> np.ndarray:
     the part of its weight inside. Over worlds with unequal runs, each run of world w weighs
     ``1 / (W n_w)``, so every world weighs ``1 / W``, as in rliable's ``[runs, tasks]`` matrix
     with equal runs. ``values``: ``[..., N]`` (leading axes: resamples) -> ``[...]``."""
+    values, w = np.asarray(values, np.float64), np.asarray(weights, np.float64)
+    if values.ndim == 0 or w.shape != values.shape[-1:]:
+        raise ValueError(f"weighted_iqm needs one weight per value, got weights of shape "
+                         f"{w.shape} for values of shape {values.shape}")
+    _finite(values, "weighted_iqm")
+    if not ((w >= 0).all() and abs(w.sum() - 1.0) < 1e-9):
+        raise ValueError(f"weighted_iqm needs weights >= 0 that sum to 1, got sum {float(w.sum())!r}")
     order = np.argsort(values, axis=-1, kind="stable")
     v = np.take_along_axis(values, order, axis=-1)
-    w = np.asarray(weights, np.float64)[order]
+    w = w[order]
     top = np.cumsum(w, axis=-1)
     inside = np.clip(np.minimum(top, 0.75) - np.maximum(top - w, 0.25), 0.0, None)
     return np.sum(v * inside, axis=-1) / 0.5
@@ -211,8 +218,9 @@ def performance_profile(scores, taus, level: float = LEVEL, reps: int = BOOTSTRA
     taus = _sample(taus, "performance_profile: taus")
     scores, level = as_scores(scores), _level(level)
 
-    def prof(s):  # arrays [..., n] -> [..., taus]
-        return np.mean([(x[..., :, None] > taus).mean(axis=-2) for x in s.values()], axis=0)
+    def prof(s):  # arrays [..., n] -> [..., taus], one tau at a time (memory O(reps n))
+        return np.mean([np.stack([(x > t).mean(axis=-1) for t in taus], axis=-1)
+                        for x in s.values()], axis=0)
 
     boot = prof(_resample(scores, _count(reps, "reps", 1), np.random.default_rng(seed)))
     lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)], axis=0)

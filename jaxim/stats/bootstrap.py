@@ -20,7 +20,6 @@ BOOTSTRAP_BATCH_BYTES = 1 << 26
 EXACT_JACKKNIFE = 4096
 
 
-# ----------------------------------------------------------------------------- bootstrap
 def _batches(total: int, row_values: int):
     """``(start, stop)`` batches of ``total`` rows of ``row_values`` values each, every batch
     within :data:`BOOTSTRAP_BATCH_BYTES` (values and their int64 indices: 16 bytes each)."""

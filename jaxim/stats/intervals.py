@@ -127,7 +127,7 @@ class Interval(NamedTuple):
         """Whether ``x`` lies outside the interval (a constant sample excludes nothing: no
         variation in n runs is no evidence of a difference from ``x`` beyond the n runs). A NaN
         ``x`` is refused: no decision rests on NaN."""
-        if not isinstance(x, (int, float, np.integer, np.floating)) or math.isnan(x):
+        if not isinstance(x, numbers.Real) or math.isnan(x):
             raise ValueError(f"excludes needs a number, got {x!r}")
         if self.constant:
             return bool(self.value != x)
