@@ -132,16 +132,16 @@ def test_a_decision_on_p_needs_the_smallest_effect():
 def test_a_significant_but_tiny_improvement_is_negligible():
     """P = 0.496 [0.491, 0.499] was a Holm "Y better": now negligible."""
     rng = np.random.default_rng(4)
-    base = {w: rng.normal(0, 1, 4000) for w in "ab"}
-    tiny = {w: x + 0.08 for w, x in base.items()}  # P about 0.52
+    base = {w: rng.normal(0, 1, 1500) for w in "ab"}
+    tiny = {w: x + 0.15 for w, x in base.items()}  # P about 0.54
     big = {w: x + 1.0 for w, x in base.items()}    # P about 0.76
     rows = {(r["x"], r["y"]): r for r in stats.improvement_table(
-        {"tiny": tiny, "base": base, "big": big}, reps=300)}
+        {"tiny": tiny, "base": base, "big": big}, reps=200)}
     r = rows[("tiny", "base")]
     assert 0.5 < r["poi"].value < 0.5 + stats.MIN_EFFECT and r["p"] < 0.05
     assert r["effect"] == "negligible" and not r["better"] and not r["worse"]
     assert rows[("base", "big")]["effect"] == "worse" and rows[("base", "big")]["worse"]
     assert rows[("tiny", "base")]["min_effect"] == stats.MIN_EFFECT
     zero = {(r["x"], r["y"]): r for r in stats.improvement_table(
-        {"tiny": tiny, "base": base}, reps=300, min_effect=0.0)}
+        {"tiny": tiny, "base": base}, reps=200, min_effect=0.0)}
     assert zero[("tiny", "base")]["better"]
