@@ -46,6 +46,9 @@ def test_anything_else_is_a_clear_error(bad, what):
 def test_probability_of_improvement_needs_the_same_tasks():
     with pytest.raises(ValueError, match="same worlds"):
         stats.probability_of_improvement(np.ones((3, 2)), np.ones((3, 3)))
+    # the same worlds in another order are the same worlds
+    x, y = {"a": [1.0, 2.0], "b": [0.0]}, {"b": [1.0], "a": [0.0, 2.0]}
+    assert stats.probability_of_improvement(x, y) == pytest.approx((0.625 + 0.0) / 2)
 
 
 def test_unequal_runs_weigh_every_world_the_same():

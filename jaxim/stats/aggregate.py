@@ -118,7 +118,8 @@ def aggregate_iqm(scores, level: float = LEVEL, reps: int = BOOTSTRAP_REPS,
 
 
 def _same_worlds(x: dict, y: dict) -> None:
-    if list(x) != list(y):
+    """A ValueError unless both methods have scores for the same worlds (in any order)."""
+    if set(x) != set(y):
         raise ValueError(f"both methods need the same worlds, got {list(x)} and {list(y)}")
 
 

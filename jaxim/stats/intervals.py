@@ -29,6 +29,7 @@ _sp = _ScipyStats()
 #: Two-sided confidence level of every interval jaxim reports.
 LEVEL = 0.95
 
+
 # ----------------------------------------------------------------------------- input checks
 def _level(level, name: str = "level") -> float:
     """``level`` as a float strictly inside (0, 1), or a ValueError naming it."""
@@ -53,6 +54,7 @@ def _count(v, name: str, least: int = 0) -> int:
 
 
 def _finite(a: np.ndarray, name: str) -> np.ndarray:
+    """``a`` itself, or a ValueError naming its first NaN or infinite value."""
     bad = ~np.isfinite(a)
     if bad.any():
         i = int(np.flatnonzero(bad.ravel())[0])
@@ -85,6 +87,7 @@ def _bounds(bounds, name: str) -> tuple:
 
 
 def _inside(x: np.ndarray, lo: float, hi: float, name: str) -> None:
+    """A ValueError naming the first value of ``x`` outside [lo, hi]."""
     out = (x < lo) | (x > hi)
     if out.any():
         raise ValueError(f"{name}: value {float(x[out][0])!r} lies outside the bounds [{lo}, {hi}]")
