@@ -16,7 +16,8 @@ BOOTSTRAP_SEED = 0
 BOOTSTRAP_BATCH_BYTES = 1 << 26
 #: Up to this many values the BCa jackknife leaves out each value in turn (n^2 work, the exact
 #: numbers of ``scipy.stats.bootstrap``); above it the mean's jackknife uses its closed form
-#: (the influence of value i is ``x_i - mean``), O(n).
+#: (the influence of value i is ``x_i - mean``), O(n). Other statistics leave each value out at
+#: any n: n^2 time, but memory still within BOOTSTRAP_BATCH_BYTES.
 EXACT_JACKKNIFE = 4096
 
 
