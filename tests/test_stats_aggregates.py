@@ -148,3 +148,21 @@ def test_a_significant_but_tiny_improvement_is_negligible():
     zero = {(r["x"], r["y"]): r for r in stats.improvement_table(
         {"tiny": tiny, "base": base}, reps=200, min_effect=0.0)}
     assert zero[("tiny", "base")]["better"]
+
+
+def test_stratified_bootstraps_hold_a_block_of_resamples_at_a_time():
+    """2 worlds x 5000 runs, 1000 resamples: about 30 MiB a block of 100 at a time, where all
+    1000 at once would hold about 300 MiB (and the report's --eval-seeds can be far larger)."""
+    import tracemalloc
+
+    rng = np.random.default_rng(9)
+    s = {w: rng.uniform(size=5000) for w in "ab"}
+    tracemalloc.start()
+    try:
+        stats.aggregate_iqm(s, reps=1000)
+        stats.performance_profile(s, np.linspace(0, 1, 21), reps=1000)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 80 * 2 ** 20, f"peak {peak / 2 ** 20:.0f} MiB"
+

@@ -15,6 +15,10 @@ from .intervals import LEVEL, Interval, _count, _finite, _level, _sample, _sp
 #: ``|P - 0.5| >= 0.06``, the bound of a "small" effect for Vargha and Delaney's A (2000), which
 #: is P(X > Y). A difference that is significant but smaller is "negligible".
 MIN_EFFECT = 0.06
+#: Stratified resamples drawn at a time (world by world within each block): memory
+#: O(RESAMPLE_BLOCK x runs) whatever ``reps``, and a fixed number, so that the same seed gives
+#: the same intervals at any size.
+RESAMPLE_BLOCK = 100
 
 
 def iqm(x) -> float:
@@ -93,6 +97,14 @@ def _resample(scores: dict, reps: int, rng) -> dict:
     return {w: x[rng.integers(0, x.size, (reps, x.size))] for w, x in scores.items()}
 
 
+def _stratified(statistic, methods: list, reps: int, rng) -> np.ndarray:
+    """``statistic(*resampled)`` of ``reps`` stratified resamples of each of ``methods`` (score
+    dicts), :data:`RESAMPLE_BLOCK` resamples at a time -> ``[reps, ...]``."""
+    return np.concatenate([statistic(*[_resample(s, min(RESAMPLE_BLOCK, reps - a), rng)
+                                       for s in methods])
+                           for a in range(0, reps, RESAMPLE_BLOCK)], axis=0)
+
+
 def _iqm_over_worlds(s: dict) -> np.ndarray:
     """IQM with every world weighing the same: with equal runs per world rliable's
     ``trim_mean`` of the pooled ``[runs, tasks]`` scores, else :func:`weighted_iqm`."""
@@ -110,8 +122,8 @@ def aggregate_iqm(scores, level: float = LEVEL, reps: int = BOOTSTRAP_REPS,
     ``[runs, tasks]``), every world weighing the same, with its stratified bootstrap percentile
     interval (runs resampled within each world); ``n`` is the number of runs pooled."""
     scores, level = as_scores(scores), _level(level)
-    boot = _iqm_over_worlds(_resample(scores, _count(reps, "reps", 1),
-                                      np.random.default_rng(seed)))
+    boot = _stratified(_iqm_over_worlds, [scores], _count(reps, "reps", 1),
+                       np.random.default_rng(seed))
     lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)])
     return Interval(float(_iqm_over_worlds(scores)), float(lo), float(hi),
                     int(sum(x.size for x in scores.values())))
@@ -198,7 +210,7 @@ def improvement_table(scores: dict, level: float = LEVEL, reps: int = BOOTSTRAP_
         for my in methods[i + 1:]:
             sx, sy = arrays[mx], arrays[my]
             _same_worlds(sx, sy)
-            boot = _poi(_resample(sx, reps, rng), _resample(sy, reps, rng))
+            boot = _stratified(_poi, [sx, sy], reps, rng)
             lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)])
             p = min(1.0, 2.0 * min((boot <= 0.5).mean(), (boot >= 0.5).mean()))
             n = min(v.size for v in list(sx.values()) + list(sy.values()))
@@ -223,6 +235,6 @@ def performance_profile(scores, taus, level: float = LEVEL, reps: int = BOOTSTRA
         return np.mean([np.stack([(x > t).mean(axis=-1) for t in taus], axis=-1)
                         for x in s.values()], axis=0)
 
-    boot = prof(_resample(scores, _count(reps, "reps", 1), np.random.default_rng(seed)))
+    boot = _stratified(prof, [scores], _count(reps, "reps", 1), np.random.default_rng(seed))
     lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)], axis=0)
     return prof(scores), lo, hi
