@@ -10,8 +10,10 @@ bounds (a return with a largest possible value, a fraction) gets its interval cl
 them (``bounds``). An interval never has zero width by accident: runs that are all equal say so
 (:attr:`Interval.constant`), and all-0 or all-1 fractions get the Wilson interval of their count.
 Every interval carries its ``n``. Every function checks its input first and refuses, in one line
-naming the value and what is allowed, an empty sample, a NaN or infinite value, a level outside
-(0, 1) and a count that is not a whole number.
+naming the value and what is allowed, an empty sample, a NaN or infinite value (only
+:func:`mean_ci`, which draws the figures' bands, lets NaN through to the band), a level outside
+(0, 1) and a count that is not a whole number. One sample: ``intervals.py`` and
+``bootstrap.py``; across worlds: ``aggregate.py``; every public name is imported from here.
 
 Across worlds (Agarwal et al. 2021, "Deep RL at the edge of the statistical precipice", whose
 ``rliable.metrics`` gives the same point estimates): the interquartile mean (IQM) of normalised
