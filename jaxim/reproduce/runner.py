@@ -32,10 +32,12 @@ SOURCE_LABEL = {"thesis": "thesis parameters", "study": "study-best parameters",
 class Runner:
     """Runs (and memoises) every batch at ``sizes`` (a :class:`~jaxim.reproduce.sizes.ReportSizes`:
     each world's episodes, horizon and comparison seeds), with progress lines and time
-    accounting."""
+    accounting, in ``precision`` (the engine's float type of every run that names none:
+    float64, the precision of record; float32 is the robustness check's)."""
 
-    def __init__(self, sizes, cache_dir=None, quiet=False):
+    def __init__(self, sizes, cache_dir=None, quiet=False, precision="float64"):
         self.sizes = sizes
+        self.precision = precision
         self.cache_dir = cache_dir
         self.quiet = quiet
         self.memo = {}
@@ -67,14 +69,14 @@ class Runner:
              seed=COMPARISON_SEED, horizon=None, env_kw=None, td=None, beta=0.1, label="",
              **cfg):
         """:func:`jaxim.sweep.run_grid` of one world and method, memoised on every argument
-        (``precision``, the engine's float type, counted as float32 when not given)."""
+        (``precision``, the engine's float type, the runner's when not given)."""
         from .. import sweep
         from ..budget import default_max_batch
 
         env_kw = env_kw or {}
         episodes = self.sizes.of(scenario).episodes
         horizon = horizon or self.sizes.of(scenario).horizon
-        cfg["precision"] = cfg.get("precision", "float32")
+        cfg["precision"] = cfg.get("precision", self.precision)
         key = (scenario, tuple(sorted(env_kw.items())), method, td, tuple(epsilon), tuple(alpha),
                tuple(gamma), None if c is None else tuple(c), beta, seeds, seed, horizon,
                tuple(sorted(cfg.items())))
