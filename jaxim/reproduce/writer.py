@@ -109,7 +109,7 @@ def _settings(settings):
 def _findings(findings, robustness=None):
     L = ["## Verdicts", "", "Primary interval: the interval the verdict rests on most, with its "
          "n. Robust: the same verdict under every check of the section *Robustness* (other "
-         "layout reconstructions, twice the seeds, float64 Q tables), else the checks that "
+         "layout reconstructions, twice the seeds drawn fresh, float32), else the checks that "
          "differ.", "",
          "| finding | thesis | jaxim | primary interval | verdict | robust |",
          "|---|---|---|---|---|---|"]
@@ -143,13 +143,15 @@ def _robustness(rob, findings):
          "reconstructions that keep every sentence the thesis gives about each world "
          "(docs/design.md §2.5, `jaxim.envs.variants`, each checked by BFS in "
          "tests/test_variants.py); the seeds check reruns the comparisons on twice the seeds "
-         "(the first half are the report's own runs). F3c reads the parameter study's arrays "
-         "and is not re-run.", ""]
+         "from a base seed no other run of the report uses (an independent replication). F3c, F4b "
+         "and F5d read the parameter study's arrays and are not re-run.", ""]
     L += [f"- **{k}**: {d}" for k, d in rob.described.items()]
-    L += ["", "The float64 check reruns the comparisons with float64 Q tables "
-          "(`Config(precision=\"float64\")`, docs/design.md §4.5) and the same random stream, "
-          "so it differs from the report's runs only through rounding: a verdict that changes "
-          "there hinges on exact ties or near-ties between float32 Q values.", "",
+    L += ["", "The report's runs are float64, the precision of record "
+          "(`Config(precision=\"float64\")`, docs/design.md §4.5); the float32 check reruns the "
+          "comparisons in float32 on the same random stream, so it differs from the report's "
+          "runs only through rounding: a verdict that changes there hinges on exact ties or "
+          "near-ties between float32 Q values, and its interval is printed beside the "
+          "report's.", "",
           "Verdicts each check changes (the report's verdict → the check's):", ""]
     for k, changed in differing(findings, rob).items():
         L.append(f"- **{k}**: " + ("; ".join(changed) if changed else "none"))
