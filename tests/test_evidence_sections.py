@@ -7,7 +7,10 @@ import pytest
 from jaxim import stats, thesis
 from jaxim.envs import variants
 from jaxim.reproduce import picks, robustness
-from jaxim.reproduce.verdicts import NOT, PARTLY, REPRODUCED
+from jaxim.reproduce import runner as runner_mod
+from jaxim.reproduce.verdicts import CONTRADICTED as NOT
+from jaxim.reproduce.verdicts import INCONCLUSIVE as PARTLY
+from jaxim.reproduce.verdicts import REPRODUCED
 from test_reproduce import FakeRunner, _settings, _sizes
 
 
@@ -27,10 +30,19 @@ def test_verdict_names_the_worse_measures_and_the_trade():
     inside = iv(0.1, -0.2, 0.4, 20)
     assert picks.is_better(better_return, +1) and not picks.is_better(inside, +1)
     assert picks.is_better(iv(-5.0, -9.0, -1.0, 20), -1)  # fewer steps
-    assert (picks._verdict({"final return": (inside, +1), "final steps": (inside, -1)})
-            == "at least as good on every measure")
+    # an interval that allows a worse value is "at least as good" only within a margin
+    assert (picks._verdict({"final return": (inside, +1), "final steps": (inside, -1)},
+                           margins={"final return": 0.3, "final steps": 0.5})
+            == "at least as good on every measure (within its non-inferiority margin)")
+    v = picks._verdict({"final return": (inside, +1)}, margins={"final return": 0.2})
+    assert v.startswith("**undecided**: final return 0.1 [-0.2, 0.4] (n = 20) allows up to "
+                        "0.20 worse (margin 0.20)")  # at the margin's edge: undecided
+    v = picks._verdict({"final steps": (inside, -1)}, margins={"final steps": 0.3})
+    assert "allows up to 0.40 worse" in v  # more steps is worse: the upper bound
+    assert picks._verdict({"final return": (better_return, +1)}) == \
+        "at least as good on every measure"  # the whole interval better: no margin needed
     v = picks._verdict({"final return": (better_return, +1), "final steps": (worse_steps, -1),
-                        "final time-outs": (inside, -1)})
+                        "final time-outs": (inside, -1)}, margins={"final time-outs": 0.5})
     assert v.startswith("**worse**: final steps 50")
     assert "traded for: final return 2.0" in v and "time-outs" not in v
     v = picks._verdict({"final steps": (worse_steps, -1), "final return": (inside, +1)})
@@ -48,7 +60,7 @@ def test_verdict_names_the_worse_measures_and_the_trade():
 def test_robust_text():
     assert robustness.robust_text(REPRODUCED, {"a": REPRODUCED, "b": REPRODUCED}) == "yes"
     t = robustness.robust_text(REPRODUCED, {"a": REPRODUCED, "b": PARTLY, "c": None})
-    assert t == "no — b: partly"
+    assert t == "no — b: inconclusive"
     assert robustness.robust_text(NOT, {"a": None}) == "not re-run (study arrays)"
 
 
@@ -56,8 +68,8 @@ def test_check_runner_runs_the_variants_and_the_doubled_seeds():
     sizes = _sizes(trim=False)
     fake = FakeRunner(sizes)
     cks = robustness.checks(fake, sizes)
-    assert [c[0] for c in cks] == ["layouts #1", "layouts #2", "8 seeds",  # twice the 4
-                                   "float64"]
+    assert [c[0] for c in cks] == ["layouts #1", "layouts #2", "8 fresh seeds",  # twice 4
+                                   "float32"]
     _, _, lay = cks[0]
     s = thesis.published_setting("traps", "sarsa")
     lay.one("traps", "sarsa", s)
@@ -67,13 +79,21 @@ def test_check_runner_runs_the_variants_and_the_doubled_seeds():
     _, _, dbl = cks[2]
     dbl.one("traps", "sarsa", s)
     assert fake.requests[-1][6] == 2 * fake.seeds_for("traps") and fake.requests[-1][10] == ()
-    assert ("precision", "float64") not in fake.requests[-1][11]
-    _, _, f64 = cks[3]
-    f64.one("traps", "sarsa", s)  # the report's own run, but in float64
+    assert ("precision", "float32") not in fake.requests[-1][11]
+    # fresh seeds: a base seed that neither the comparisons nor the parameter study use
+    assert fake.requests[-1][7] == robustness.FRESH_SEED
+    assert robustness.FRESH_SEED not in (runner_mod.COMPARISON_SEED, runner_mod.STUDY_SEED)
+    from jaxim.sweep import agent_seeds
+    fresh = set(agent_seeds(robustness.FRESH_SEED, 200).tolist())
+    assert not fresh & set(agent_seeds(runner_mod.COMPARISON_SEED, 200).tolist())
+    assert not fresh & set(agent_seeds(runner_mod.STUDY_SEED, 200).tolist())
+    _, _, f32 = cks[3]
+    f32.one("traps", "sarsa", s)  # the report's own run, but in float32
     assert fake.requests[-1][6] == fake.seeds_for("traps") and fake.requests[-1][10] == ()
-    assert ("precision", "float64") in fake.requests[-1][11]
-    f64.grid("market", "sarsa", [0.1], [0.5], [0.5], 2)
-    assert ("precision", "float64") in fake.requests[-1][11]
+    assert fake.requests[-1][7] == runner_mod.COMPARISON_SEED
+    assert ("precision", "float32") in fake.requests[-1][11]
+    f32.grid("market", "sarsa", [0.1], [0.5], [0.5], 2)
+    assert ("precision", "float32") in fake.requests[-1][11]
 
 
 def test_robustness_judges_every_finding_under_every_check(tmp_path):
@@ -85,18 +105,18 @@ def test_robustness_judges_every_finding_under_every_check(tmp_path):
 
     results = rp.run_findings(fake, _settings(), traps_study, sizes, fig=None)
     rob = robustness.run_robustness(fake, _settings(), traps_study, sizes, results)
-    assert list(rob.described) == ["layouts #1", "8 seeds", "float64"]  # twice the 4 seeds
+    assert list(rob.described) == ["layouts #1", "8 fresh seeds", "float32"]  # twice 4 seeds
     for f in results:
         for label in f.judgements:
             per = rob.verdicts[f.key][label]
             assert set(per) == set(rob.described)
-            assert all((v is None) == (f.key == "F3c") for v in per.values())
+            assert all((v is None) == (f.key in ("F3c", "F4b", "F5d")) for v in per.values())
     assert any("smallest detectable difference" in line for line in rob.seeds_note)
     # the layout check re-ran the first grid world on its variant, nothing else
     varied = {k[0] for k in fake.requests if k[10]}
     assert varied == {"gridworld"}
-    # and the float64 check the first grid world only (trim), every finding there again
-    wide = {k[0] for k in fake.requests if ("precision", "float64") in k[11]}
+    # and the float32 check the first grid world only (trim), every finding there again
+    wide = {k[0] for k in fake.requests if ("precision", "float32") in k[11]}
     assert wide == {"gridworld"}
 
 
@@ -109,8 +129,8 @@ def test_picks_and_aggregate_sections_render(tmp_path):
         for m in thesis.METHODS_BY_SCENARIO[scen]:
             assert f"| {m.upper()} chosen |" in text and f"| {m.upper()} thesis |" in text
     assert "relocations" in text
-    assert text.count("at least as good") + text.count("**worse**") + text.count(
-        "same setting | same setting") == sum(len(thesis.METHODS_BY_SCENARIO[w])
+    assert text.count("at least as good on every") + text.count("| **worse**") + text.count(
+        "| **undecided**") + text.count("same setting | same setting") == sum(len(thesis.METHODS_BY_SCENARIO[w])
                                               for w in thesis.SCENARIOS)
     agg = picks.aggregate_section(fake, _settings(), sizes, lambda n: str(tmp_path / n))
     agg_text = "\n".join(agg)

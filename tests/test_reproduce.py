@@ -114,11 +114,18 @@ def test_every_comparison_run_is_the_intended_setting_on_common_seeds(wired):
             assert got == ("market", "im", thesis.FIG47_SETTING)
             assert seeds == fake.sizes.of("market").eval_seeds == 3
             continue
+        if seed == runner_mod.STUDY_SEED:  # F4b, F5d: the SARSA parameter study
+            assert (scen, method) in {("relocating", "sarsa"), ("market", "sarsa")}
+            assert seeds == fake.sizes.study(scen).seeds
+            continue
         assert c == (thesis.C,) and seed == runner_mod.COMPARISON_SEED
-        assert seeds == fake.seeds_for(scen)
+        # an inconclusive verdict is judged again on the seed cap (FakeRunner's are random)
+        assert seeds in (fake.seeds_for(scen), fake.sizes.seed_cap(scen))
         wanted = {tuple(settings[scen][s][method][:3]) for s in rp.SOURCES}
-        wanted |= {v for (w, m), v in rp.findings.EXTRA_SETTINGS["fig317"].items()
-                   if (w, m) == (scen, method)}
+        wanted |= {v for extra in rp.findings.EXTRA_SETTINGS.values()
+                   for (w, m), v in extra.items() if (w, m) == (scen, method)}
+        if (scen, method) == ("relocating", "tde"):  # F4 at gamma = 1
+            wanted |= {(e, a, 1.0) for e, a, _ in wanted}
         got = (thesis.TDE_EPSILON0 if method == "tde" else eps[0], alpha[0], gamma[0])
         if method == "tde":
             wanted = {(thesis.TDE_EPSILON0, a, g) for _, a, g in wanted}
@@ -156,9 +163,43 @@ def test_findings_feed_their_rules_the_intended_arrays(wired):
     f2c = calls["rule_rise_and_fall"]
     assert len(f2c) == 3  # thesis (gamma 0), Fig 3.17 (gamma 0.5), study
     eq(f2c[1]["hit"], fake.one("two-goals", "cpm", thesis.FIG317_SETTING).terminal == 0)
-    for kw, s in zip(calls["rule_sometimes"], srcs):
-        eq(kw["any_hit"], _hit(fake, "market", s, "cpm", "banana")[:, -40:].any(axis=1))
-        eq(kw["ever_hit"], _hit(fake, "market", s, "cpm", "banana").any(axis=1))
+    f5c = calls["rule_banana_phase"]
+    assert len(f5c) == 3  # thesis, study, same: CPM against SARSA on common seeds
+    for kw, s in zip(f5c, rp.SOURCES):
+        eq(kw["cpm"], _hit(fake, "market", s, "cpm", "banana"))
+        eq(kw["sarsa"], _hit(fake, "market", s, "sarsa", "banana"))
+        assert kw["phase"] == (100, 250) and kw["episodes"] == 300
+
+
+def test_the_further_claims_read_their_runs(wired):
+    fake, calls, _, _ = wired
+    eq = np.testing.assert_array_equal
+    (f1b, _) = calls["rule_misachievement_range"]
+    r = _res(fake, "gridworld", "thesis", "sarsa")
+    eq(f1b["steps"], r.steps)
+    eq(f1b["terminal"], r.terminal)
+    assert np.all(f1b["optimum"] == 19)  # the first grid world's one terminal
+    (f2d,) = calls["rule_reaches_with_exploration"]
+    eq(f2d["explore"], fake.one("two-goals", "sarsa", (0.5, 0.5, 0.5)).terminal == 0)
+    eq(f2d["base"], _hit(fake, "two-goals", "thesis", "sarsa", "T0"))
+    f8 = calls["rule_no_better_then_worse"]
+    for kw, s in zip(f8, rp.SOURCES):
+        eq(kw["first"][0], final_mean(_res(fake, "two-goals", s, "tde").returns))
+        eq(kw["third"][1], final_mean(_res(fake, "relocating", s, "sarsa").returns))
+        assert kw["margin"] == 5.0  # 5% of two goals' +100
+    f4b, f5d = calls["rule_converges_only_in"]
+    for kw, world in ((f4b, "relocating"), (f5d, "market")):
+        g = fake.sizes.study(world).grid
+        assert kw["converged"].shape[:-1] == kw["inside"].shape
+        assert kw["converged"].shape[-1] == fake.sizes.study(world).seeds
+        assert list(kw["axes"]["epsilon"]) == list(g["epsilon"])
+    eps = np.asarray(f4b["axes"]["epsilon"])[:, None, None]
+    np.testing.assert_array_equal(f4b["inside"], np.broadcast_to(eps <= 0.01,
+                                                                 f4b["inside"].shape))
+    (kw, *_) = calls["rule_far_from_optimal"]
+    res = _res(fake, "market", "thesis", "im")
+    opt = np.asarray(fake.env("market").optimal_steps_by_name().get("apple", 0))
+    assert kw["optimum"]["im"].shape == res.steps.shape and opt > 0
 
 
 def test_comparison_findings_are_judged_at_own_and_at_same_parameters(wired):
@@ -172,14 +213,21 @@ def test_comparison_findings_are_judged_at_own_and_at_same_parameters(wired):
     # the same-parameter rows are the same runs, judged once under one label
     merged = (f"{L['thesis']} = {L['same']} (identical runs: one judgement serves 2 rows)")
     assert list(by_key["F3b"].judgements) == [merged, L["study"]]
-    assert list(by_key["F4"].judgements) == [merged, L["tde-study"], L["study"]]
+    assert list(by_key["F4"].judgements) == [merged, L["tde-study"], L["tde-gamma1"],
+                                             L["study"]]
     for kw, s in zip(calls["rule_fewer_steps"], ("thesis", "study")):
         for m, st in kw["steps_by_method"].items():
             eq(st, _res(fake, "traps", s, m).steps)
-    for kw, s in zip(calls["rule_relocations"], ("thesis", "tde-study", "study")):
+    for kw, s in zip(calls["rule_relocations"], ("thesis", "tde-study", "tde-gamma1", "study")):
         assert kw["optimum"] == 40 // 10 - 1
         for m in thesis.THESIS_METHODS:
             src = ("study" if m == "tde" else "thesis") if s == "tde-study" else s
+            if s == "tde-gamma1":
+                th = _settings()["relocating"]["thesis"][m]
+                set_ = (th[0], th[1], 1.0) if m == "tde" else th
+                rel = fake.one("relocating", m, set_).relocations
+                eq(kw["relocations"][m], exploited_relocations(rel))
+                continue
             rel = _res(fake, "relocating", src, m).relocations
             eq(kw["relocations"][m], exploited_relocations(rel))
             eq(kw["all_moves"][m], rel.sum(axis=1))

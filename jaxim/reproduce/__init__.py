@@ -28,10 +28,11 @@ from .cli import FULL, QUICK, build_parser, main
 from .findings import FINDINGS, TITLES, Evidence, Finding, FindingResult, run_findings
 from .runner import SOURCES, Runner, choose_settings
 from .sizes import ReportSizes
-from .verdicts import NOT, PARTLY, REPRODUCED, VERDICTS, Judgement, combine
+from .verdicts import (CONTRADICTED, INCONCLUSIVE, REPRODUCED, VERDICTS, Condition, Judgement,
+                       conjoin)
 from .writer import SECTIONS
 
-__all__ = ["FINDINGS", "FULL", "NOT", "PARTLY", "QUICK", "REPRODUCED", "SECTIONS", "SOURCES",
-           "TITLES", "VERDICTS", "Evidence", "Finding", "FindingResult", "Judgement",
-           "ReportSizes", "Runner",
-           "build_parser", "choose_settings", "combine", "main", "run_findings"]
+__all__ = ["CONTRADICTED", "FINDINGS", "FULL", "INCONCLUSIVE", "QUICK", "REPRODUCED", "SECTIONS",
+           "SOURCES", "TITLES", "VERDICTS", "Condition", "Evidence", "Finding", "FindingResult",
+           "Judgement", "ReportSizes", "Runner",
+           "build_parser", "choose_settings", "conjoin", "main", "run_findings"]

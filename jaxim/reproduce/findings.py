@@ -16,21 +16,38 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
+import numpy as np
+
 from .. import thesis
 from ..study.spec import scheduled_epsilon
 from . import figures as F
 from . import rules
-from .figures import FIG47, FIG47_C, LABELS
-from .verdicts import exploited_relocations, final_mean
+from .figures import FIG47, FIG47_C
+from .verdicts import INCONCLUSIVE, exploited_relocations, final_mean, with_larger_n
 
 #: The constants of the report's c sweep (§5.3): Fig 4.7's two and their neighbours.
 C_SWEEP = (-25.0, -50.0, thesis.C, FIG47_C, -400.0)
-#: F5c's window: "sometimes" means a banana delivery in the last this many episodes.
-BANANA_WINDOW = 100
+#: F5c's mid-run banana phase, in episodes of the thesis's 300 (§4.2, Fig A.40).
+BANANA_PHASE = (100, 250)
+#: F2d: the random movement with which SARSA reaches T0 on two goals (§4.1: "about 50%").
+EXPLORE_EPSILON = 0.5
+#: Non-superiority and equivalence margins on final return: 5% of the world's largest reward.
+RETURN_MARGIN = 0.05
+
+
+def _sarsa_at(scen, epsilon):
+    s = thesis.published_setting(scen, "sarsa")
+    return (epsilon, s[1], s[2])
+
 
 #: Settings of the sources that are not a column of the settings table:
 #: ``{source: {(world, method): (epsilon, alpha, gamma)}}``.
-EXTRA_SETTINGS = {"fig317": {("two-goals", "cpm"): thesis.FIG317_SETTING}}
+EXTRA_SETTINGS = {"fig317": {("two-goals", "cpm"): thesis.FIG317_SETTING},
+                  "explore": {("two-goals", "sarsa"): _sarsa_at("two-goals", EXPLORE_EPSILON)}}
+
+#: Every source's label in the report.
+LABELS = {**F.LABELS, "tde-gamma1": "thesis parameters, TDE at γ = 1",
+          "explore": f"SARSA at ε = {EXPLORE_EPSILON:g} beside its thesis setting"}
 
 
 class Evidence:
@@ -50,6 +67,9 @@ class Evidence:
             s = EXTRA_SETTINGS[src][(scen, method)]
         elif src == "tde-study":
             s = self.settings[scen]["study" if scheduled_epsilon(method) else "thesis"][method]
+        elif src == "tde-gamma1":  # F4 at gamma = 1, where TDE's own study is best on the traps
+            s = self.settings[scen]["thesis"][method]
+            s = (s[0], s[1], 1.0) if scheduled_epsilon(method) else s
         else:
             s = self.settings[scen][src][method]
         return (thesis.TDE_EPSILON0 if scheduled_epsilon(method) else s[0], s[1], s[2])
@@ -74,6 +94,39 @@ class Evidence:
     def banana(self, c):
         res = self.c_sweep().sel(c=c).results
         return res.terminal == self.env("market").terminal_names.index("banana")
+
+    def optimum(self, scen, res):
+        """``[runs, E]``: each episode's BFS optimum (jaxim.study.select.episode_optimum)."""
+        from ..study.select import episode_optimum
+
+        return episode_optimum(self.env(scen), res.terminal, getattr(res, "target_cell", None))
+
+    def study(self, scen, method="sarsa"):
+        """The parameter study's GridResult of ``method`` on ``scen``: the one that chose the
+        settings if it ran in this process, else run here at the report's study sizes (the
+        runner memoises it)."""
+        res = self.runner.studies.get(scen)
+        if res is not None and method in res.grids:
+            return res.grids[method]
+        from .runner import _study_run
+
+        return _study_run(self.runner, self.sizes, scen, [method]).grids[method]
+
+    def converged(self, scen, method="sarsa"):
+        """``(converged [epsilon, alpha, gamma, seed] bool, axes)`` of the study on ``scen``."""
+        from ..study.select import converged_runs, episode_optimum
+
+        g = self.study(scen, method)
+        axes = {k: list(v) for k, v in g.axes.items() if k != "seed"}
+        steps, term = np.asarray(g.steps), np.asarray(g.terminal)
+        cells = steps.shape[:-2]
+        tc = getattr(g, "target_cell", None)
+        out = np.zeros(steps.shape[:-1], bool)
+        for idx in np.ndindex(cells):
+            t = term[idx]
+            p = episode_optimum(self.env(scen), t, None if tc is None else np.asarray(tc)[idx])
+            out[idx] = converged_runs(steps[idx], t, p)
+        return out, axes
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,10 +173,34 @@ def _relocation_inputs(ev, s):
                 optimum=ev.sizes.of("relocating").episodes // env.relocate_every - 1)
 
 
-def _banana_any(ev, s):
-    hit = ev.hit("market", s, "cpm", "banana")
-    return dict(any_hit=hit[:, -min(BANANA_WINDOW, hit.shape[1]):].any(axis=1),
-                ever_hit=hit.any(axis=1))
+def _banana_phase(ev, s):
+    return dict(cpm=ev.hit("market", s, "cpm", "banana"),
+                sarsa=ev.hit("market", s, "sarsa", "banana"), phase=BANANA_PHASE,
+                episodes=thesis.EPISODES["market"])
+
+
+def _largest(ev, scen):
+    return float(np.max(ev.env(scen).terminal_rewards))
+
+
+def _only_in(scen, inside, words, region):
+    def inputs(ev, s):
+        conv, axes = ev.converged(scen)
+        grids = np.meshgrid(*[np.asarray(axes[n], float) for n in axes], indexing="ij")
+        return dict(converged=conv, axes=axes, inside=inside(*grids), words=words,
+                    region=region)
+    return inputs
+
+
+def _far_inputs(ev, s):
+    res = _methods(("im", "cpm"), lambda m: ev.res("market", s, m))
+    return dict(steps={m: r.steps for m, r in res.items()},
+                optimum={m: ev.optimum("market", r) for m, r in res.items()})
+
+
+def _misachievement_inputs(ev, s):
+    r = ev.res("gridworld", s, "sarsa")
+    return dict(steps=r.steps, terminal=r.terminal, optimum=ev.optimum("gridworld", r))
 
 
 def _f4_note(ev):
@@ -147,6 +224,12 @@ FINDINGS = (
                                optimum=ev.env("gridworld").optimal_steps_by_name()["T0"]),
             worlds=("gridworld",), figures=_cmp("gridworld"),
             note="Fig 4.1 itself uses ε = 0.001; the published setting of §3.2 is ε = 0.0001."),
+    Finding("F1b", "First grid world: SARSA's misachievement l_g is often 1 to 5, seldom 0",
+            "§4.2, Fig A.2", "\"SARSA does very seldom come close to a level of misachievement "
+            "l_g = 0 or a very small value ... even for domains with a single terminal-state, see "
+            "the final state-action-function in Figure A.2 ... We observe a level of "
+            "misachievement of l_g ∈ [1, 5] very often\"", "rule_misachievement_range",
+            _misachievement_inputs, worlds=("gridworld",)),
     Finding("F2a", "Scenario 1: SARSA, TDE and CM converge to T1 (+10)", "§4.2, Fig 4.2",
             "\"a convergence towards the smaller reward for SARSA, TDE and CM\"",
             "rule_converges_to",
@@ -167,6 +250,20 @@ FINDINGS = (
             figures=(F.TWO_GOALS_T0,),
             note="The thesis publishes two CPM settings here: γ = 0 (Fig 3.16, the 'thesis "
                  "parameters' row) and γ = 0.5 (Fig 3.17, A.26); both are judged."),
+    Finding("F2d", "Scenario 1: SARSA reaches T0 with a random movement of about 50%",
+            "§4.1, Fig A.3", "\"Evaluating ϵ does show the agent is able to reach the higher "
+            "rewarding goal T0, with a random movement of about 50%\"",
+            "rule_reaches_with_exploration",
+            lambda ev, s: dict(explore=ev.hit("two-goals", "explore", "sarsa", "T0"),
+                               base=ev.hit("two-goals", "thesis", "sarsa", "T0"),
+                               epsilon=EXPLORE_EPSILON),
+            worlds=("two-goals",), sources=("explore",)),
+    Finding("F2e", "Scenario 1: CM learns to reach T1 with less variance than SARSA",
+            "§3.4.2, Fig 3.13", "\"So the agent learns to reach T1 with less variance and "
+            "faster than with the classic SARSA approach\"", "rule_less_variance",
+            lambda ev, s: dict(cm=ev.res("two-goals", s, "cm").returns,
+                               sarsa=ev.res("two-goals", s, "sarsa").returns),
+            worlds=("two-goals",), sources=("thesis", "study", "same")),
     Finding("F3a", "Scenario 2: all methods converge to +100", "§4.2, Fig 4.3",
             "\"All approaches converge towards the reward of +100\"", "rule_converges_to",
             lambda ev, s: dict(fractions=_methods(T5, lambda m: ev.final_frac(
@@ -188,14 +285,37 @@ FINDINGS = (
             worlds=("traps",), sources=("grid",), figures=(F.TRAPS_STUDY,),
             note=lambda ev: (f"Study: {len(ev.traps_study[1]['seed'])} seed(s) per setting, "
                              f"horizon {ev.sizes.study('traps').horizon}.")),
+    Finding("F3d", "Scenario 2: TDE converges in reward a bit later than the others",
+            "§4.2, Fig 4.3", "\"The TDE approach achieves full convergence regarding the reward "
+            "a bit later\"", "rule_bit_later",
+            lambda ev, s: dict(returns=_methods(T5, lambda m: ev.res("traps", s, m).returns)),
+            worlds=("traps",), sources=("thesis", "study", "same")),
+    Finding("F3e", "Scenario 2: IM, CM and CPM perform as bad as SARSA", "§4.2 (end)",
+            "\"Our approaches do perform as bad as SARSA on scenario 2 and get outperformed by "
+            "the TDE approach\"", "rule_as_bad_as",
+            lambda ev, s: dict(final_returns=_methods(T5, lambda m: final_mean(ev.res(
+                "traps", s, m).returns)), steps=_methods(T5, lambda m: ev.res(
+                    "traps", s, m).steps), margin=RETURN_MARGIN * _largest(ev, "traps")),
+            worlds=("traps",), sources=("thesis", "study", "same"),
+            note="Margins: final return within 5% of the largest reward (±5), steps within "
+                 "10% of SARSA's."),
     Finding("F4", "Scenario 3: all but TDE relocate the target 19 times, with 500+ steps per "
             "episode", "§4.2, Fig 4.4", "\"SARSA, IM, CM and CPM converge towards the reward of "
             "+10 and are able to reposition the terminal state 19 times which is the optimum. "
             "Though they need 500 or more time-steps in every episode\"; \"While all other "
             "algorithms perform very well on this domain by choosing a high learning rate and "
             "low discount factor, TDE performs surprisingly bad\"", "rule_relocations", _relocation_inputs,
-            worlds=("relocating",), sources=("thesis", "tde-study", "study", "same"),
+            worlds=("relocating",), sources=("thesis", "tde-study", "tde-gamma1", "study", "same"),
             figures=_cmp("relocating") + (F.RELOCATIONS,), note=_f4_note),
+    Finding("F4b", "Scenario 3: SARSA converges only for ε <= 0.01 (Fig A.7)",
+            "§4.1, Fig A.7", "\"Convergence is only achieved for ϵ ≤ 0.01, independent of the "
+            "discount factor γ and the learning rate α\" (§4.1); \"Convergence regarding the "
+            "observed reward is only reached for ϵ ≤ 0.01\" (Fig A.7)",
+            "rule_converges_only_in",
+            _only_in("relocating", lambda e, a, g: e <= 0.01,
+                     "Convergence is only achieved for ϵ ≤ 0.01", "ε <= 0.01"),
+            worlds=("relocating",), sources=("grid",),
+            note="Judged on the SARSA parameter study of the relocating world (its seeds)."),
     Finding("F5a", "Market: SARSA, TDE and CM converge to the apple (+10)", "§4.2, Fig 4.5",
             "\"SARSA, TDE and CM are converging towards the terminal state which is the easiest "
             "to reach but provides the lowest reward of 10\"", "rule_converges_to",
@@ -210,10 +330,30 @@ FINDINGS = (
                 "market", s, m).returns)), high=("im", "cpm"), low=LOW),
             worlds=("market",), sources=("thesis", "study", "same"),
             figures=_cmp("market", ("thesis", "study", "same"))),
-    Finding("F5c", "Market: CPM sometimes learns the banana", "§3.5.5, §4.2, Fig A.40",
-            "\"even manages to learn to bring a banana to the banana merchant\"",
-            "rule_sometimes", _banana_any, worlds=("market",), figures=(F.MARKET_TERMINALS,),
-            note=f"Window: the last {BANANA_WINDOW} episodes."),
+    Finding("F5c", "Market: CPM learns the banana mid-run, above SARSA, then dismisses it",
+            "§3.5.5, §4.2, Fig A.40",
+            "\"CPM is actually learning a policy which leads the agent towards the banana "
+            "merchant at about 150 episodes but dismisses it at about 250 episodes\" (§4.2); "
+            "\"trying to learn to get rewarded by the banana merchant (r=+100) between episodes "
+            "100 and 200\" (Fig A.40)", "rule_banana_phase", _banana_phase,
+            worlds=("market",), sources=("thesis", "study", "same"),
+            figures=(F.MARKET_TERMINALS,),
+            note=f"Phase: episodes {BANANA_PHASE[0]}-{BANANA_PHASE[1]} of the thesis's "
+                 f"{thesis.EPISODES['market']}, scaled to the report's episodes."),
+    Finding("F5d", "Market: SARSA converges only for ε <= 0.01, α in [0.25, 0.5], γ in "
+            "[0.75, 1] (Fig A.31)", "Fig A.31", "\"Convergence is only achieved with ϵ ≤ 0.01, "
+            "α ∈ [0.5, 0.25], γ ∈ [0.75, 1.0]\"", "rule_converges_only_in",
+            _only_in("market", lambda e, a, g: (e <= 0.01) & (a >= 0.25) & (a <= 0.5)
+                     & (g >= 0.75), "Convergence is only achieved with ϵ ≤ 0.01, α ∈ [0.5, "
+                     "0.25], γ ∈ [0.75, 1.0]", "ε <= 0.01, 0.25 <= α <= 0.5, γ >= 0.75"),
+            worlds=("market",), sources=("grid",),
+            note="Judged on the SARSA parameter study of the market (its seeds). §4.1 says "
+                 "\"convergence only for a small ϵ ≤ 0.1\" of the same study; the caption's "
+                 "narrower region is the one judged."),
+    Finding("F5e", "Market: IM and CPM are far from optimal in steps", "§4.2, Fig 4.5",
+            "\"they are far from optimal regarding the amount of primitive actions or "
+            "time-steps needed to terminate\"", "rule_far_from_optimal", _far_inputs,
+            worlds=("market",), sources=("thesis", "study", "same")),
     Finding("F6", "Fig 4.7: c = -200 instead of -100 pushes IM towards the banana, unstably",
             "§4.2, Fig 4.7", "\"The IM approach is starting to converge towards the highest "
             "reward of +100 provided by the banana merchant between episodes 130 and 230. The "
@@ -230,6 +370,17 @@ FINDINGS = (
                                       for sc in ("two-goals", "market")}),
             worlds=("two-goals", "market"), sources=("thesis", "study", "same"),
             figures=_cmp("two-goals", ("thesis", "same")) + _cmp("market", ("thesis", "same"))),
+    Finding("F8", "TDE is no better than SARSA on scenario 1 and worse on scenario 3",
+            "§3.3.5", "\"While we are not able to achieve a better performance on scenario 1 "
+            "with this approach, and an even worse performance on scenario 3\"",
+            "rule_no_better_then_worse",
+            lambda ev, s: dict(first=tuple(final_mean(ev.res("two-goals", s, m).returns)
+                                           for m in ("tde", "sarsa")),
+                               third=tuple(final_mean(ev.res("relocating", s, m).returns)
+                                           for m in ("tde", "sarsa")),
+                               margin=RETURN_MARGIN * _largest(ev, "two-goals")),
+            worlds=("two-goals", "relocating"), sources=("thesis", "study", "same"),
+            note="No better: TDE - SARSA below +5 (5% of the largest reward) on scenario 1."),
 )
 
 #: Finding ids and titles, in report order.
@@ -269,11 +420,48 @@ def judge(finding: Finding, ev: Evidence) -> FindingResult:
                          [f.name for f in finding.figures], note)
 
 
+def _n_text(seeds: dict, worlds) -> str:
+    ns = {w: seeds[w] for w in worlds}
+    common = max(set(ns.values()), key=list(ns.values()).count)
+    other = [f"{w} {n}" for w, n in ns.items() if n != common]
+    return f"n = {common}" + (f" ({', '.join(other)})" if other else "")
+
+
+def extend_inconclusive(results, runner, settings, traps_study, sizes):
+    """Each finding row that is inconclusive at the report's comparison seeds, judged again on
+    ``sizes.seed_cap(world)`` seeds (the same base seed, so the first runs are the report's own:
+    a second look at a larger n, not an independent replication) and given both verdicts, each
+    condition with the smallest difference its n detects. Rows read from the parameter study's
+    arrays (F3c, F4b, F5d) keep their n."""
+    from .robustness import CheckRunner
+
+    seeds = {w: sizes.seed_cap(w) for w in thesis.SCENARIOS}
+    by_key = {f.key: f for f in FINDINGS}
+    ev = Evidence(CheckRunner(runner, seeds=seeds), settings, traps_study, sizes)
+    out = []
+    for r in results:
+        f = by_key[r.key]
+        todo = [label for label, j in r.judgements.items() if j.verdict == INCONCLUSIVE]
+        if (not todo or "grid" in f.sources
+                or not any(seeds[w] > runner.seeds_for(w) for w in f.worlds)):
+            out.append(r)
+            continue
+        more = judge(f, ev).judgements
+        js = dict(r.judgements)
+        for label in todo:
+            if label in more:
+                js[label] = with_larger_n(js[label], more[label], _n_text(seeds, f.worlds))
+        out.append(dataclasses.replace(r, judgements=js))
+    return out
+
+
 def run_findings(runner, settings, traps_study, sizes, fig=None):
-    """Every finding's experiments and verdicts, in report order. ``fig``: figure name -> path
-    (the figures are drawn there), or None to judge without drawing."""
+    """Every finding's experiments and verdicts, in report order (an inconclusive row also at
+    the larger n of :func:`extend_inconclusive`). ``fig``: figure name -> path (the figures are
+    drawn there), or None to judge without drawing."""
     ev = Evidence(runner, settings, traps_study, sizes)
-    out = [judge(f, ev) for f in FINDINGS]
+    out = extend_inconclusive([judge(f, ev) for f in FINDINGS], runner, settings, traps_study,
+                              sizes)
     if fig is not None:
         F.draw_findings(ev, [f for finding in FINDINGS for f in finding.figures], fig)
     return out

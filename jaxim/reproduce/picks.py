@@ -89,16 +89,55 @@ def is_better(d: stats.Interval, sign: int) -> bool:
     return is_worse(d, -sign)
 
 
-def _verdict(diffs, crit=None):
-    """"at least as good on every measure", or the measures on which the pick is worse and,
-    as the reason the criterion still preferred it, those on which it is better. ``crit``:
-    (name, paired difference of the criterion's score on the same seeds), named where no
-    thesis measure is better: then the criterion alone preferred the pick, or (its difference
-    inside its interval too) nothing did on fresh seeds, the winner's curse of the study."""
+#: Non-inferiority margins: how much worse than the thesis's setting a pick may be on each
+#: measure and still count as "at least as good". Final return: 5% of the world's largest
+#: terminal reward; final steps: 10% of the thesis's setting's mean final steps; time-outs: 2
+#: points of the final episodes; relocations: 1 (the thesis counts 19 as "the optimum");
+#: converged seeds: 10 points.
+MARGINS = {"final return": ("reward", 0.05), "final steps": ("thesis", 0.10),
+           "final time-outs": ("abs", 0.02), "relocations": ("abs", 1.0),
+           "converged": ("abs", 0.10)}
+
+
+def margin(name, env, thesis_values) -> float:
+    """The non-inferiority margin of measure ``name`` (:data:`MARGINS`) in its own units, for
+    world ``env`` and the thesis's setting's per-run values ``thesis_values``."""
+    kind, m = MARGINS[name]
+    if kind == "reward":
+        return m * float(np.max(env.terminal_rewards))
+    if kind == "thesis":
+        return m * abs(float(np.mean(thesis_values)))
+    return m
+
+
+def worse_allowed(d: stats.Interval, sign: int) -> float:
+    """How much worse than the thesis a paired difference ``d`` still allows: the bound on the
+    worse side of 0, as a positive amount (0 if the whole interval is on the better side)."""
+    bound = (d.value if d.constant else d.low) if sign > 0 else (
+        d.value if d.constant else d.high)
+    return max(0.0, -bound if sign > 0 else bound)
+
+
+def _verdict(diffs, crit=None, margins=None):
+    """"at least as good on every measure" (within each measure's non-inferiority margin of
+    ``margins``, name -> margin; None: a margin of 0), or the measures on which the pick is worse
+    (interval beyond 0 on the worse side) and those on which it is undecided (the interval
+    allows more than the margin worse: by how much) and, as the reason the criterion still
+    preferred it, those on which it is better. ``crit``: (name, paired difference of the
+    criterion's score on the same seeds), named where no thesis measure is better: then the
+    criterion alone preferred the pick, or (its difference inside its interval too) nothing did
+    on fresh seeds, the winner's curse of the study."""
+    margins = margins or {}
     worse = [f"{k} {itext(d, 1)}" for k, (d, sign) in diffs.items() if is_worse(d, sign)]
-    if not worse:
-        return "at least as good on every measure"
+    open_ = [f"{k} {itext(d, 1)} allows up to {worse_allowed(d, sign):.2f} worse (margin "
+             f"{margins.get(k, 0.0):.2f})" for k, (d, sign) in diffs.items()
+             if not is_worse(d, sign) and 0.0 < worse_allowed(d, sign) >= margins.get(k, 0.0)]
+    if not worse and not open_:
+        return ("at least as good on every measure" + (" (within its non-inferiority margin)"
+                                                       if margins else ""))
     better = [f"{k} {itext(d, 1)}" for k, (d, sign) in diffs.items() if is_better(d, sign)]
+    head = ("**worse**: " + "; ".join(worse) if worse else "") + (
+        ("; " if worse else "") + "**undecided**: " + "; ".join(open_) if open_ else "")
     if better:
         why = "; ".join(better)
     elif crit is None:
@@ -110,7 +149,7 @@ def _verdict(diffs, crit=None):
         why = (f"nothing: no measure better beyond its interval, nor the criterion's score "
                f"({crit[0]} {itext(crit[1], 2)}), so the study's pick does not hold on fresh "
                f"seeds (the winner's curse)")
-    return "**worse**: " + "; ".join(worse) + " — traded for: " + why
+    return head + " — traded for: " + why
 
 
 def picks_section(runner, settings, sizes) -> list:
@@ -124,7 +163,11 @@ def picks_section(runner, settings, sizes) -> list:
          "converged seeds (jaxim.study.select's convergence test, Wilson interval). "
          "Differences are chosen "
          "minus thesis, paired by seed; a difference whose 95% interval lies on the worse side "
-         "of 0 is named in the last column. *criterion* columns: the chosen cell's score in the "
+         "of 0 is named in the last column as worse, and one whose interval still allows more "
+         "than the measure's non-inferiority margin worse as undecided, with how much worse it "
+         "allows (margins: final return 5% of the world's largest reward, final steps 10% of "
+         "the thesis's setting's, time-outs 0.02, relocations 1, converged seeds 0.10); only a "
+         "pick within every margin is \"at least as good\". *criterion* columns: the chosen cell's score in the "
          "study and on the fresh seeds (a drop is the winner's curse of picking the best of many "
          f"noisy cells). Where the study ran here, the pick of a second criterion, `{ALTERNATIVE}` "
          f"({CRITERION_TEXT[ALTERNATIVE]}), is shown beside it when it differs. Where a pick is "
@@ -181,8 +224,9 @@ def _row(runner, env, scen, m, names, label, s, study_text, th, r_th) -> str:
         diffs = {k: (stats.paired_difference(MEASURES[k][0](res, env), MEASURES[k][0](r_th, env)),
                      MEASURES[k][2]) for k in names}
         crit = (name, stats.paired_difference(score, run_scores(r_th, env, name)[0]))
+        margins = {k: margin(k, env, MEASURES[k][0](r_th, env)) for k in names}
         cells += ["; ".join(f"{k} {itext(d, 1)}" for k, (d, _) in diffs.items()),
-                  _verdict(diffs, crit)]
+                  _verdict(diffs, crit, margins)]
     return "| " + " | ".join(cells) + " |"
 
 

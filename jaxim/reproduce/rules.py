@@ -1,30 +1,40 @@
 """The verdict rules: pure functions from result arrays to a :class:`Judgement`.
 
-Each rule's docstring is printed in the report as its rule, so it states every condition and
-threshold. Rules that compare methods (or settings) take per-run arrays of runs on the same
-seeds and hold only where the paired difference's 95% interval excludes 0
-(:func:`jaxim.stats.paired_difference`); absolute claims use Student-t means over runs, fractions
-of runs Wilson intervals, each printed with its n.
+Each rule's docstring is printed in the report as its rule, so it states every condition, the
+region its interval must lie in, and the thesis's words each threshold comes from. A rule
+splits its claim into :class:`~jaxim.reproduce.verdicts.Condition` s and decides it by their
+intervals alone (:func:`~jaxim.reproduce.verdicts.judged`): reproduced when every interval lies
+inside its region, contradicted when one lies outside, inconclusive when one straddles an edge.
+Comparisons take per-run arrays of runs on the same seeds and use the paired difference
+(:func:`jaxim.stats.paired_difference`); absolute claims Student-t means over runs, fractions of
+runs Wilson intervals, episodes a bootstrap over runs, each printed with its n.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .. import thesis
-from ..stats import fraction_interval, paired_difference
-from .verdicts import (NOT, PARTLY, REPRODUCED, Judgement, best_cell, best_cells, bootstrap_ci,
-                       cell_means, combine, final_mean, fmt_ci_ep, fmt_ep, grade, interval, itext,
-                       run_settle, settle_episode, steps_interval, trailing_mean, yes)
+from .verdicts import (CONTRADICTED, INCONCLUSIVE, REPRODUCED, Condition, Judgement, best_cell,
+                       best_cells, bootstrap_condition, cell_means, final_mean, fmt_ep,
+                       fraction_condition, interval,
+                       itext, judged, mean_condition, paired_condition, run_settle,
+                       settle_episode, steps_interval, trailing_mean)
+
+INF = math.inf
 
 
 def rule_gridworld(steps, optimum: int, conv_by: int = 60, factor: float = 1.5,
                    extra_max: int = 6) -> Judgement:
-    """F1. Convergence episode: the first episode from which the mean-over-runs steps curve stays
-    within ``factor`` x its final level (mean of the last 20%); bootstrap CI over runs. Final path:
-    median over runs of each run's median steps in the last 20%. Reproduced if it converges by
-    episode ``conv_by`` (the thesis: ~30, allowed up to 2x) and the final path is longer than the
-    optimum by 1 to ``extra_max`` steps (the thesis: 22 vs 19); partly if one of the two."""
+    """F1. (1) Convergence episode: the first episode from which the mean-over-runs steps curve
+    stays within ``factor`` x its final level (mean of the last 20%), with its bootstrap 95%
+    interval over runs, in (-inf, ``conv_by`` + 0.5): "reaches convergence at about 30 episodes"
+    (Fig A.2), "about" read as up to twice, 60. (2) Final path: the mean over runs of each run's
+    median steps in the last 20% (bootstrap interval) in (``optimum``, ``optimum`` +
+    ``extra_max``]: "22 actions 3 time-steps away from the optimum of 19" (Fig 4.1), read as
+    longer than the optimum by 1 to 6 steps (twice the thesis's 3)."""
     steps = np.asarray(steps, float)
     k = thesis.final_window(steps.shape[1])
 
@@ -32,135 +42,125 @@ def rule_gridworld(steps, optimum: int, conv_by: int = 60, factor: float = 1.5,
         curve = s.mean(axis=0)
         return settle_episode(curve <= factor * curve[-k:].mean())
 
-    c = conv(steps)
-    ci = bootstrap_ci(conv, steps)
-    final_median = float(np.median(np.median(steps[:, -k:], axis=1)))
-    conv_ok = c is not None and c <= conv_by
-    path_ok = optimum < final_median <= optimum + extra_max
-    lines = [f"convergence episode (mean steps stay within {factor}x of the final level): "
-             f"**{fmt_ep(c)}** (n = {steps.shape[0]}; bootstrap 95% CI {fmt_ci_ep(ci)})",
-             f"final steps (last {k} episodes): median {final_median:.1f} (optimum {optimum}); "
-             f"mean {itext(steps_interval(final_mean(steps)), 1)} (bootstrap)"]
-    reason = (f"converges by episode {fmt_ep(c)} ({'<=' if conv_ok else 'not <='} {conv_by}); "
-              f"final median path {final_median:.1f} vs optimum {optimum} "
-              f"({'within' if path_ok else 'outside'} +1..+{extra_max})")
-    return Judgement(grade(conv_ok and path_ok, conv_ok or path_ok), reason, lines,
-                     f"convergence episode {fmt_ep(c)} (n = {steps.shape[0]}; bootstrap "
-                     f"{fmt_ci_ep(ci)})")
+    per_run = np.median(steps[:, -k:], axis=1)
+    cs = [bootstrap_condition("convergence episode", conv, (steps,), high=conv_by + 0.5,
+                              words="reaches convergence at about 30 episodes of learning",
+                              tolerance=f"about 30: up to {conv_by}", digits=0),
+          Condition("final path (per-run median steps, last 20%)", steps_interval(per_run),
+                    optimum, optimum + extra_max + 0.5,
+                    words="with 22 actions 3 time-steps away from the optimum of 19 actions",
+                    tolerance=f"1 to {extra_max} steps above the optimum {optimum}", digits=1)]
+    return judged(cs, [f"convergence episode (mean steps stay within {factor}x of the final "
+                       f"level): {fmt_ep(conv(steps))}"])
 
 
-def rule_converges_to(fractions: dict, target: str, threshold: float = 0.8,
-                      partial: float = 0.5) -> Judgement:
+def rule_converges_to(fractions: dict, target: str, threshold: float = 0.8) -> Judgement:
     """'Method m converges to target': per run, the fraction of the last 20% of episodes ending
-    at the target; a method reproduces if the mean over runs >= ``threshold``, partly if >=
-    ``partial``; the finding combines its methods (all -> reproduced, none -> not)."""
-    lines, vs, parts, ivs = [], [], [], {}
-    for m, f in fractions.items():
-        iv = ivs[m] = interval(f, unit=True)
-        vs.append(grade(iv.value >= threshold, iv.value >= partial))
-        lines.append(f"{m.upper()}: fraction of the last 20% of episodes ending at {target} "
-                     f"**{itext(iv)}**")
-        parts.append(f"{m.upper()} {iv.value:.2f}")
-    worst = min(ivs, key=lambda m: ivs[m].value)
-    return Judgement(combine(vs), f"{', '.join(parts)} (threshold {threshold}, partly from "
-                                  f"{partial})", lines,
-                     f"lowest: {worst.upper()} {itext(ivs[worst])}")
+    at the target; for every method its mean over runs (Student-t, Wilson where every run is 0
+    or 1) in (``threshold``, inf): "converge" read as more than 0.8 of the final episodes, the
+    share the study's convergence test asks of a run (docs/design.md §3.9). The claim holds for
+    every method named or not at all."""
+    cs = [mean_condition(f"{m.upper()} fraction of final episodes at {target}", f, threshold,
+                         INF, unit=True, tolerance=f"converge: > {threshold} of the last 20%")
+          for m, f in fractions.items()]
+    return judged(cs)
 
 
 def rule_converges_by(hit, by: int, slack: float = 1.5, threshold: float = 0.8,
-                      partial: float = 0.5, window: int = 10) -> Judgement:
-    """F2b. ``hit`` [runs, E]: episode ended at the target. Final fraction: per run over the last
-    20%. Convergence episode: the first from which the 10-episode moving average of the mean hit
-    rate stays >= 0.8 x its final level. Reproduced if the final fraction >= ``threshold`` and
-    the convergence episode <= ``slack`` x ``by``; partly if the final fraction >= ``partial``."""
+                      window: int = 10) -> Judgement:
+    """F2b. ``hit`` [runs, E]: episode ended at the target. (1) The final fraction (per run over
+    the last 20%, mean over runs) in (``threshold``, inf): "converge" as more than 0.8 of the
+    final episodes. (2) The convergence episode, the first from which the 10-episode moving
+    average of the mean hit rate stays >= 0.8 x its final level, with its bootstrap interval, in
+    (-inf, ``slack`` x ``by``): "at about 120 episodes", "about" read as up to 1.5 x 120."""
     hit = np.asarray(hit, float)
     k = thesis.final_window(hit.shape[1])
-    iv = interval(final_mean(hit), unit=True)
 
     def conv(x):
         ma = trailing_mean(x.mean(axis=0), window)
         fin = x[:, -k:].mean()
         return settle_episode(ma >= 0.8 * fin) if fin > 0 else None
 
-    c = conv(hit)
-    ci = bootstrap_ci(conv, hit)
-    limit = slack * by
-    lines = [f"final fraction ending at the target (last {k} episodes): **{itext(iv)}**",
-             f"convergence episode ({window}-episode mean hit rate stays >= 0.8 x final): "
-             f"**{fmt_ep(c)}** (n = {hit.shape[0]}; bootstrap 95% CI {fmt_ci_ep(ci)})"]
-    early = c is not None and c <= limit
-    v = grade(iv.value >= threshold and early, iv.value >= partial)
-    reason = (f"final fraction {iv.value:.2f} (threshold {threshold}), converged at episode "
-              f"{fmt_ep(c)} (limit {limit:.0f} = {slack} x {by})")
-    return Judgement(v, reason, lines, f"final fraction {itext(iv)}")
+    words = ("The IM approach is able to converge towards the higher reward of +100 at about "
+             "120 episodes of learning")
+    cs = [mean_condition("final fraction at the target", final_mean(hit), threshold, INF,
+                         unit=True, words=words, tolerance=f"converge: > {threshold}"),
+          bootstrap_condition("convergence episode", conv, (hit,), high=slack * by, words=words,
+                              tolerance=f"about {by}: up to {slack * by:.0f}", digits=0)]
+    return judged(cs)
 
 
 def rule_rise_and_fall(hit, window=(60, 170), rise: float = 0.5, drop: float = 0.2,
                        smooth: int = 10) -> Judgement:
     """F2c. ``hit`` [runs, E]: episode ended at T0. The 10-episode moving average of the mean hit
-    rate peaks at episode p with value P; final level F: mean of the last 20%. 'Follows IM'
-    means P >= ``rise``; 'turns away around 100-130' means p in ``window`` and F <= P - ``drop``.
-    Both: reproduced; only one of the two: partly; else not."""
+    rate peaks at episode p with value P; F is the final level (mean of the last 20%); each with
+    its bootstrap interval over runs. (1) P in (``rise``, inf): "does follow the IM approach",
+    read as reaching T0 in more than half the episodes at its peak; (2) p in ``window``:
+    "starts to avoid the higher reward at about 100 episodes", "starts to diverge at about 130",
+    read as 60 to 170; (3) P - F in (``drop``, inf): it turns away by more than 0.2."""
     hit = np.asarray(hit, float)
     k = thesis.final_window(hit.shape[1])
-    ma = trailing_mean(hit.mean(axis=0), smooth)
-    p = int(np.argmax(ma))
-    peak = float(ma[p])
-    iv = interval(final_mean(hit), unit=True)
-    rises = peak >= rise
-    in_window = window[0] <= p <= window[1]
-    falls = in_window and iv.value <= peak - drop
-    lines = [f"peak of the {smooth}-episode mean T0 rate: **{peak:.2f} at episode {p}**",
-             f"final T0 rate (last {k} episodes): **{itext(iv)}**"]
-    reason = (f"peak {peak:.2f} ({'>=' if rises else '<'} {rise}) at episode {p} "
-              f"({'inside' if in_window else 'outside'} {window[0]}-{window[1]}), final "
-              f"{iv.value:.2f} ({'a drop of >=' if falls else 'no drop of'} {drop} after a peak "
-              "in the window)")
-    return Judgement(grade(rises and falls, rises or falls), reason, lines,
-                     f"peak {peak:.2f} at episode {p}; final {itext(iv)}")
+
+    def curve(x):
+        return trailing_mean(x.mean(axis=0), smooth)
+
+    def peak(x):
+        return float(curve(x).max())
+
+    def at(x):
+        return int(np.argmax(curve(x)))
+
+    def fall(x):
+        return peak(x) - float(x[:, -k:].mean())
+
+    follow = "The CPM approach does follow the IM approach delayed first"
+    cs = [bootstrap_condition(f"peak of the {smooth}-episode T0 rate", peak, (hit,), rise, INF,
+                              words=follow, tolerance=f"follows IM: peak > {rise}"),
+          bootstrap_condition("episode of the peak", at, (hit,), window[0] - 0.5,
+                              window[1] + 0.5, words="starts to avoid the higher reward at "
+                              "about 100 episodes; starts to diverge at about 130 episodes",
+                              tolerance=f"about 100-130: {window[0]} to {window[1]}", digits=0),
+          bootstrap_condition("peak minus final T0 rate", fall, (hit,), drop, INF,
+                              words="starts to avoid the higher reward",
+                              tolerance=f"turns away: a drop of more than {drop}")]
+    return judged(cs, [f"final T0 rate (last {k} episodes): "
+                       f"{itext(interval(final_mean(hit), unit=True))}"])
 
 
 def rule_fewer_steps(steps_by_method: dict, method: str = "tde", ratio: float = 0.5) -> Judgement:
-    """F3b. Per run, the mean steps per episode over all episodes; runs paired by seed. For each
-    other method m the paired differences ``method - ratio x m`` and ``method - m``. Reproduced if
-    the 95% interval of the first lies below 0 for every m (fewer than ``ratio`` x the steps);
-    partly if that of the second does for every m (fewer steps); else not."""
+    """F3b. Per run, the mean steps per episode over all episodes ("since learning episode 0");
+    runs paired by seed. For each other method m, the paired difference ``method - ratio x m`` in
+    (-inf, 0): "with less than half of the time-steps required"."""
     base = np.asarray(steps_by_method[method], float).mean(axis=1)
-    lines = [f"{method.upper()} mean steps per episode: {itext(steps_interval(base), 1)} "
-             "(bootstrap)"]
-    half, fewer, diffs = [], [], {}
+    cs, lines = [], []
     for m, s in steps_by_method.items():
         if m == method:
             continue
         other = np.asarray(s, float).mean(axis=1)
-        d_half = paired_difference(base, ratio * other)
-        d_one = paired_difference(base, other)
-        half.append(d_half.high)
-        fewer.append(d_one.high)
-        diffs[m] = d_half
+        cs.append(paired_condition(f"{method.upper()} - {ratio:g} x {m.upper()} steps", base,
+                                   ratio * other, high=0.0, digits=1,
+                                   words="with less than half of the time-steps required, "
+                                         "since learning episode 0",
+                                   tolerance="none: below half, on the mean over all episodes"))
         lines.append(f"{method.upper()} / {m.upper()}: ratio of means "
-                     f"{base.mean() / other.mean():.2f}"
-                     f"; paired {method.upper()} - {ratio:g} x {m.upper()} {itext(d_half, 1)}; "
-                     f"{method.upper()} - {m.upper()} {itext(d_one, 1)}")
-    worst_half, worst_fewer = max(half), max(fewer)
-    v = grade(worst_half < 0, worst_fewer < 0)
-    reason = (f"fewer than {ratio:g} x every other's steps (paired CI below 0): "
-              f"{yes(worst_half < 0)}; fewer steps than every other: {yes(worst_fewer < 0)}")
-    m = max(diffs, key=lambda k: diffs[k].high)
-    return Judgement(v, reason, lines, f"weakest: {method.upper()} - {ratio:g} x {m.upper()} "
-                                       f"{itext(diffs[m], 1)}")
+                     f"{base.mean() / other.mean():.2f}")
+    return judged(cs, [f"{method.upper()} mean steps per episode: "
+                       f"{itext(steps_interval(base), 1)} (bootstrap)"] + lines)
 
 
 def rule_study_preference(returns, axes: dict, eps_min: float = 0.05,
                           gamma_best: float = 1.0) -> Judgement:
     """F3c. ``returns`` [epsilon, alpha, gamma, seed, E] of the parameter study (common seeds).
     A parameter value is judged by its best cell (highest mean return over episodes and seeds
-    over the other parameters), never by an average that includes alpha = 0. 'High epsilon': the
-    best cell with epsilon >= ``eps_min`` beats the best cell with a smaller epsilon (paired over
-    seeds, 95% interval above 0); 'gamma = 1': the best cell with gamma = ``gamma_best`` beats
-    the best with another gamma likewise. Both: reproduced; one: partly; else not."""
+    over the other parameters), never by an average that includes alpha = 0. (1) 'High
+    epsilon': the best cell with epsilon >= ``eps_min`` minus the best cell with a smaller
+    epsilon, paired over seeds, in (0, inf): "a very high rate of random exploration (ϵ ≥
+    0.05)"; (2) 'gamma = 1': the best cell with gamma = ``gamma_best`` minus the best with another
+    gamma likewise: "The best results are observed for γ = 1.0"."""
     cells, names, value = cell_means(returns, axes)
-    lines, ok, prim = [], {}, []
+    lines, cs = [], []
+    words = {"epsilon": "using a very high rate of random exploration (ϵ ≥ 0.05)",
+             "gamma": "The best results are observed for γ = 1.0"}
     for name, good in (("epsilon", value["epsilon"] >= eps_min),
                        ("gamma", np.isclose(value["gamma"], gamma_best))):
         best = []
@@ -170,17 +170,12 @@ def rule_study_preference(returns, axes: dict, eps_min: float = 0.05,
         lines.append(f"best cell per {name}: " + "; ".join(best))
         hi, lo = best_cell(cells, names, axes, good), best_cell(cells, names, axes, ~good)
         if hi is None or lo is None:
-            ok[name] = False
+            lines.append(f"{name}: the grid has no cell on one side; not judged")
             continue
-        d = paired_difference(cells[hi[0]], cells[lo[0]])
-        ok[name] = d.low > 0
-        prim.append(f"{name} {itext(d, 1)}")
-        lines.append(f"{name}: best preferred cell minus best other cell, paired over seeds: "
-                     f"{itext(d, 1)}")
-    v = grade(ok["epsilon"] and ok["gamma"], ok["epsilon"] or ok["gamma"])
-    return Judgement(v, f"best cell with epsilon >= {eps_min} beats the rest: "
-                        f"{yes(ok['epsilon'])}; best cell with gamma = {gamma_best:g} beats the "
-                        f"rest: {yes(ok['gamma'])}", lines, "; ".join(prim))
+        cs.append(paired_condition(f"{name}: best preferred cell - best other cell",
+                                   cells[hi[0]], cells[lo[0]], low=0.0, digits=1,
+                                   words=words[name], tolerance="none: better, paired by seed"))
+    return judged(cs, lines)
 
 
 def rule_relocations(relocations: dict, all_moves: dict, steps: dict, returns: dict,
@@ -188,151 +183,151 @@ def rule_relocations(relocations: dict, all_moves: dict, steps: dict, returns: d
                      min_steps: float = 500.0) -> Judgement:
     """F4. Per run: relocations the agent could exploit (every move but the final episode's, as
     the thesis counts: ``relocations``; ``all_moves`` is shown beside it), mean steps per
-    episode and mean external return per episode (all episodes); runs paired by seed. (1) Every
-    method but ``excluded`` reaches a mean of at least ``optimum - shortfall`` relocations;
-    (2) each of them needs a mean of at least ``min_steps`` steps; (3) ``excluded`` "performs
-    surprisingly bad": it relocates less than each other method *and* earns a lower return than
-    each (both paired 95% intervals below 0). Reproduced if all three hold; partly if (1) and
-    one of (2), (3) hold, or (3) alone; else not."""
-    lines, worst = [], {}
-    reloc_ok = steps_ok = fewer = poorer = True
+    episode over all episodes, and the end-of-run return (mean external return of the last 20%);
+    runs paired by seed. For every method but ``excluded``: (1) mean relocations in (``optimum``
+    - ``shortfall``, inf): "able to reposition the terminal state 19 times which is the
+    optimum", within one of it; (2) mean steps per episode in (``min_steps``, inf): "they need
+    500 or more time-steps in every episode". And ``excluded`` "performs surprisingly bad":
+    (3) its relocations minus each other's, paired, in (-inf, 0), and (4) its end-of-run return
+    minus each other's, paired, in (-inf, 0) (the end of the run, where the thesis's Fig 4.4
+    curves have settled)."""
+    lines, cs = [], []
     base = np.asarray(relocations[excluded], float)
-    base_ret = np.asarray(returns[excluded], float).mean(axis=1)
+    base_ret = final_mean(returns[excluded])
+    bad = "While all other algorithms perform very well on this domain ..., TDE performs " \
+          "surprisingly bad"
     for m in relocations:
-        r = interval(relocations[m])
-        s = steps_interval(np.asarray(steps[m], float).mean(axis=1))
-        g = interval(np.asarray(returns[m], float).mean(axis=1))
-        lines.append(f"{m.upper()}: relocations per run **{itext(r)}** (all moves "
-                     f"{itext(interval(all_moves[m]))}), mean steps per episode "
-                     f"**{itext(s, 0)}** (bootstrap), mean return per episode **{itext(g)}**")
+        lines.append(f"{m.upper()}: relocations per run {itext(interval(relocations[m]))} (all "
+                     f"moves {itext(interval(all_moves[m]))}), mean steps per episode "
+                     f"{itext(steps_interval(np.asarray(steps[m], float).mean(axis=1)), 0)} "
+                     f"(bootstrap), final return {itext(interval(final_mean(returns[m])))}")
         if m == excluded:
             continue
-        reloc_ok &= r.value >= optimum - shortfall
-        steps_ok &= s.value >= min_steps
-        d = paired_difference(base, relocations[m])
-        dr = paired_difference(base_ret, np.asarray(returns[m], float).mean(axis=1))
-        fewer &= d.high < 0
-        poorer &= dr.high < 0
-        worst.setdefault("r", (m, d))
-        worst.setdefault("g", (m, dr))
-        if d.high > worst["r"][1].high:
-            worst["r"] = (m, d)
-        if dr.high > worst["g"][1].high:
-            worst["g"] = (m, dr)
-        lines.append(f"{excluded.upper()} - {m.upper()}, paired: relocations {itext(d)}; "
-                     f"return per episode {itext(dr)}")
-    bad = fewer and poorer
-    v = grade(reloc_ok and steps_ok and bad, (reloc_ok and (steps_ok or bad)) or bad)
-    reason = (f"others relocate >= {optimum - shortfall:g}: {yes(reloc_ok)}; others need >= "
-              f"{min_steps:g} steps: {yes(steps_ok)}; {excluded.upper()} fewer relocations "
-              f"than each other (paired): {yes(fewer)}, lower return than each (paired): "
-              f"{yes(poorer)}")
-    (mr, dr_), (mg, dg) = worst["r"], worst["g"]
-    return Judgement(v, reason, lines, f"weakest {excluded.upper()} - {mr.upper()} relocations "
-                                       f"{itext(dr_)}; {excluded.upper()} - {mg.upper()} return "
-                                       f"{itext(dg)}")
+        cs.append(mean_condition(f"{m.upper()} relocations", relocations[m],
+                                 optimum - shortfall, INF, words="are able to reposition the "
+                                 "terminal state 19 times which is the optimum",
+                                 tolerance=f"within {shortfall:g} of the optimum {optimum}"))
+        per_run_steps = np.asarray(steps[m], float).mean(axis=1)
+        cs.append(Condition(f"{m.upper()} mean steps per episode", steps_interval(per_run_steps),
+                            min_steps, INF, words="they need 500 or more time-steps in every "
+                            "episode of learning", tolerance="none", digits=0))
+        cs.append(paired_condition(f"{excluded.upper()} - {m.upper()} relocations", base,
+                                   relocations[m], high=0.0, words=bad, tolerance="none"))
+        cs.append(paired_condition(f"{excluded.upper()} - {m.upper()} final return", base_ret,
+                                   final_mean(returns[m]), high=0.0, words=bad,
+                                   tolerance="none: lower at the end of the run"))
+    return judged(cs, lines)
 
 
 def rule_higher_around(final_returns: dict, high: tuple, low: tuple, around: float = 50.0,
                        tol: float = 15.0) -> Judgement:
-    """F5b. Per run the mean external return of the last 20%; runs paired by seed. 'Higher': for
-    every method h in ``high`` and every l in ``low`` the paired difference h - l has its 95%
-    interval above 0 (the floor, the smallest lower bound over all pairs, is > 0). 'Around +50':
-    |mean - around| <= ``tol`` for each of ``high``. Both: reproduced; only higher: partly; else
-    not."""
-    lines = [f"{m.upper()}: final return **{itext(interval(v))}**"
-             for m, v in final_returns.items()]
-    lows, diffs = [], []
+    """F5b. Per run the mean external return of the last 20%; runs paired by seed. (1) For every
+    h in ``high`` and l in ``low`` the paired difference h - l in (0, inf): "the superior
+    performance of our IM and CPM approach regarding the observed reward". (2) Each of ``high``'s
+    mean in (``around`` - ``tol``, ``around`` + ``tol``): "only seem to converge towards the
+    medium reward of 50", read as within 15 of 50 (closer to the orange's 50 than to the apple's
+    10 or the banana's 100 once time-outs and bumps are counted)."""
+    cs = []
     for h in high:
         for lo in low:
-            d = paired_difference(final_returns[h], final_returns[lo])
-            lows.append(d.low)
-            diffs.append((d.low, f"{h.upper()} - {lo.upper()} {itext(d)}"))
-            lines.append(f"{h.upper()} - {lo.upper()}, paired: {itext(d)}")
-    floor = min(lows)
-    higher = bool(floor > 0)
-    near = all(abs(interval(final_returns[m]).value - around) <= tol for m in high)
-    reason = (f"{'/'.join(m.upper() for m in high)} above {'/'.join(m.upper() for m in low)} "
-              f"(every paired CI above 0): {yes(higher)}; within ±{tol:g} of {around:g}: "
-              f"{yes(near)}")
-    return Judgement(grade(higher and near, higher), reason, lines,
-                     f"weakest pair: {min(diffs)[1]}")
+            cs.append(paired_condition(f"{h.upper()} - {lo.upper()} final return",
+                                       final_returns[h], final_returns[lo], low=0.0,
+                                       words="the superior performance of our IM and CPM "
+                                             "approach regarding the observed reward",
+                                       tolerance="none"))
+    for h in high:
+        cs.append(mean_condition(f"{h.upper()} final return", final_returns[h], around - tol,
+                                 around + tol, words="these approaches only seem to converge "
+                                 "towards the medium reward of 50",
+                                 tolerance=f"within ±{tol:g} of {around:g}"))
+    return judged(cs, [f"{m.upper()}: final return {itext(interval(v))}"
+                       for m, v in final_returns.items()])
 
 
-def rule_sometimes(any_hit, ever_hit=None) -> Judgement:
-    """F5c. ``any_hit`` [runs]: the run delivered a banana at least once in the window (the last
-    episodes); ``ever_hit`` [runs]: at least once in any episode. 'Sometimes learns' holds where
-    some run still delivers bananas at the end: reproduced if the Wilson 95% interval of that
-    fraction lies above 0 (at least one run; every run is the strongest case, not a weaker
-    one); partly if no run does at the end but some did earlier (learnt, then lost); not if no
-    run ever did."""
-    a = np.asarray(any_hit, bool)
-    ever = a if ever_hit is None else np.asarray(ever_hit, bool) | a
-    iv = fraction_interval(a)
-    k, n, k_ever = int(a.sum()), a.size, int(ever.sum())
-    lines = [f"runs with a banana delivery in the window: **{k} of {n}** (Wilson 95% CI: "
-             f"{itext(iv)}); in any episode: {k_ever} of {n}"]
-    return Judgement(grade(iv.low > 0, k_ever > 0),
-                     f"{k} of {n} runs at the end, {k_ever} of {n} ever (rule: the fraction at "
-                     "the end above 0)", lines, f"runs delivering at the end {itext(iv)}")
+def rule_banana_phase(cpm, sarsa, phase=(100, 250), episodes: int = 300) -> Judgement:
+    """F5c. ``cpm``, ``sarsa`` [runs, E]: the episode ended at the banana merchant, on the same
+    seeds. The mid-run phase is episodes ``phase`` of the thesis's ``episodes`` (scaled to E):
+    "learning a policy which leads the agent towards the banana merchant at about 150 episodes
+    but dismisses it at about 250 episodes" (§4.2) and "trying to learn to get rewarded by the
+    banana merchant (r=+100) between episodes 100 and 200" (Fig A.40), read as 100 to 250.
+    Per run, the banana fraction in the phase and in the last 20%. (1) CPM - SARSA in the phase,
+    paired, in (0, inf): a banana phase SARSA does not have; (2) CPM at the end minus CPM in the
+    phase, paired, in (-inf, 0): then dismissed."""
+    cpm, sarsa = np.asarray(cpm, float), np.asarray(sarsa, float)
+    E = cpm.shape[1]
+    a, b = (int(round(p * E / episodes)) for p in phase)
+    b = max(b, a + 1)
+    mid_c, mid_s = cpm[:, a:b].mean(axis=1), sarsa[:, a:b].mean(axis=1)
+    cs = [paired_condition(f"CPM - SARSA banana fraction, episodes {a}-{b - 1}", mid_c, mid_s,
+                           low=0.0, words="CPM is actually learning a policy which leads the "
+                           "agent towards the banana merchant at about 150 episodes",
+                           tolerance=f"none; the phase read as episodes {phase[0]}-{phase[1]} "
+                                     f"of {episodes}", digits=3),
+          paired_condition("CPM banana fraction, last 20% minus the phase", final_mean(cpm),
+                           mid_c, high=0.0, words="but dismisses it at about 250 episodes",
+                           tolerance="none", digits=3)]
+    return judged(cs, [f"banana fraction in episodes {a}-{b - 1}: CPM "
+                       f"{itext(interval(mid_c, unit=True), 3)}, SARSA "
+                       f"{itext(interval(mid_s, unit=True), 3)}; last 20%: CPM "
+                       f"{itext(interval(final_mean(cpm), unit=True), 3)}"])
 
 
 def rule_push_unstable(banana_base, banana_more, window: int = 50, phase: float = 0.5,
                        lost_share: float = 0.25) -> Judgement:
     """F6. ``banana_*`` [runs, E]: episode ended at the banana merchant, with c = -100 (base) and
-    c = -200, on the same seeds. 'Pushes': the paired difference of the per-run banana fractions
-    over all episodes (c = -200 minus c = -100) has its 95% interval above 0. 'Unstably': of the
-    c = -200 runs with a banana phase (a 50-episode window with >= ``phase`` banana), at least
-    ``lost_share`` end (last 20%) below ``phase``. Reproduced if both; partly if it pushes (an
-    interval that excludes 0) but not unstably; else not (a positive mean difference whose
-    interval includes 0, or banana phases without a push, are no evidence)."""
+    c = -200, on the same seeds. (1) 'Pushes': the per-run banana fraction over all episodes,
+    c = -200 minus c = -100, paired, in (0, inf): "The IM approach is starting to converge
+    towards the highest reward of +100 provided by the banana merchant between episodes 130 and
+    230". (2) 'Unstably': of the c = -200 runs with a banana phase (a 50-episode window with
+    >= ``phase`` banana), the share that end (last 20%) below ``phase``, Wilson interval, in
+    (``lost_share``, inf): "The agent then goes randomly back", read as at least a quarter of
+    the runs that found the banana losing it (the thesis shows one run)."""
     b0 = np.asarray(banana_base, float)
     b1 = np.asarray(banana_more, float)
     E = b1.shape[1]
-    f0, f1 = b0.mean(axis=1), b1.mean(axis=1)
-    d = paired_difference(f1, f0)
-    pushes = bool(d.low > 0)
     w = min(window, E)
     peaks = trailing_mean(b1, w)[:, w - 1:].max(axis=1)
     has_phase = peaks >= phase
-    lost = has_phase & (final_mean(b1) < phase)
-    n_phase, n_lost = int(has_phase.sum()), int(lost.sum())
-    unstable = n_phase > 0 and n_lost / n_phase >= lost_share
-    i0, i1 = interval(f0, unit=True), interval(f1, unit=True)
-    lines = [f"banana fraction over all episodes: c=-100 **{itext(i0, 3)}**, c=-200 "
-             f"**{itext(i1, 3)}**; paired difference {itext(d, 3)}",
-             f"c=-200 runs with a banana phase ({w}-episode window >= {phase}): {n_phase}; of "
-             f"those ending below {phase} in the last {thesis.final_window(E)} episodes: "
-             f"{n_lost}"]
-    reason = (f"push (paired difference CI above 0): {yes(pushes)}; unstable (>= "
-              f"{lost_share:.0%} of banana-phase runs lose it): {yes(unstable)}")
-    return Judgement(grade(pushes and unstable, pushes), reason, lines,
-                     f"banana fraction c=-200 minus c=-100, paired {itext(d, 3)}; "
-                     f"{n_lost} of {n_phase} banana-phase runs lost it")
+    lost = (final_mean(b1) < phase)[has_phase]
+    cs = [paired_condition("banana fraction, c=-200 minus c=-100", b1.mean(axis=1),
+                           b0.mean(axis=1), low=0.0, words="The IM approach is starting to "
+                           "converge towards the highest reward of +100 provided by the banana "
+                           "merchant", tolerance="none", digits=3),
+          fraction_condition(f"share of the {int(has_phase.sum())} banana-phase runs (c=-200) "
+                             "that lose it", lost, lost_share, INF,
+                             words="The agent then goes randomly back",
+                             tolerance=f"at least {lost_share:.0%} of them")]
+    return judged(cs, [f"banana fraction over all episodes: c=-100 "
+                       f"{itext(interval(b0.mean(axis=1), unit=True), 3)}, c=-200 "
+                       f"{itext(interval(b1.mean(axis=1), unit=True), 3)}"])
 
 
 def rule_faster(pairs: dict, window: int = 10, tol: float = 0.1) -> Judgement:
     """F7. ``pairs``: scenario -> (CM returns [runs, E], SARSA returns [runs, E]) on the same
     seeds. Per run, the convergence episode: the first from which its ``window``-episode moving
     average return stays >= its final level (last 20%) minus ``tol`` x |final| minus 0.5 (E if
-    never). CM is faster in a scenario if the paired difference CM - SARSA has its 95% interval
-    below 0. Reproduced if faster in every scenario; partly if in some; else not."""
-    lines, wins, prim = [], [], []
+    never). In every scenario, CM - SARSA paired in (-inf, 0): "at best a faster convergence than
+    SARSA towards the same reward in scenario 1 and scenario 4"."""
+    cs, lines = [], []
     for scen, (cm, sa) in pairs.items():
         c1, c0 = run_settle(cm, window, tol), run_settle(sa, window, tol)
-        d = paired_difference(c1, c0)
-        fin = paired_difference(final_mean(cm), final_mean(sa))
-        wins.append(bool(d.high < 0))
-        prim.append(f"{scen} CM - SARSA {itext(d, 1)}")
-        lines.append(f"{scen}: convergence episode per run, CM **{itext(interval(c1), 1)}**, "
-                     f"SARSA **{itext(interval(c0), 1)}**; CM - SARSA paired {itext(d, 1)} "
-                     f"(final return CM - SARSA {itext(fin, 1)})")
-    return Judgement(grade(all(wins), any(wins)), f"CM earlier (paired CI below 0) in "
-                                                  f"{sum(wins)} of {len(wins)} scenarios", lines,
-                     "; ".join(prim))
+        cs.append(paired_condition(f"{scen}: CM - SARSA convergence episode", c1, c0, high=0.0,
+                                   words="at best a faster convergence than SARSA towards the "
+                                         "same reward in scenario 1 and scenario 4",
+                                   tolerance="none", digits=1))
+        lines.append(f"{scen}: convergence episode per run, CM {itext(interval(c1), 1)}, SARSA "
+                     f"{itext(interval(c0), 1)}; final return CM - SARSA "
+                     f"{itext(interval(final_mean(cm) - final_mean(sa)), 1)}")
+    return judged(cs, lines)
 
 
-__all__ = ["NOT", "PARTLY", "REPRODUCED", "rule_converges_by", "rule_converges_to",
-           "rule_faster", "rule_fewer_steps", "rule_gridworld", "rule_higher_around",
-           "rule_push_unstable", "rule_relocations", "rule_rise_and_fall", "rule_sometimes",
-           "rule_study_preference"]
+from .claims import (rule_as_bad_as, rule_bit_later, rule_converges_only_in,  # noqa: E402
+                     rule_far_from_optimal, rule_less_variance, rule_misachievement_range,
+                     rule_no_better_then_worse, rule_reaches_with_exploration)
+
+__all__ = ["CONTRADICTED", "INCONCLUSIVE", "REPRODUCED", "rule_as_bad_as", "rule_banana_phase",
+           "rule_bit_later", "rule_converges_by", "rule_converges_only_in", "rule_converges_to",
+           "rule_far_from_optimal", "rule_faster", "rule_fewer_steps", "rule_gridworld",
+           "rule_higher_around", "rule_less_variance", "rule_misachievement_range",
+           "rule_no_better_then_worse", "rule_push_unstable", "rule_reaches_with_exploration",
+           "rule_relocations", "rule_rise_and_fall", "rule_study_preference"]

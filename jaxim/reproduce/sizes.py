@@ -30,14 +30,17 @@ class ReportSizes:
     comparison ``eval_seeds``, episodes, horizon and grid), the seeds of the sensitivity,
     count-bonus and two-goals c-sweep runs (``sens_seeds``), the ``bands`` of ranged
     misachievement, ``trim`` (only the first case of each sensitivity block and one layout
-    variant: the quick report's fewer compiles), and ``study_horizon`` (the parameter study's
-    horizon; None: each world's ``horizon``, as the study's own command line runs it)."""
+    variant: the quick report's fewer compiles), ``study_horizon`` (the parameter study's
+    horizon; None: each world's ``horizon``, as the study's own command line runs it) and
+    ``more_seeds``: a finding that is inconclusive at the comparisons' ``eval_seeds`` is judged
+    again on up to ``more_seeds`` x as many (:meth:`seed_cap`; 1: never)."""
 
     worlds: Mapping[str, Sizes]
     sens_seeds: int
     bands: tuple
     trim: bool = False
     study_horizon: int | None = None
+    more_seeds: int = 1
 
     def __post_init__(self):
         worlds = dict(self.worlds)
@@ -54,6 +57,7 @@ class ReportSizes:
         _positive("sens_seeds", self.sens_seeds)
         if self.study_horizon is not None:
             _positive("study_horizon", self.study_horizon)
+        _positive("more_seeds", self.more_seeds)
         if not isinstance(self.trim, bool):
             raise TypeError(f"trim must be True or False, got {self.trim!r}")
 
@@ -61,9 +65,11 @@ class ReportSizes:
     def thesis(cls) -> "ReportSizes":
         """The thesis's sizes in every world (:meth:`Sizes.thesis`: its episodes, comparison
         seeds, horizon and appendix grid), the sensitivity runs on as many seeds as a setting
-        of the parameter study, and bands 0, 2 and 5."""
+        of the parameter study, bands 0, 2 and 5, and an inconclusive verdict judged again on
+        four times the comparison seeds (200 per method, 80 on the market)."""
         worlds = {w: Sizes.thesis(w) for w in WORLDS}
-        return cls(worlds=worlds, sens_seeds=thesis.STUDY_SEEDS, bands=(0.0, 2.0, 5.0))
+        return cls(worlds=worlds, sens_seeds=thesis.STUDY_SEEDS, bands=(0.0, 2.0, 5.0),
+                   more_seeds=4)
 
     @classmethod
     def quick(cls) -> "ReportSizes":
@@ -80,6 +86,11 @@ class ReportSizes:
             raise ValueError(f"no sizes for world {world!r}; the report's worlds are "
                              f"{', '.join(WORLDS)}")
         return self.worlds[world]
+
+    def seed_cap(self, world: str) -> int:
+        """The most comparison seeds an inconclusive verdict on ``world`` is judged on:
+        ``more_seeds`` x its ``eval_seeds``."""
+        return self.more_seeds * self.of(world).eval_seeds
 
     def study(self, world: str) -> Sizes:
         """The sizes the parameter study of ``world`` runs at: :meth:`of`, at ``study_horizon``
@@ -126,6 +137,8 @@ class ReportSizes:
                 f"{self.per_world_text('episodes')}, horizon {self.per_world_text('horizon')} — "
                 f"sensitivity seeds {self.sens_seeds}, bands "
                 + ", ".join(f"{b:g}" for b in self.bands)
+                + (f", inconclusive verdicts again on up to {self.more_seeds}x the eval seeds"
+                   if self.more_seeds > 1 else "")
                 + (", one case per sensitivity block" if self.trim else ""))
 
 

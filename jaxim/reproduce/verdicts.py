@@ -1,47 +1,185 @@
 """What a rule returns, and the curve measurements the rules share (no JAX, no I/O).
 
-Every interval comes from :mod:`jaxim.stats` (Student-t for means over runs, Wilson for
-fractions, the paired difference for comparisons on common seeds) and is printed with its n.
+A verdict is decided by intervals only. Each claim is split into :class:`Condition` s: an
+interval (Student-t for means over runs, Wilson for fractions, the paired difference for
+comparisons on common seeds, a bootstrap for episodes) and the region the claim puts it in,
+with the thesis's words the region comes from and the tolerance read into them. A condition is
+*reproduced* when its interval lies inside the region, *contradicted* when it lies outside, and
+*inconclusive* when it straddles an edge; a claim's verdict is :func:`conjoin` of its
+conditions. Every condition also carries the smallest difference its n detects (80% power, 5%
+two-sided), so an inconclusive verdict says how large an effect the data could have missed.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
 from .. import thesis
-from ..stats import Interval, bootstrap_interval, mean_interval
+from ..stats import (Interval, bootstrap_interval, detectable_difference, fraction_interval,
+                     mean_interval, paired_difference)
 
-REPRODUCED, PARTLY, NOT = "reproduced", "partly", "not reproduced"
-VERDICTS = (REPRODUCED, PARTLY, NOT)
+REPRODUCED, CONTRADICTED, INCONCLUSIVE = "reproduced", "contradicted", "inconclusive"
+VERDICTS = (REPRODUCED, CONTRADICTED, INCONCLUSIVE)
+
+
+def decide(iv: Interval, low: float = -math.inf, high: float = math.inf) -> str:
+    """The outcome of interval ``iv`` against the open region ``(low, high)`` of a claim:
+    reproduced if ``low < iv.low`` and ``iv.high < high`` (inside), contradicted if
+    ``iv.high <= low`` or ``iv.low >= high`` (no point of it inside), else inconclusive. A
+    sample with no variation (:attr:`Interval.constant`) is decided by its value; a missing
+    interval (one run, NaN bounds) is inconclusive."""
+    if not low < high:
+        raise ValueError(f"a claim's region needs low < high, got ({low!r}, {high!r})")
+    lo, hi = (iv.value, iv.value) if iv.constant else (iv.low, iv.high)
+    if np.isnan(lo) or np.isnan(hi):
+        return INCONCLUSIVE
+    if low < lo and hi < high:
+        return REPRODUCED
+    if hi <= low or lo >= high:
+        return CONTRADICTED
+    return INCONCLUSIVE
+
+
+def conjoin(outcomes) -> str:
+    """A claim made of several conditions: contradicted if any is, reproduced if all are, else
+    inconclusive (an empty list is inconclusive: nothing was judged)."""
+    outcomes = list(outcomes)
+    if any(o == CONTRADICTED for o in outcomes):
+        return CONTRADICTED
+    if outcomes and all(o == REPRODUCED for o in outcomes):
+        return REPRODUCED
+    return INCONCLUSIVE
+
+
+def _bound(x: float) -> str:
+    return "-∞" if x == -math.inf else "∞" if x == math.inf else f"{x:g}"
+
+
+def _region(low, high, digits=2) -> str:
+    """``(low, high)`` as the report prints a claim's open region."""
+    del digits
+    return f"({_bound(low)}, {_bound(high)})"
+
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    """One part of a claim: ``name``, its ``interval``, the open region ``(low, high)`` the claim
+    puts it in, ``words`` (the thesis's words the region comes from), ``tolerance`` (how the
+    region reads those words), ``sd`` (the spread of the per-run values behind the interval, for
+    :attr:`detects`; None: not a mean over runs) and ``digits`` to print."""
+
+    name: str
+    interval: Interval
+    low: float = -math.inf
+    high: float = math.inf
+    words: str = ""
+    tolerance: str = ""
+    sd: float | None = None
+    digits: int = 2
+
+    def __post_init__(self):
+        if not self.low < self.high:
+            raise ValueError(f"condition {self.name!r}: region needs low < high, got "
+                             f"({self.low!r}, {self.high!r})")
+
+    @property
+    def outcome(self) -> str:
+        return decide(self.interval, self.low, self.high)
+
+    @property
+    def detects(self) -> float | None:
+        """The smallest difference in its mean that the condition's n detects (80% power, 5%
+        two-sided; :func:`jaxim.stats.detectable_difference`), None where it is not a mean."""
+        if self.sd is None:
+            return None
+        return detectable_difference(self.sd, self.interval.n)
+
+    def text(self) -> str:
+        det = self.detects
+        return (f"{self.name}: {self.interval.text(self.digits)} in "
+                f"{_region(self.low, self.high, self.digits)}? **{self.outcome}**"
+                + (f" (detects differences of {det:.{self.digits}f} at n = "
+                   f"{self.interval.n})" if det is not None and np.isfinite(det) else "")
+                + (f" — tolerance: {self.tolerance}" if self.tolerance else "")
+                + (f" — thesis: \"{self.words}\"" if self.words else ""))
+
+
+def _sd(x) -> float | None:
+    x = np.asarray(x, float).ravel()
+    return float(np.std(x, ddof=1)) if x.size > 1 else None
+
+
+def mean_condition(name, x, low=-math.inf, high=math.inf, unit=False, **kw) -> Condition:
+    """A condition on the mean of per-run values ``x`` (Student-t; ``unit``: fractions)."""
+    return Condition(name, interval(x, unit=unit), low, high, sd=_sd(x), **kw)
+
+
+def paired_condition(name, a, b, low=-math.inf, high=math.inf, **kw) -> Condition:
+    """A condition on the mean of ``a - b`` over runs paired by seed."""
+    d = np.asarray(a, float).ravel() - np.asarray(b, float).ravel()
+    return Condition(name, paired_difference(a, b), low, high, sd=_sd(d), **kw)
+
+
+def fraction_condition(name, ok, low=-math.inf, high=math.inf, **kw) -> Condition:
+    """A condition on the share of runs for which ``ok`` holds (Wilson interval)."""
+    ok = np.asarray(ok, bool).ravel()
+    p = ok.mean() if ok.size else 0.0
+    return Condition(name, fraction_interval(ok), low, high,
+                     sd=float(np.sqrt(p * (1 - p))) if ok.size > 1 else None, **kw)
+
+
+def bootstrap_condition(name, stat, arrays, low=-math.inf, high=math.inf, **kw) -> Condition:
+    """A condition on ``stat(*arrays)`` (runs on the first axis) with its percentile bootstrap
+    interval (:func:`bootstrap_ci`; "never", None, counts as +inf)."""
+    v = stat(*arrays)
+    v = math.inf if v is None else float(v)
+    lo, hi = bootstrap_ci(stat, *arrays)
+    n = int(np.shape(arrays[0])[0])
+    return Condition(name, Interval(v, lo, hi, n), low, high, **kw)
 
 
 @dataclasses.dataclass
 class Judgement:
     """A rule's verdict, the one-line reason naming each condition, the numbers behind it
-    (markdown lines), and ``primary``: the interval the verdict rests on most, with its n (the
-    verdict table prints it)."""
+    (markdown lines), ``primary``: the interval the verdict rests on most, with its n (the
+    verdict table prints it), and the ``conditions`` it was decided on."""
 
     verdict: str
     reason: str
     lines: list
     primary: str = ""
+    conditions: tuple = ()
+    larger: "Judgement | None" = None  # the same claim at the larger n, where it ran
 
 
-def combine(verdicts) -> str:
-    """All reproduced -> reproduced; all not -> not reproduced; else partly."""
-    verdicts = list(verdicts)
-    if all(v == REPRODUCED for v in verdicts):
-        return REPRODUCED
-    if all(v == NOT for v in verdicts):
-        return NOT
-    return PARTLY
+def with_larger_n(j: Judgement, more: Judgement, n_text: str) -> Judgement:
+    """``j`` (judged at the report's n) with ``more`` (the same claim on more seeds, ``n_text``
+    naming its n) beside it: the verdict stays ``j``'s; the reason, lines and primary interval
+    add the larger n's verdict and conditions, each with the difference its n detects."""
+    return dataclasses.replace(
+        j, reason=f"{j.reason}; at {n_text}: {more.verdict}",
+        lines=list(j.lines) + [f"at {n_text} (more seeds, up to the report's cap): "
+                               f"**{more.verdict}**"] + [f"at {n_text}: {c.text()}"
+                                                         for c in more.conditions],
+        primary=f"{j.primary}; at {n_text}: {more.primary} ({more.verdict})", larger=more)
 
 
-def grade(full: bool, some: bool) -> str:
-    """Reproduced if ``full``; partly if ``some``; else not reproduced."""
-    return REPRODUCED if full else PARTLY if some else NOT
+def judged(conditions, lines=(), primary=None) -> Judgement:
+    """The :class:`Judgement` of a claim made of ``conditions``: :func:`conjoin` of their
+    outcomes; the reason names each condition's outcome; the primary interval is the first
+    condition that keeps the verdict from being reproduced (else the first)."""
+    cs = tuple(conditions)
+    verdict = conjoin(c.outcome for c in cs)
+    reason = "; ".join(f"{c.name} {c.interval.text(c.digits)} in "
+                       f"{_region(c.low, c.high, c.digits)}: {c.outcome}" for c in cs)
+    if primary is None:
+        weak = [c for c in cs if c.outcome == CONTRADICTED] or [
+            c for c in cs if c.outcome == INCONCLUSIVE] or list(cs[:1])
+        primary = "" if not weak else f"{weak[0].name} {weak[0].interval.text(weak[0].digits)}"
+    return Judgement(verdict, reason, [c.text() for c in cs] + list(lines), primary, cs)
 
 
 def yes(flag: bool) -> str:
