@@ -427,3 +427,40 @@ def test_use_study_results_reads_the_chosen_settings_and_the_traps_study(tmp_pat
     np.testing.assert_array_equal(r, returns)
     assert axes["seed"] == [0, 1, 2] and axes["epsilon"] == [0.01, 0.1]
     assert not [k for k in fake.requests if k[0] == "traps"]  # nothing run for the traps
+
+
+def test_an_inconclusive_row_is_judged_again_on_the_seed_cap(monkeypatch):
+    """A row inconclusive at the comparison seeds is judged again on ``more_seeds`` x as many
+    (the same base seed), keeping its verdict and adding the larger n's; a decided row, and the
+    rows read from the parameter study, are not re-run."""
+    from jaxim.reproduce import findings as fmod
+    from jaxim.reproduce.verdicts import CONTRADICTED, INCONCLUSIVE, judged, mean_condition
+
+    seen = []
+
+    def rule(**kw):  # inconclusive below 8 runs, reproduced from 8
+        n = len(kw["steps"])
+        seen.append(n)
+        x = np.linspace(-1, 1, n) + (0.1 if n < 8 else 5.0)
+        return judged([mean_condition("x", x, 0.0)])
+
+    monkeypatch.setattr(rules, "rule_gridworld", rule)
+    decided = lambda **kw: judged([mean_condition("y", np.full(3, -1.0), 0.0)])  # noqa: E731
+    monkeypatch.setattr(rules, "rule_converges_to", decided)
+    sizes = dataclasses.replace(_sizes(), more_seeds=2)
+    fake = FakeRunner(sizes)
+    f1 = [f for f in rp.FINDINGS if f.key == "F1"]
+    f2a = [f for f in rp.FINDINGS if f.key == "F2a"]
+    monkeypatch.setattr(fmod, "FINDINGS", tuple(f1 + f2a))
+    out = fmod.run_findings(fake, _settings(), None, sizes, fig=None)
+    assert seen == [4, 4, 8, 8]  # thesis and study rows at n = 4, then both at the cap
+    for j in out[0].judgements.values():
+        assert j.verdict == INCONCLUSIVE and j.larger.verdict == REPRODUCED
+        assert j.reason.endswith("at n = 8: reproduced")
+        assert any(line.startswith("at n = 8: x: ") and "detects differences of" in line
+                   for line in j.lines)
+    for j in out[1].judgements.values():
+        assert j.verdict == CONTRADICTED and j.larger is None
+    caps = {k[6] for k in fake.requests if k[0] == "gridworld"}
+    assert caps == {4, 8} and sizes.seed_cap("gridworld") == 8
+    assert not [k for k in fake.requests if k[0] == "two-goals" and k[6] == 8]

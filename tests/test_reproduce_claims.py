@@ -117,6 +117,12 @@ def test_converges_only_in():
     edge = _converged(np.where(inside, 1.0, 0.0) + np.where(EPS == 0.1, 0.8, 0) * [[[1, 0]]])
     j = c.rule_converges_only_in(edge, **kw)  # 16 of 20: Wilson [0.58, 0.92] straddles 0.8
     assert j.verdict == INCONCLUSIVE
+    # one outside cell converges (20 of 20), another is undecided (16 of 20): contradicted
+    both = _converged(np.where(inside, 1.0, 0.0) + np.where(EPS == 0.1, 1.0, 0) * [[[1, 0]]]
+                      + np.where(EPS == 0.1, 0.8, 0) * [[[0, 1]]])
+    j = c.rule_converges_only_in(both, **kw)
+    assert j.verdict == CONTRADICTED and "gamma=0.5" in j.conditions[1].name
+    assert "of which 1 converge and 1 are undecided" in " ".join(j.lines)
     assert c.rule_converges_only_in(_converged(np.zeros((3, 1, 2))), **kw).verdict \
         == CONTRADICTED  # nothing converges, inside neither
 

@@ -248,6 +248,12 @@ def test_rule_relocations_judges_tdes_return_at_the_end_of_the_run():
     j = r.rule_relocations(*_reloc_case(tde_ret=8.0, early_tde=-200.0), optimum=19)
     ret = [c for c in j.conditions if c.name == "TDE - SARSA final return"][0]
     assert ret.outcome != REPRODUCED and j.verdict != REPRODUCED
+    # the others learn late (far below TDE over all episodes), but end above it
+    rel, allm, st, ret_ = _reloc_case(tde_ret=0.0)
+    for m in ("sarsa", "im", "cm", "cpm"):
+        ret_[m][:, :160] = -200.0
+    j = r.rule_relocations(rel, allm, st, ret_, optimum=19)
+    assert j.verdict == REPRODUCED
 
 
 # ----------------------------------------------------------------------------- F5b
