@@ -29,8 +29,10 @@ def decide(iv: Interval, low: float = -math.inf, high: float = math.inf) -> str:
     """The outcome of interval ``iv`` against the open region ``(low, high)`` of a claim:
     reproduced if ``low < iv.low`` and ``iv.high < high`` (inside), contradicted if
     ``iv.high <= low`` or ``iv.low >= high`` (no point of it inside), else inconclusive. A
-    sample with no variation (:attr:`Interval.constant`) is decided by its value; a missing
-    interval (one run, NaN bounds) is inconclusive."""
+    sample with no variation (:attr:`Interval.constant`: every run the same, such as identical
+    runs of two methods, whose paired difference is exactly 0) is decided by its value, which the
+    report prints as "no variation in n runs" so that its n is read with it; a missing interval
+    (one run, NaN bounds) is inconclusive."""
     if not low < high:
         raise ValueError(f"a claim's region needs low < high, got ({low!r}, {high!r})")
     lo, hi = (iv.value, iv.value) if iv.constant else (iv.low, iv.high)
@@ -92,8 +94,9 @@ class Condition:
     @property
     def detects(self) -> float | None:
         """The smallest difference in its mean that the condition's n detects (80% power, 5%
-        two-sided; :func:`jaxim.stats.detectable_difference`), None where it is not a mean."""
-        if self.sd is None:
+        two-sided; :func:`jaxim.stats.detectable_difference`), None where it is not a mean or
+        its runs do not vary (no spread to scale it by)."""
+        if self.sd is None or self.sd == 0:
             return None
         return detectable_difference(self.sd, self.interval.n)
 
