@@ -19,114 +19,20 @@ from typing import Callable
 import numpy as np
 
 from .. import thesis
-from ..study.spec import scheduled_epsilon
 from . import figures as F
 from . import rules
+from .evidence import C_SWEEP, EXPLORE_EPSILON, EXTRA_SETTINGS, Evidence
 from .figures import FIG47, FIG47_C
 from .verdicts import INCONCLUSIVE, exploited_relocations, final_mean, with_larger_n
 
-#: The constants of the report's c sweep (§5.3): Fig 4.7's two and their neighbours.
-C_SWEEP = (-25.0, -50.0, thesis.C, FIG47_C, -400.0)
 #: F5c's mid-run banana phase, in episodes of the thesis's 300 (§4.2, Fig A.40).
 BANANA_PHASE = (100, 250)
-#: F2d: the random movement with which SARSA reaches T0 on two goals (§4.1: "about 50%").
-EXPLORE_EPSILON = 0.5
 #: Non-superiority and equivalence margins on final return: 5% of the world's largest reward.
 RETURN_MARGIN = 0.05
-
-
-def _sarsa_at(scen, epsilon):
-    s = thesis.published_setting(scen, "sarsa")
-    return (epsilon, s[1], s[2])
-
-
-#: Settings of the sources that are not a column of the settings table:
-#: ``{source: {(world, method): (epsilon, alpha, gamma)}}``.
-EXTRA_SETTINGS = {"fig317": {("two-goals", "cpm"): thesis.FIG317_SETTING},
-                  "explore": {("two-goals", "sarsa"): _sarsa_at("two-goals", EXPLORE_EPSILON)}}
 
 #: Every source's label in the report.
 LABELS = {**F.LABELS, "tde-gamma1": "thesis parameters, TDE at γ = 1",
           "explore": f"SARSA at ε = {EXPLORE_EPSILON:g} beside its thesis setting"}
-
-
-class Evidence:
-    """The arrays the findings read, fetched through a runner (memoised there)."""
-
-    def __init__(self, runner, settings, traps_study, sizes):
-        self.runner, self.settings, self.traps_study, self.sizes = (runner, settings, traps_study,
-                                                                    sizes)
-
-    def env(self, scen):
-        return self.runner.env(scen)
-
-    def setting(self, scen, src, method):
-        """``(epsilon, alpha, gamma)`` of ``method`` at source ``src`` (TDE's epsilon: its
-        schedule's start). ``tde-study``: the thesis's, but TDE at its study-best."""
-        if src in EXTRA_SETTINGS:
-            s = EXTRA_SETTINGS[src][(scen, method)]
-        elif src == "tde-study":
-            s = self.settings[scen]["study" if scheduled_epsilon(method) else "thesis"][method]
-        elif src == "tde-gamma1":  # F4 at gamma = 1, where TDE's own study is best on the traps
-            s = self.settings[scen]["thesis"][method]
-            s = (s[0], s[1], 1.0) if scheduled_epsilon(method) else s
-        else:
-            s = self.settings[scen][src][method]
-        return (thesis.TDE_EPSILON0 if scheduled_epsilon(method) else s[0], s[1], s[2])
-
-    def res(self, scen, src, method):
-        """The comparison runs of ``method`` at the ``src`` setting (c = jaxim.thesis.C)."""
-        return self.runner.one(scen, method, self.setting(scen, src, method), label=src)
-
-    def hit(self, scen, src, method, terminal):
-        """``[runs, E]``: the episode ended at the terminal named ``terminal``."""
-        return self.res(scen, src, method).terminal == self.env(scen).terminal_names.index(terminal)
-
-    def final_frac(self, scen, src, method, terminal):
-        return final_mean(self.hit(scen, src, method, terminal))
-
-    def c_sweep(self):
-        """IM on the market at Fig 4.7's setting for every c of :data:`C_SWEEP`, one grid."""
-        e, a, g = FIG47
-        return self.runner.grid("market", "im", [e], [a], [g], self.runner.seeds_for("market"),
-                                c=list(C_SWEEP), label="c sweep (Fig 4.7)")
-
-    def banana(self, c):
-        res = self.c_sweep().sel(c=c).results
-        return res.terminal == self.env("market").terminal_names.index("banana")
-
-    def optimum(self, scen, res):
-        """``[runs, E]``: each episode's BFS optimum (jaxim.study.select.episode_optimum)."""
-        from ..study.select import episode_optimum
-
-        return episode_optimum(self.env(scen), res.terminal, getattr(res, "target_cell", None))
-
-    def study(self, scen, method="sarsa"):
-        """The parameter study's GridResult of ``method`` on ``scen``: the one that chose the
-        settings if it ran in this process, else run here at the report's study sizes (the
-        runner memoises it)."""
-        res = self.runner.studies.get(scen)
-        if res is not None and method in res.grids:
-            return res.grids[method]
-        from .runner import _study_run
-
-        return _study_run(self.runner, self.sizes, scen, [method]).grids[method]
-
-    def converged(self, scen, method="sarsa"):
-        """``(converged [epsilon, alpha, gamma, seed] bool, axes)`` of the study on ``scen``."""
-        from ..study.select import converged_runs, episode_optimum
-
-        g = self.study(scen, method)
-        axes = {k: list(v) for k, v in g.axes.items() if k != "seed"}
-        steps, term = np.asarray(g.steps), np.asarray(g.terminal)
-        cells = steps.shape[:-2]
-        tc = getattr(g, "target_cell", None)
-        out = np.zeros(steps.shape[:-1], bool)
-        for idx in np.ndindex(cells):
-            t = term[idx]
-            p = episode_optimum(self.env(scen), t, None if tc is None else np.asarray(tc)[idx])
-            out[idx] = converged_runs(steps[idx], t, p)
-        return out, axes
 
 
 @dataclasses.dataclass(frozen=True)
@@ -249,7 +155,12 @@ FINDINGS = (
             worlds=("two-goals",), sources=("thesis", "fig317", "study"),
             figures=(F.TWO_GOALS_T0,),
             note="The thesis publishes two CPM settings here: γ = 0 (Fig 3.16, the 'thesis "
-                 "parameters' row) and γ = 0.5 (Fig 3.17, A.26); both are judged."),
+                 "parameters' row) and γ = 0.5 (Fig 3.17, A.26); both are judged. At the Fig "
+                 "3.17 setting float32 and float64 runs of one seed part within the first few "
+                 "dozen episodes, where a Q value near float32's smallest normal (1.18e-38) "
+                 "is flushed to 0 in float32 and ties with the untried actions, while float64 "
+                 "keeps it apart (measured by benchmarks/precision_flip.py): this row hinges on "
+                 "rounding, so it is judged in float64, with float32 in the robustness column."),
     Finding("F2d", "Scenario 1: SARSA reaches T0 with a random movement of about 50%",
             "§4.1, Fig A.3", "\"Evaluating ϵ does show the agent is able to reach the higher "
             "rewarding goal T0, with a random movement of about 50%\"",
@@ -304,7 +215,8 @@ FINDINGS = (
             "+10 and are able to reposition the terminal state 19 times which is the optimum. "
             "Though they need 500 or more time-steps in every episode\"; \"While all other "
             "algorithms perform very well on this domain by choosing a high learning rate and "
-            "low discount factor, TDE performs surprisingly bad\"", "rule_relocations", _relocation_inputs,
+            "low discount factor, TDE performs surprisingly bad\"", "rule_relocations",
+            _relocation_inputs,
             worlds=("relocating",), sources=("thesis", "tde-study", "tde-gamma1", "study", "same"),
             figures=_cmp("relocating") + (F.RELOCATIONS,), note=_f4_note),
     Finding("F4b", "Scenario 3: SARSA converges only for ε <= 0.01 (Fig A.7)",
