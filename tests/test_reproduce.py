@@ -310,16 +310,17 @@ def test_quick_report_every_finding_has_a_verdict(quick_report):
     blocks = re.split(r"\n### ", findings)[1:]
     assert [b.split(".", 1)[0] for b in blocks] == list(rp.TITLES)
     for b in blocks:
-        verdicts = re.findall(r"\*\*Verdict \(.*?\): (reproduced|partly|not reproduced)\*\*", b)
+        verdicts = re.findall(r"\*\*Verdict \(.*?\): (reproduced|contradicted|inconclusive)\*\*",
+                              b)
         assert verdicts, b[:200]
         assert "**Thesis**" in b and "**Rule:**" in b
         assert "(n = " in b or "no variation in" in b, b[:200]  # every block says its n
     table = text.split("\n## Verdicts")[1].split("\n## Findings")[0]
     for key in rp.TITLES:
         assert f"| {key}: " in table
-    assert table.count("same parameters") == 4  # F3b, F4, F5b, F7
+    assert table.count("same parameters") == 10  # F2e, F3b, F3d, F3e, F4, F5b, F5c, F5e, F7, F8
     # scenarios 2 and 3 use one setting for every method: those rows are one judgement each
-    assert table.count("identical runs: one judgement serves 2 rows") == 2
+    assert table.count("identical runs: one judgement serves 2 rows") == 4  # F3b, F3d, F3e, F4
     assert "| F2c: " in table and "Fig 3.17 setting (ε=0.001, α=0.75, γ=0.5)" in table
     head = table.split("\n|---")[0]
     assert "primary interval" in head and "robust" in head
