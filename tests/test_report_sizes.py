@@ -20,10 +20,11 @@ from jaxim.study.spec import Sizes, sizes_from_args
 REF_FULL = dict(eval_seeds=50, market_eval_seeds=20, seeds=20, study_horizon=5000, horizon=5000,
                 episodes={"gridworld": 100, "two-goals": 200, "traps": 200, "relocating": 200,
                           "market": 300},
-                sens_seeds=20, bands=(0.0, 2.0, 5.0), trim=False, grid=None)
+                sens_seeds=20, bands=(0.0, 2.0, 5.0), trim=False, grid=None, more_seeds=4)
 REF_QUICK = dict(eval_seeds=3, market_eval_seeds=3, seeds=2, study_horizon=150, horizon=150,
                  episodes={w: 8 for w in thesis.SCENARIOS}, sens_seeds=2, bands=(0.0, 5.0),
-                 trim=True, grid=dict(epsilon=[0.01, 0.1], alpha=[0.5], gamma=[0.5, 1.0]))
+                 trim=True, grid=dict(epsilon=[0.01, 0.1], alpha=[0.5], gamma=[0.5, 1.0]),
+                 more_seeds=1)
 
 
 @pytest.mark.parametrize("sizes, ref", [(cli.FULL, REF_FULL), (cli.QUICK, REF_QUICK),
@@ -41,6 +42,11 @@ def test_the_report_sizes_are_the_same_numbers_in_every_world(sizes, ref):
             ref["seeds"], ref["study_horizon"], ref["episodes"][w], grid), w
     assert (sizes.sens_seeds, sizes.bands, sizes.trim) == (ref["sens_seeds"], ref["bands"],
                                                            ref["trim"])
+    # an inconclusive verdict is judged again on up to more_seeds x the eval seeds
+    assert sizes.more_seeds == ref["more_seeds"]
+    for w in thesis.SCENARIOS:
+        assert sizes.seed_cap(w) == ref["more_seeds"] * sizes.of(w).eval_seeds
+    assert sizes.replace(eval_seeds=10).seed_cap("traps") == 10 * ref["more_seeds"]
 
 
 def test_report_sizes_refuse_what_they_cannot_run():
@@ -62,6 +68,8 @@ def test_report_sizes_refuse_what_they_cannot_run():
         q.replace(study_horizon=-3)
     with pytest.raises(ValueError, match="no sizes for world 'mine'"):
         q.of("mine")
+    with pytest.raises(ValueError, match="more_seeds must be a positive integer, got 0"):
+        dataclasses.replace(q, more_seeds=0)
 
 
 # ----------------------------------------------------------------------------- the flags
