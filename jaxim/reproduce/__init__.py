@@ -6,17 +6,19 @@ For each finding the report gives the thesis's claim, jaxim's numbers (mean over
 95% interval and n) with the thesis's published parameters (:func:`jaxim.thesis.published_setting`),
 with the best settings of a parameter study run here at the comparisons' horizon and the thesis's
 20 seeds (or read from ``results/<scenario>/summary.json`` with ``--use-study-results``) and, for
-the comparisons, with every method at one setting; a figure; a verdict computed in code, with
-its primary interval and whether it survives other layout reconstructions, twice the seeds and
-float64 Q tables.
+the comparisons, with every method at one setting; a figure; a verdict computed in code from
+intervals alone (reproduced, contradicted or inconclusive; docs/design.md §3.11), with its
+primary interval and whether it survives other layout reconstructions, twice the seeds drawn
+fresh and float32 (the report's runs being float64).
 Beside the findings: each chosen setting against the thesis's on the thesis's measures, and an
 aggregate of the methods across worlds (IQM, probability of improvement, performance profiles).
 Then the sensitivity to the choices the thesis leaves open (docs/design.md §3) and the thesis's
 future work (§4.2, §5.3), evaluated. The report is generated, never hand-edited; every file is
 written atomically.
 
-Modules by role: :mod:`.rules` (the verdict rules, pure), :mod:`.verdicts` (what a rule returns,
-shared curve measures), :mod:`.findings` (the findings as data, and judging them), :mod:`.runner`
+Modules by role: :mod:`.rules` and :mod:`.claims` (the verdict rules, pure), :mod:`.verdicts`
+(what a rule returns, shared curve measures), :mod:`.findings` (the findings as data, and judging
+them), :mod:`.evidence` (the arrays they read), :mod:`.runner`
 (running and memoising the experiments, the compared settings), :mod:`.figures` and
 :mod:`.sections` (figures, sensitivity and future work), :mod:`.picks` (chosen against
 published settings, the aggregate across worlds), :mod:`.robustness` (the checks behind the
