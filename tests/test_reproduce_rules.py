@@ -181,7 +181,7 @@ def test_rule_fewer_steps_pairs_by_seed():
     sarsa = _per_run(seed_effect, noise=0)
     tde = _per_run(0.45 * seed_effect, noise=0) + RNG.random((20, 5))
     assert r.rule_fewer_steps({"sarsa": sarsa, "tde": tde}).verdict == REPRODUCED
-    assert r.rule_fewer_steps({"sarsa": sarsa, "tde": _shuffled(tde)}).verdict != REPRODUCED
+    assert r.rule_fewer_steps({"sarsa": sarsa, "tde": _shuffled(tde)}).verdict == INCONCLUSIVE
 
 
 # ----------------------------------------------------------------------------- F3c
@@ -203,7 +203,7 @@ def test_rule_study_preference_three_outcomes():
         == CONTRADICTED
     tiny = -100 + 0.01 * (E_ > 0.05) + 40 * G_  # epsilon's advantage far below the noise
     noisy = np.broadcast_to(tiny, SHAPE) + 5 * RNG.standard_normal(SHAPE)
-    assert r.rule_study_preference(noisy, AXES).verdict != REPRODUCED
+    assert r.rule_study_preference(noisy, AXES).verdict == INCONCLUSIVE
 
 
 def test_rule_study_preference_judges_a_value_by_its_best_cell_not_an_average_with_alpha_0():
@@ -247,7 +247,7 @@ def test_rule_relocations_judges_tdes_return_at_the_end_of_the_run():
     # TDE far worse early, as good at the end: over all episodes it would look worse
     j = r.rule_relocations(*_reloc_case(tde_ret=8.0, early_tde=-200.0), optimum=19)
     ret = [c for c in j.conditions if c.name == "TDE - SARSA final return"][0]
-    assert ret.outcome != REPRODUCED and j.verdict != REPRODUCED
+    assert ret.outcome == INCONCLUSIVE and j.verdict == INCONCLUSIVE
     # the others learn late (far below TDE over all episodes), but end above it
     rel, allm, st, ret_ = _reloc_case(tde_ret=0.0)
     for m in ("sarsa", "im", "cm", "cpm"):
@@ -285,7 +285,7 @@ def test_rule_higher_around_pairs_by_seed():
     x["im"] = 45 + seed + SPREAD
     assert r.rule_higher_around(x, ("im", "cpm"), LOW).verdict == REPRODUCED
     x["im"] = _shuffled(x["im"])
-    assert r.rule_higher_around(x, ("im", "cpm"), LOW).verdict != REPRODUCED
+    assert r.rule_higher_around(x, ("im", "cpm"), LOW).verdict == INCONCLUSIVE
 
 
 # ----------------------------------------------------------------------------- F5c
@@ -309,7 +309,7 @@ def test_rule_banana_phase_three_outcomes():
     j = r.rule_banana_phase(cpm, sarsa)
     assert j.verdict == INCONCLUSIVE and j.conditions[0].outcome == INCONCLUSIVE
     cpm, sarsa = _banana(mid=(10, 90))  # a phase, but early, outside the thesis's 100-250
-    assert r.rule_banana_phase(cpm, sarsa).verdict != REPRODUCED
+    assert r.rule_banana_phase(cpm, sarsa).verdict == CONTRADICTED
 
 
 def test_rule_banana_phase_scales_the_phase_to_the_episodes():
@@ -346,7 +346,7 @@ def test_rule_push_unstable_pairs_by_seed():
         base[i, :i * 10] = True
         more[i, :i * 10 + 5] = True
     assert r.rule_push_unstable(base, more).conditions[0].outcome == REPRODUCED
-    assert r.rule_push_unstable(_shuffled(base), more).conditions[0].outcome != REPRODUCED
+    assert r.rule_push_unstable(_shuffled(base), more).conditions[0].outcome == INCONCLUSIVE
 
 
 # ----------------------------------------------------------------------------- F7
@@ -360,7 +360,7 @@ def test_rule_faster_three_outcomes():
     fast, slow = _conv_returns(np.full(30, 20)), _conv_returns(np.full(30, 80))
     assert r.rule_faster({"a": (fast, slow), "b": (fast, slow)}).verdict == REPRODUCED
     assert r.rule_faster({"a": (fast, slow), "b": (slow, fast)}).verdict == CONTRADICTED
-    assert r.rule_faster({"a": (fast, fast)}).verdict != REPRODUCED  # equal is not faster
+    assert r.rule_faster({"a": (fast, fast)}).verdict == CONTRADICTED  # equal is not faster
     conv = np.arange(30) + 40
     assert r.rule_faster({"a": (_conv_returns(conv), _conv_returns(_shuffled(conv)))}
                          ).verdict == INCONCLUSIVE
@@ -370,4 +370,4 @@ def test_rule_faster_pairs_by_seed():
     conv = np.linspace(20, 150, 30).astype(int)
     cm, sarsa = _conv_returns(conv - 6), _conv_returns(conv)
     assert r.rule_faster({"a": (cm, sarsa)}).verdict == REPRODUCED
-    assert r.rule_faster({"a": (_shuffled(cm), sarsa)}).verdict != REPRODUCED
+    assert r.rule_faster({"a": (_shuffled(cm), sarsa)}).verdict == INCONCLUSIVE
