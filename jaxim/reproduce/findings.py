@@ -21,8 +21,8 @@ import numpy as np
 from .. import thesis
 from . import figures as F
 from . import rules
-from .evidence import C_SWEEP, EXPLORE_EPSILON, EXTRA_SETTINGS, Evidence
-from .figures import FIG47, FIG47_C
+from .evidence import C_SWEEP, EXPLORE_EPSILON, EXTRA_SETTINGS, Evidence  # noqa: F401
+from .figures import FIG47, FIG47_C  # noqa: F401 (FIG47, C_SWEEP: read through findings)
 from .verdicts import INCONCLUSIVE, exploited_relocations, final_mean, with_larger_n
 
 #: F5c's mid-run banana phase, in episodes of the thesis's 300 (§4.2, Fig A.40).
