@@ -333,6 +333,8 @@ def test_rule_push_unstable_three_outcomes():
     some_lost = steady.copy()
     some_lost[:3, 230:] = False  # 3 of 10 lose it: Wilson [0.11, 0.60] straddles 0.25
     assert r.rule_push_unstable(base, some_lost).verdict == INCONCLUSIVE
+    j = r.rule_push_unstable(base, base)  # no run has a banana phase: nothing to count
+    assert j.conditions[1].outcome == INCONCLUSIVE and "of the 0 banana-phase" in j.lines[1]
     more = base.copy()
     more[0, :5] = True  # one run gains 5 banana episodes: the interval straddles 0
     j = r.rule_push_unstable(base, more)

@@ -127,9 +127,12 @@ def paired_condition(name, a, b, low=-math.inf, high=math.inf, **kw) -> Conditio
 
 
 def fraction_condition(name, ok, low=-math.inf, high=math.inf, **kw) -> Condition:
-    """A condition on the share of runs for which ``ok`` holds (Wilson interval)."""
+    """A condition on the share of runs for which ``ok`` holds (Wilson interval; no runs:
+    inconclusive)."""
     ok = np.asarray(ok, bool).ravel()
-    p = ok.mean() if ok.size else 0.0
+    if ok.size == 0:  # no run to count: no interval, so inconclusive
+        return Condition(name, Interval(math.nan, 0.0, 1.0, 0), low, high, **kw)
+    p = ok.mean()
     return Condition(name, fraction_interval(ok), low, high,
                      sd=float(np.sqrt(p * (1 - p))) if ok.size > 1 else None, **kw)
 
