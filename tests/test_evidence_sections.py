@@ -136,8 +136,11 @@ def test_picks_and_aggregate_sections_render(tmp_path):
     agg_text = "\n".join(agg)
     iqm_rows = [ln for ln in agg if ln.startswith("| CPM |")]
     assert len(iqm_rows) == 2 and "(n = " in iqm_rows[0] and "Holm" in agg_text
-    assert sum(ln.startswith("| SARSA | ") and "no decision" in ln or "better" in ln
-               for ln in agg) >= 8  # 4 pairs with SARSA per source
+    pairs = [ln for ln in agg if ln.startswith("| SARSA | ") and ln.count("|") == 6]
+    assert len(pairs) == 8  # 4 pairs with SARSA per source
+    assert all(ln.rstrip(" |").rsplit("| ", 1)[1] in
+               ("X better", "Y better", "negligible", "inconclusive") for ln in pairs), pairs
+    assert "each weighted equally" in agg_text and "pooled" not in agg_text.lower()
     assert (tmp_path / "aggregate_profiles.png").stat().st_size > 1000
 
 
@@ -198,3 +201,21 @@ def test_a_pick_is_scored_on_fresh_seeds_by_the_criterion_that_picked_it(monkeyp
         row = picks._row(fake, env, "two-goals", "sarsa", names, label, other, "", th, r_th)
         assert seen == [want, want]  # the pick's runs and the thesis's, by one criterion
         assert (f"| {picks.ALTERNATIVE} " in row) == (want == picks.ALTERNATIVE)
+
+
+def test_a_return_interval_never_reaches_beyond_the_worlds_largest_reward():
+    import jaxim
+
+    env = jaxim.make("gridworld")
+    top = float(np.max(env.terminal_rewards))
+    x = np.full(20, top)
+    x[0] = top - 0.5  # a mean just under the largest return: Student-t alone would pass it
+    iv = picks.MEASURES["final return"][1](x, env)
+    assert iv.high == top and iv.low < iv.value < top
+
+
+def test_an_interpolated_episode_bound_rounds_to_the_nearest_episode():
+    from jaxim.reproduce.verdicts import fmt_ci_ep, fmt_ep
+
+    assert fmt_ep(71.975) == "72" and fmt_ep(71.4) == "71" and fmt_ep(None) == "never"
+    assert fmt_ci_ep((71.975, 80.2)) == "[72, 80]"

@@ -27,15 +27,24 @@ AGGREGATE_WORLDS = ("two-goals", "traps", "relocating", "market")
 PROFILE_TAUS = np.linspace(-0.2, 1.0, 61)
 
 #: name -> (per-run values of Results and world, interval function, better direction)
+def return_bounds(env) -> tuple:
+    """What a per-run mean return can be: no more than the world's largest terminal reward (one
+    reached every episode without a wall bump), so no interval of it reaches beyond that."""
+    return (-np.inf, float(np.max(env.terminal_rewards)))
+
+
+#: measure -> (per-run values of a result, their interval given the world, +1 higher is better)
 MEASURES = {
-    "final return": (lambda r, e: final_mean(r.returns), interval, +1),
-    "final steps": (lambda r, e: final_mean(r.steps), steps_interval, -1),
+    "final return": (lambda r, e: final_mean(r.returns),
+                     lambda x, e: stats.mean_interval(x, bounds=return_bounds(e)), +1),
+    "final steps": (lambda r, e: final_mean(r.steps), lambda x, e: steps_interval(x), -1),
     "final time-outs": (lambda r, e: final_mean(r.terminal < 0),
-                        lambda x: interval(x, unit=True), -1),
-    "relocations": (lambda r, e: exploited_relocations(r.relocations), interval, +1),
+                        lambda x, e: interval(x, unit=True), -1),
+    "relocations": (lambda r, e: exploited_relocations(r.relocations),
+                    lambda x, e: interval(x), +1),
     "converged": (lambda r, e: converged_runs(r.steps, r.terminal, episode_optimum(
         e, r.terminal, getattr(r, "target_cell", None))).astype(float),
-                  lambda x: fraction_interval(x > 0), +1),
+                  lambda x, e: fraction_interval(x > 0), +1),
 }
 
 
@@ -209,7 +218,7 @@ def _row(runner, env, scen, m, names, label, s, study_text, th, r_th) -> str:
     """One table row: the measures of setting ``s`` on the comparison seeds and, for a pick,
     its paired differences to the thesis's runs ``r_th`` and the verdict."""
     res = r_th if label == "thesis" else runner.one(scen, m, s, label=label)
-    vals = [MEASURES[k][1](MEASURES[k][0](res, env)) for k in names]
+    vals = [MEASURES[k][1](MEASURES[k][0](res, env), env) for k in names]
     # the criterion that picked the row's setting, scored on the comparison seeds (not the study's)
     name = ALTERNATIVE if label.startswith(ALTERNATIVE) else criterion(None).name
     score, _ = run_scores(res, env, name)
@@ -246,14 +255,17 @@ def aggregate_section(runner, settings, sizes, fig) -> list:
     methods = thesis.THESIS_METHODS
     L = ["Normalised final return: per run, the mean external return of the last 20% of "
          "episodes divided by the world's largest terminal reward (two goals 100, traps 100, "
-         "relocating 10, market 100). Pooled over the worlds "
-         f"{', '.join(AGGREGATE_WORLDS)}: the interquartile mean (IQM) per method with a "
+         "relocating 10, market 100). Across the worlds "
+         f"{', '.join(AGGREGATE_WORLDS)}, each weighted equally whatever its number of runs: the "
+         "interquartile mean (IQM) per method with a "
          f"stratified bootstrap 95% interval ({stats.BOOTSTRAP_REPS} resamples, runs resampled "
          "within each world), and for every pair of methods the probability of improvement "
          "P(X > Y) (the chance that a run of X beats a run of Y in the same world, averaged over "
          "worlds) with its stratified bootstrap interval and a bootstrap p-value for P = 0.5; "
          f"decisions are Holm-corrected over the {len(methods) * (len(methods) - 1) // 2} pairs "
-         "at family-wise level 0.05 (Agarwal et al. 2021).", ""]
+         "at family-wise level 0.05 (Agarwal et al. 2021), and a decided P counts as better or "
+         f"worse only when it lies at least {stats.MIN_EFFECT:g} from 0.5 (the bound of a small "
+         "effect for Vargha and Delaney's A), else negligible.", ""]
     panels = []
     for src in ("thesis", "study"):
         scores = {m: {w: normalised(runner, w, runner.one(w, m, settings[w][src][m], label=src))
@@ -261,11 +273,10 @@ def aggregate_section(runner, settings, sizes, fig) -> list:
         L += [f"**{src} settings.**", "", "| method | IQM of normalised final return |",
               "|---|---|"]
         L += [f"| {m.upper()} | {itext(stats.aggregate_iqm(scores[m]))} |" for m in methods]
-        L += ["", "| X | Y | P(X > Y) [95% CI] | p (P = 0.5) | Holm decision |",
+        L += ["", "| X | Y | P(X > Y) [95% CI] | p (P = 0.5) | decision (Holm, smallest effect) |",
               "|---|---|---|---|---|"]
         for row in stats.improvement_table(scores):
-            d = ("X better" if row["better"] else "Y better" if row["worse"]
-                 else "no decision")
+            d = {"better": "X better", "worse": "Y better"}.get(row["effect"], row["effect"])
             L.append(f"| {row['x'].upper()} | {row['y'].upper()} | {itext(row['poi'])} | "
                      f"{row['p']:.4f} | {d} |")
         L.append("")
@@ -275,8 +286,8 @@ def aggregate_section(runner, settings, sizes, fig) -> list:
     from ..plots import report as report_plots
 
     report_plots.performance_profiles(
-        panels, "performance profiles over " + ", ".join(AGGREGATE_WORLDS) + " (runs pooled, "
-        "each world weighted equally)", fig("aggregate_profiles.png"))
+        panels, "performance profiles over " + ", ".join(AGGREGATE_WORLDS) + " (each world "
+        "weighted equally)", fig("aggregate_profiles.png"))
     return L + ["![performance profiles](figures/aggregate_profiles.png)", ""]
 
 

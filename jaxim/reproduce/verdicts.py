@@ -305,7 +305,9 @@ def itext(iv: Interval, digits: int = 2) -> str:
 
 
 def fmt_ep(v) -> str:
-    return "never" if v is None or not np.isfinite(v) else f"{int(v)}"
+    """An episode number, rounded to the nearest (a bootstrap bound is interpolated between
+    resamples, so 71.975 is episode 72, not 71)."""
+    return "never" if v is None or not np.isfinite(v) else f"{v:.0f}"
 
 
 def fmt_ci_ep(ci) -> str:
