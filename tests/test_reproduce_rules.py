@@ -373,3 +373,14 @@ def test_rule_faster_pairs_by_seed():
     cm, sarsa = _conv_returns(conv - 6), _conv_returns(conv)
     assert r.rule_faster({"a": (cm, sarsa)}).verdict == REPRODUCED
     assert r.rule_faster({"a": (_shuffled(cm), sarsa)}).verdict == INCONCLUSIVE
+
+
+def test_f5b_intervals_stay_under_the_largest_reward():
+    # 19 runs at the largest return and one below: Student-t alone reaches past 100
+    near_top = np.r_[np.full(19, 100.0), 95.0]
+    fr = {"im": near_top, "cpm": near_top[::-1], "sarsa": np.linspace(5.0, 15.0, 20)}
+    for top, inside in ((100.0, True), (math.inf, False)):
+        j = r.rule_higher_around(fr, high=("im", "cpm"), low=("sarsa",), top=top)
+        highs = [c.interval.high for c in j.conditions if c.name.endswith(" final return")
+                 and " - " not in c.name]
+        assert len(highs) == 2 and all(h <= 100.0 for h in highs) == inside

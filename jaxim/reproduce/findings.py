@@ -23,7 +23,8 @@ from . import figures as F
 from . import rules
 from .evidence import C_SWEEP, EXPLORE_EPSILON, EXTRA_SETTINGS, Evidence  # noqa: F401
 from .figures import FIG47, FIG47_C  # noqa: F401 (FIG47, C_SWEEP: read through findings)
-from .verdicts import INCONCLUSIVE, exploited_relocations, final_mean, with_larger_n
+from .verdicts import (INCONCLUSIVE, exploited_relocations, final_mean, return_bounds,
+                       with_larger_n)
 
 #: F5c's mid-run banana phase, in episodes of the thesis's 300 (§4.2, Fig A.40).
 BANANA_PHASE = (100, 250)
@@ -239,7 +240,8 @@ FINDINGS = (
             "up an orange\"; \"the superior performance of our IM and CPM approach regarding the "
             "observed reward\"", "rule_higher_around",
             lambda ev, s: dict(final_returns=_methods(T5, lambda m: final_mean(ev.res(
-                "market", s, m).returns)), high=("im", "cpm"), low=LOW),
+                "market", s, m).returns)), high=("im", "cpm"), low=LOW,
+                               top=return_bounds(ev.env("market"))[1]),
             worlds=("market",), sources=("thesis", "study", "same"),
             figures=_cmp("market", ("thesis", "study", "same"))),
     Finding("F5c", "Market: CPM learns the banana mid-run, above SARSA, then dismisses it",

@@ -19,7 +19,8 @@ from ..study.spec import scheduled_epsilon
 from ..study.select import converged_runs, criterion, episode_optimum, rank_settings, run_scores
 from .figures import WORLD
 from .runner import COMPARISON_SEED, STUDY_SEED
-from .verdicts import exploited_relocations, final_mean, interval, itext, steps_interval
+from .verdicts import (exploited_relocations, final_mean, interval, itext, return_bounds,
+                       steps_interval)
 
 #: The worlds the aggregate pools (the first grid world has SARSA only).
 AGGREGATE_WORLDS = ("two-goals", "traps", "relocating", "market")
@@ -27,16 +28,10 @@ AGGREGATE_WORLDS = ("two-goals", "traps", "relocating", "market")
 PROFILE_TAUS = np.linspace(-0.2, 1.0, 61)
 
 #: name -> (per-run values of Results and world, interval function, better direction)
-def return_bounds(env) -> tuple:
-    """What a per-run mean return can be: no more than the world's largest terminal reward (one
-    reached every episode without a wall bump), so no interval of it reaches beyond that."""
-    return (-np.inf, float(np.max(env.terminal_rewards)))
-
-
 #: measure -> (per-run values of a result, their interval given the world, +1 higher is better)
 MEASURES = {
     "final return": (lambda r, e: final_mean(r.returns),
-                     lambda x, e: stats.mean_interval(x, bounds=return_bounds(e)), +1),
+                     lambda x, e: interval(x, bounds=return_bounds(e)), +1),
     "final steps": (lambda r, e: final_mean(r.steps), lambda x, e: steps_interval(x), -1),
     "final time-outs": (lambda r, e: final_mean(r.terminal < 0),
                         lambda x, e: interval(x, unit=True), -1),
@@ -225,7 +220,7 @@ def _row(runner, env, scen, m, names, label, s, study_text, th, r_th) -> str:
     cells = [f"{m.upper()} {label}", table_setting(s, m)] + [
         itext(v, 1 if k == "final steps" else 2) for k, v in zip(names, vals)]
     alt = f"{name} " if name == ALTERNATIVE else ""
-    cells += [study_text, alt + itext(interval(score))]
+    cells += [study_text, alt + itext(interval(score, bounds=return_bounds(env)))]
     if label == "thesis":
         cells += ["", ""]
     elif _same(s, th, m):

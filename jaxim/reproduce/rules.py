@@ -220,7 +220,7 @@ def rule_relocations(relocations: dict, all_moves: dict, steps: dict, returns: d
 
 
 def rule_higher_around(final_returns: dict, high: tuple, low: tuple, around: float = 50.0,
-                       tol: float = 15.0) -> Judgement:
+                       tol: float = 15.0, top: float = math.inf) -> Judgement:
     """F5b. Per run the mean external return of the last 20%; runs paired by seed. (1) For every
     h in ``high`` and l in ``low`` the paired difference h - l in (0, inf): "the superior
     performance of our IM and CPM approach regarding the observed reward". (2) Each of ``high``'s
@@ -237,10 +237,10 @@ def rule_higher_around(final_returns: dict, high: tuple, low: tuple, around: flo
                                        tolerance="none"))
     for h in high:
         cs.append(mean_condition(f"{h.upper()} final return", final_returns[h], around - tol,
-                                 around + tol, words="these approaches only seem to converge "
+                                 around + tol, bounds=(-math.inf, top), words="these approaches only seem to converge "
                                  "towards the medium reward of 50",
                                  tolerance=f"within ±{tol:g} of {around:g}"))
-    return judged(cs, [f"{m.upper()}: final return {itext(interval(v))}"
+    return judged(cs, [f"{m.upper()}: final return {itext(interval(v, bounds=(-math.inf, top)))}"
                        for m, v in final_returns.items()])
 
 

@@ -9,7 +9,8 @@ from .. import thesis
 from .figures import WORLD, comparison, setting_text
 from .findings import C_SWEEP, FIG47
 from ..stats import paired_difference
-from .verdicts import exploited_relocations, final_mean, interval, itext, steps_interval
+from .verdicts import (exploited_relocations, final_mean, interval, itext, return_bounds,
+                       steps_interval)
 
 #: Count-based bonus weights tried on the traps (§4.2's suggestion).
 BETAS = (0.1, 1.0)
@@ -20,7 +21,7 @@ def perf_row(label, res, env):
     episodes ending at each terminal or timing out, and relocations (both counts) where the
     world relocates. Also the mean final return, for picking the best row."""
     k = thesis.final_window(res.returns.shape[1])
-    fin = interval(final_mean(res.returns))
+    fin = interval(final_mean(res.returns), bounds=return_bounds(env))
     cells = [label, itext(fin), itext(steps_interval(final_mean(res.steps)), 1)]
     term = res.terminal[:, -k:]
     cells += [f"{(term == i).mean():.2f}" for i in range(len(env.terminal_names))]

@@ -115,9 +115,11 @@ def _sd(x) -> float | None:
     return float(np.std(x, ddof=1)) if x.size > 1 else None
 
 
-def mean_condition(name, x, low=-math.inf, high=math.inf, unit=False, **kw) -> Condition:
-    """A condition on the mean of per-run values ``x`` (Student-t; ``unit``: fractions)."""
-    return Condition(name, interval(x, unit=unit), low, high, sd=_sd(x), **kw)
+def mean_condition(name, x, low=-math.inf, high=math.inf, unit=False, bounds=None,
+                   **kw) -> Condition:
+    """A condition on the mean of per-run values ``x`` (Student-t; ``unit``: fractions;
+    ``bounds``: what the values can be, which the interval then stays inside)."""
+    return Condition(name, interval(x, unit=unit, bounds=bounds), low, high, sd=_sd(x), **kw)
 
 
 def paired_condition(name, a, b, low=-math.inf, high=math.inf, **kw) -> Condition:
@@ -286,10 +288,17 @@ def best_cells(cells, names, axes, name) -> dict:
 
 
 # ----------------------------------------------------------------------------- text
-def interval(x, unit: bool = False) -> Interval:
+def interval(x, unit: bool = False, bounds=None) -> Interval:
     """Student-t interval of per-run values (jaxim.stats.mean_interval; ``unit``: per-run
-    fractions, so all-0 / all-1 runs get a Wilson interval and the bounds stay in [0, 1])."""
-    return mean_interval(np.asarray(x, float), unit=unit)
+    fractions, so all-0 / all-1 runs get a Wilson interval and the bounds stay in [0, 1];
+    ``bounds``: ``(low, high)`` the values cannot leave, e.g. a return's largest value)."""
+    return mean_interval(np.asarray(x, float), unit=unit, bounds=bounds)
+
+
+def return_bounds(env) -> tuple:
+    """What a per-run mean return can be: no more than the world's largest terminal reward (one
+    reached every episode without a wall bump), so no interval of it reaches beyond that."""
+    return (-math.inf, float(np.max(env.terminal_rewards)))
 
 
 def steps_interval(x) -> Interval:
