@@ -36,7 +36,15 @@ def runs():
                                     lanes=lanes, return_q=True)
                 r = engine.learn(env, cfg, params)
                 yield f"{w}_{m}_{lanes}", b"".join(
-                    np.ascontiguousarray(getattr(r, f)).tobytes() for f in FIELDS)
+                    np.ascontiguousarray(_field(r, f)).tobytes() for f in FIELDS)
+
+
+def _field(r, name):
+    """An output array; a statistic a world's mechanic does not add reads as the zeros every
+    world once carried (so snapshots saved before the mechanic interface still compare)."""
+    if name in ("relocations",) and name not in r.extras:
+        return np.zeros(r.steps.shape, np.int32)
+    return getattr(r, name)
 
 
 def main(argv=None) -> int:

@@ -21,8 +21,9 @@ import numpy as np
 
 from . import engine, io
 
-PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocations",
-               "target_cell")
+#: The per-episode arrays of every result; a world's mechanic adds its own (``extras``,
+#: integers, read the same way).
+PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon")
 PER_AGENT = ("visits", "last_visit", "q")
 TOTALS = ("useful_fraction", "agent_steps", "useful_steps", "lane_steps")
 #: The name of terminal index -1 (the episode reached the horizon).
@@ -32,8 +33,9 @@ TIMEOUT = "time-out"
 KIND = "GridResult/2"
 #: Per-episode arrays are float or int: the kind each must have in a file.
 _KINDS = {"returns": "f", "intrinsic": "f", "epsilon": "f", "q": "f", "steps": "i",
-          "terminal": "i", "relocations": "i", "visits": "i", "last_visit": "i",
-          "target_cell": "i"}
+          "terminal": "i", "visits": "i", "last_visit": "i"}
+#: The kind of every extra (a world mechanic's per-episode statistic).
+_EXTRA_KIND = "i"
 
 
 @dataclasses.dataclass(repr=False)
@@ -68,16 +70,20 @@ class GridResult:
         return tuple(len(v) for v in self.axes.values())
 
     def __getattr__(self, name):
-        if name in PER_EPISODE or name in PER_AGENT:
-            arr = getattr(self.results, name)
+        if name.startswith("__") or "results" not in self.__dict__:
+            raise AttributeError(name)
+        extras = self.results.extras
+        if name in PER_EPISODE or name in PER_AGENT or name in extras:
+            arr = extras[name] if name in extras else getattr(self.results, name)
             return None if arr is None else arr.reshape(self.shape + arr.shape[1:])
         if name in TOTALS:
             return getattr(self.results, name)
         raise AttributeError(f"{type(self).__name__} has no attribute {name!r}; arrays: "
-                             f"{', '.join(PER_EPISODE + PER_AGENT)}")
+                             f"{', '.join(PER_EPISODE + PER_AGENT + tuple(extras))}")
 
     def __dir__(self):
-        return sorted(set(super().__dir__()) | set(PER_EPISODE + PER_AGENT + TOTALS))
+        return sorted(set(super().__dir__()) | set(PER_EPISODE + PER_AGENT + TOTALS)
+                      | set(self.results.extras))
 
     # ------------------------------------------------------------------ queries
     def sel(self, **values) -> "GridResult":
@@ -155,7 +161,7 @@ class GridResult:
     def to_dataframe(self):
         """One row per agent and episode: ``method``, the axis values, ``episode``, ``return``,
         ``intrinsic``, ``steps``, ``terminal`` (its name), ``episode_epsilon`` (the epsilon
-        used) and ``relocations``; arrays a study did not record are left out. Needs pandas
+        used) and the world's extras by name; arrays a study did not record are left out. Needs pandas
         (``pip install 'jaxim[pandas]'``). Several methods: :func:`to_dataframe`."""
         pd = _optional("pandas", "GridResult.to_dataframe")
         r = self.results
@@ -167,8 +173,8 @@ class GridResult:
         cols["episode"] = np.tile(np.arange(episodes), agents)
         for col, name in (("return", "returns"), ("intrinsic", "intrinsic"), ("steps", "steps"),
                           ("terminal", "terminal"), ("episode_epsilon", "epsilon"),
-                          ("relocations", "relocations")):
-            arr = getattr(r, name)
+                          *((k, k) for k in r.extras)):
+            arr = r.extras[name] if name in r.extras else getattr(r, name)
             if arr is not None:
                 cols[col] = arr.ravel()
         if self.terminal_names:
@@ -182,7 +188,8 @@ class GridResult:
         'jaxim[xarray]'``)."""
         xr = _optional("xarray", "GridResult.to_xarray")
         axes = list(self.axes)
-        tails = {"episode": PER_EPISODE, "state": ("visits", "last_visit")}
+        tails = {"episode": PER_EPISODE + tuple(self.results.extras),
+                 "state": ("visits", "last_visit")}
         data = {}
         for tail, names in tails.items():
             for name in names:
@@ -202,8 +209,7 @@ class GridResult:
         """Every array, the axes, the method, the terminal names and the provenance in one
         verified array file (:func:`jaxim.io.write_arrays`: atomic, a checksum over it all);
         :meth:`load` reads it back."""
-        arrays = {f.name: getattr(self.results, f.name) for f in dataclasses.fields(self.results)
-                  if isinstance(getattr(self.results, f.name), np.ndarray)}
+        arrays = {k: v for k, v in self.results.arrays().items() if isinstance(v, np.ndarray)}
         meta = {"kind": KIND, "axes": self.axes, "method": self.method,
                 "terminal_names": list(self.terminal_names), "world": self.world,
                 "layout": self.layout, "config": self.config, "seed": self.seed,
@@ -253,29 +259,29 @@ def _from_record(path: str, arrays: dict, meta: dict) -> GridResult:
             bad(f"axis {k!r} is {v!r}, not a non-empty list of numbers")
     if not all(isinstance(n, str) for n in meta["terminal_names"]):
         bad(f"terminal_names {meta['terminal_names']!r} are not all strings")
-    names = [f.name for f in dataclasses.fields(engine.Results)
-             if f.name not in ("useful_steps", "lane_steps")]
+    names = list(PER_EPISODE + PER_AGENT)
     missing = [n for n in names if n != "q" and n not in arrays]
-    if missing or set(arrays) - set(names):
-        bad(f"arrays missing {missing}, unexpected {sorted(set(arrays) - set(names))}")
+    if missing:
+        bad(f"arrays missing {missing}")
+    extras = {k: a for k, a in arrays.items() if k not in names}
     n = int(np.prod([len(v) for v in meta["axes"].values()]))
     ref = arrays["returns"]
     if ref.ndim != 2 or ref.shape[0] != n:
         bad(f"returns has shape {list(ref.shape)}; the axes make {n} agents")
     states = arrays["visits"].shape[-1]
     for k, a in arrays.items():
-        per_episode = k in PER_EPISODE
+        per_episode = k in PER_EPISODE or k in extras
+        kind = _KINDS.get(k, _EXTRA_KIND)
         lead = ref.shape if per_episode else (n, states)
-        if a.ndim != (3 if k == "q" else 2) or a.shape[:2] != tuple(lead) \
-                or a.dtype.kind != _KINDS[k]:
+        if a.ndim != (3 if k == "q" else 2) or a.shape[:2] != tuple(lead) or a.dtype.kind != kind:
             fits = f"{ref.shape[1]} episodes" if per_episode else f"{states} states (visits)"
             bad(f"array {k!r} is {a.dtype.str}{list(a.shape)}, which does not fit {n} agents x "
-                f"{fits} (a {'float' if _KINDS[k] == 'f' else 'integer'} array)")
+                f"{fits} (a {'float' if kind == 'f' else 'integer'} array)")
     term = arrays["terminal"]
     if term.size and (term.min() < -1 or term.max() >= len(meta["terminal_names"])):
         bad(f"terminal values outside -1..{len(meta['terminal_names']) - 1}")
-    res = engine.Results(**{k: arrays.get(k) for k in names}, useful_steps=meta["useful_steps"],
-                         lane_steps=meta["lane_steps"])
+    res = engine.Results(**{k: arrays.get(k) for k in names}, extras=extras,
+                         useful_steps=meta["useful_steps"], lane_steps=meta["lane_steps"])
     return GridResult(axes=meta["axes"], results=res, method=meta["method"],
                       terminal_names=tuple(meta["terminal_names"]), world=meta["world"],
                       layout=meta["layout"], config=meta["config"], seed=meta.get("seed"),
@@ -387,12 +393,13 @@ def _study_results(path, arrays, schema, summary) -> dict:
         if stage == "compare":
             axes = {"seed": axes.pop("run")}
         n = int(np.prod(ref.shape[:-1]))
-        fields = {f.name: None for f in dataclasses.fields(engine.Results)
-                  if f.name not in ("useful_steps", "lane_steps")}
+        fields = {k: None for k in PER_EPISODE + PER_AGENT}
+        extras = {}
         for kind, (a, _) in got.items():
-            fields[kind] = a.reshape((n,) + a.shape[len(dims):]).astype(
+            a = a.reshape((n,) + a.shape[len(dims):]).astype(
                 np.int32 if kind == "terminal" else a.dtype)
-        res = engine.Results(**fields)
+            (fields if kind in fields else extras)[kind] = a
+        res = engine.Results(**fields, extras=extras)
         out[stage][method] = GridResult(
             axes=axes, results=res, method=method,
             terminal_names=tuple(schema.get("terminal_names", ())),

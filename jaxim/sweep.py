@@ -13,8 +13,6 @@ with the grid flattened into the engine's agent axis).
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
 import os
 from typing import Callable
 
@@ -22,6 +20,10 @@ import numpy as np
 
 from . import engine, io
 from .envs.grid import GridWorld
+from .io import chunks
+# the chunk store's names, importable from here too
+from .io.chunks import (CHUNK_FORMAT, CHUNK_KEY_ENV, CHUNK_KEY_FILE_ENV,  # noqa: F401
+                        ChunkRejected, check_chunk_mac, chunk_key)
 # GridResult's home is jaxim.results; importable here too
 from .results import GridResult, provenance  # noqa: F401
 
@@ -163,7 +165,7 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
         out = engine.run_chunk(env, cfg, unique, idx, devices, per_dev)
         if path is not None and io.is_main_process():
             _write_results(path, out, {"kind": "chunk", "fingerprint": fp},
-                           _chunk_params(unique, idx), key=key)
+                           chunks.chunk_params(unique, idx), key=key)
         return out
 
     # The queue order (longest agents first) comes from a short pilot of the run itself; it
@@ -188,15 +190,6 @@ def _check_finite(res: engine.Results, env) -> None:
                 f"{float(np.abs(env.terminal_rewards).max(initial=0.0)):.3g}, wall "
                 f"{env.wall_reward:g}, trap {env.trap_reward:g}); choose smaller rewards, c or "
                 "beta")
-
-
-class ChunkRejected(UserWarning):
-    """A chunk file that does not verify (``path``, ``reason``): set aside and recomputed."""
-
-    def __init__(self, path: str, reason: str):
-        super().__init__(f"chunk {path} is not used: {reason}; it is set aside as "
-                         f"{os.path.basename(path)}.rejected and recomputed")
-        self.path, self.reason = path, reason
 
 
 def _cached(path: str, load: Callable):
@@ -255,32 +248,9 @@ def _loop_shape(total: int, cfg, n_devices: int, max_batch: int | None) -> tuple
     return _slots(-(-chunk // n_devices)), engine.episode_capacity(cfg.episodes)
 
 
-#: Bump when what a chunk holds changes: old chunk files then get other names and are not used.
-CHUNK_FORMAT = "chunk/3"
-#: Results fields a file may leave out: ``q`` (not asked for) and ``target_cell`` (absent from
-#: files of jaxim versions that did not record it).
-_OPTIONAL = ("q", "target_cell")
-_COUNTS = ("steps", "terminal", "relocations", "target_cell", "visits", "last_visit")
-
-
 def _fingerprint(env, cfg, params, idx) -> str:
-    """The name of a chunk: the world, the config (``return_q`` as the caller asked), and the
-    chunk's agents' parameters and seeds, in queue order. The precision is hashed where it is
-    float64 (the float32 default is left out, so float32 chunk names are those of the config's
-    other fields alone and files already written keep being found)."""
-    h = hashlib.sha256(CHUNK_FORMAT.encode())
-    h.update(repr(env.content_key).encode())
-    config = dataclasses.asdict(cfg)
-    if config["precision"] == "float32":
-        del config["precision"]
-    h.update(repr(config).encode())
-    for p in params:
-        h.update(np.ascontiguousarray(np.asarray(p)[idx]).tobytes())
-    return h.hexdigest()[:20]
-
-
-def _chunk_params(params, idx) -> dict:
-    return {f"param_{k}": np.asarray(v)[idx] for k, v in params._asdict().items()}
+    """The name of a chunk (:func:`jaxim.io.chunks.fingerprint`)."""
+    return chunks.fingerprint(env.content_key, chunks.config_fields(cfg), params, idx)
 
 
 def _results_arrays(res: engine.Results, where: str) -> tuple[dict, dict]:
@@ -291,48 +261,30 @@ def _results_arrays(res: engine.Results, where: str) -> tuple[dict, dict]:
                             f"{type(res).__name__}: save its .results (the arrays, agents in "
                             "flat grid order) and keep its .axes yourself (e.g. as JSON)")
         raise TypeError(f"{where} takes a jaxim.engine.Results, got {type(res).__name__}")
-    arrays = {}
-    for f in dataclasses.fields(res):
-        v = getattr(res, f.name)
-        if f.name in ("useful_steps", "lane_steps") or (f.name in _OPTIONAL and v is None):
-            continue
-        if v is None:
-            raise ValueError(f"{where}: Results.{f.name} is None; only "
-                             f"{' and '.join(_OPTIONAL)} may be left out")
-        arrays[f.name] = np.asarray(v)
+    arrays = {k: np.asarray(v) for k, v in res.arrays().items()}
+    missing = [k for k in chunks.EPISODE_ARRAYS + chunks.STATE_ARRAYS if k not in arrays]
+    if missing:
+        raise ValueError(f"{where}: Results.{missing[0]} is None; only q may be left out")
     scalars = {"useful_steps": int(res.useful_steps), "lane_steps": int(res.lane_steps)}
     return arrays, scalars
 
 
 def _write_results(path, res, meta: dict, extra: dict, key: bytes | None = None) -> None:
     arrays, scalars = _results_arrays(res, "save_results")
-    arrays = {**arrays, **extra}
-    meta = {**meta, **scalars, "has_q": "q" in arrays}
-    if key is not None:
-        meta["hmac"] = _mac(key, arrays, meta)
-    io.write_arrays(path, arrays, meta)
+    chunks.write_results(path, arrays, scalars, meta, extra, key=key)
 
 
 def save_results(path: str, res: engine.Results) -> None:
     """Write :class:`engine.Results` to an ``.npz`` file, atomically, with a record of every
-    array's shape, dtype and checksum (:func:`jaxim.io.write_arrays`). ``q = None`` is recorded
-    as left out. A :class:`GridResult` is refused: save its ``.results``."""
+    array's shape, dtype and checksum (:func:`jaxim.io.write_arrays`); the extras of a world's
+    mechanic by name. ``q = None`` is recorded as left out. A :class:`GridResult` is refused:
+    save its ``.results``."""
     _write_results(path, res, {"kind": "results"}, {})
 
 
 def _read_results(path: str):
-    arrays, meta = io.read_arrays(path)
-    names = [f.name for f in dataclasses.fields(engine.Results)
-             if f.name not in ("useful_steps", "lane_steps")]
-    need = [n for n in names if n not in _OPTIONAL or (n == "q" and meta.get("has_q", True))]
-    missing = [n for n in need if n not in arrays]
-    if missing:
-        raise io.FileCheckError(path, f"is not a saved Results: arrays {missing} are missing")
-    try:
-        scalars = {k: int(meta[k]) for k in ("useful_steps", "lane_steps")}
-    except (KeyError, TypeError, ValueError):
-        raise io.FileCheckError(path, "is not a saved Results: useful_steps/lane_steps missing")
-    return engine.Results(**{n: arrays.get(n) for n in names}, **scalars), meta, arrays
+    fields, extras, meta, arrays = chunks.read_results(path)
+    return engine.Results(**fields, extras=extras), meta, arrays
 
 
 def load_results(path: str) -> engine.Results:
@@ -346,104 +298,13 @@ def load_chunk(path: str, env, cfg: engine.Config, params: engine.Params, idx,
                fingerprint: str, key: bytes | None | str = "env") -> engine.Results:
     """A chunk file, used only if it is the chunk asked for: its record names this fingerprint
     and these agents' parameters and seeds, its arrays have the shapes and kinds this world and
-    config give, and its numbers are possible (steps within the horizon, terminals of this
-    world, visits that add up, returns within what the rewards allow). Raises
+    config give, and its numbers are possible (:func:`jaxim.io.chunks.check_chunk`). Raises
     :class:`jaxim.io.FileCheckError` naming the file and the first mismatch."""
     res, meta, arrays = _read_results(path)
 
     def bad(reason):
         raise io.FileCheckError(path, reason)
 
-    if meta.get("kind") != "chunk" or meta.get("fingerprint") != fingerprint:
-        bad(f"records fingerprint {meta.get('fingerprint')!r}, not {fingerprint!r} (a file "
-            "of another chunk, renamed or copied here)")
-    check_chunk_mac(arrays, meta, chunk_key() if key == "env" else key, bad)
-    for k, v in _chunk_params(params, idx).items():
-        if k not in arrays or not np.array_equal(arrays[k], v) or arrays[k].dtype != v.dtype:
-            bad(f"records other agents' {k[6:]} than this chunk's")
-    if cfg.return_q != (res.q is not None):
-        bad("Q tables " + ("missing" if cfg.return_q else "present") + " against the config")
-    n, e = len(idx), cfg.episodes
-    shapes = {"returns": (n, e), "intrinsic": (n, e), "steps": (n, e), "terminal": (n, e),
-              "epsilon": (n, e), "relocations": (n, e), "target_cell": (n, e),
-              "visits": (n, env.num_states),
-              "last_visit": (n, env.num_states), "q": (n, env.num_states, env.num_actions)}
-    for k, shape in shapes.items():
-        a = getattr(res, k)
-        if a is None:
-            continue
-        if a.shape != shape:
-            bad(f"{k} has shape {a.shape}, expected {shape}")
-        if np.issubdtype(a.dtype, np.integer) != (k in _COUNTS):
-            bad(f"{k} has dtype {a.dtype}")
-    _check_plausible(res, env, cfg, bad)
+    chunks.check_chunk(res, arrays, meta, env, cfg, chunks.chunk_params(params, idx),
+                       fingerprint, chunk_key() if key == "env" else key, bad)
     return res
-
-
-#: The environment variables that hold the key of keyed chunks (the key, or a file holding it).
-CHUNK_KEY_ENV, CHUNK_KEY_FILE_ENV = "JAXIM_CHUNK_KEY", "JAXIM_CHUNK_KEY_FILE"
-
-
-def chunk_key() -> bytes | None:
-    """The chunk key from ``JAXIM_CHUNK_KEY`` or the file ``JAXIM_CHUNK_KEY_FILE`` names; None
-    when neither is set (chunks then carry only their checksum)."""
-    if os.environ.get(CHUNK_KEY_ENV):
-        return os.environ[CHUNK_KEY_ENV].encode()
-    path = os.environ.get(CHUNK_KEY_FILE_ENV)
-    if not path:
-        return None
-    key = io.read_text(path, 4096, CHUNK_KEY_FILE_ENV).strip().encode()
-    if not key:
-        raise io.FileCheckError(path, f"{CHUNK_KEY_FILE_ENV} names an empty key file")
-    return key
-
-
-def _mac(key: bytes, arrays: dict, meta: dict) -> str:
-    """HMAC-SHA256 under ``key`` of a chunk's array checksum and its record (but the HMAC)."""
-    import hmac
-    import json
-
-    record = json.dumps({k: v for k, v in meta.items() if k != "hmac"}, sort_keys=True)
-    return hmac.new(key, f"{io.checksum(arrays)}|{record}".encode(), "sha256").hexdigest()
-
-
-def check_chunk_mac(arrays: dict, meta: dict, key: bytes | None, bad: Callable) -> None:
-    """With a chunk ``key``, ``bad(reason)`` unless the chunk's HMAC is the key's over its
-    arrays and record: an unkeyed chunk, or one keyed otherwise, is refused."""
-    import hmac
-
-    if key is None:
-        return
-    if "hmac" not in meta:
-        bad(f"carries no HMAC, and a chunk key is set ({CHUNK_KEY_ENV}): written without it")
-    if not hmac.compare_digest(str(meta["hmac"]), _mac(key, arrays, meta)):
-        bad("its HMAC does not match the chunk key (forged, or written under another key)")
-
-
-def _check_plausible(res: engine.Results, env, cfg, bad) -> None:
-    """Numbers no run of this world and config can give (a forged or corrupted chunk)."""
-    e = cfg.episodes
-    if ((res.steps < 1) | (res.steps > cfg.horizon)).any():
-        bad(f"steps outside [1, horizon={cfg.horizon}]")
-    if ((res.terminal < -1) | (res.terminal >= len(env.terminal_names))).any():
-        bad(f"terminal indices outside [-1, {len(env.terminal_names)})")
-    if ((res.relocations < 0) | (res.relocations > res.steps)).any():
-        bad("relocations outside [0, steps]")
-    if not ((res.epsilon >= 0) & (res.epsilon <= 1)).all():
-        bad("epsilon outside [0, 1]")
-    if ((res.last_visit < -1) | (res.last_visit >= e)).any() or (res.visits < 0).any():
-        bad("visit records out of range")
-    # every step enters one state, and every episode's start is counted
-    steps = res.steps.astype(np.int64)
-    if not np.array_equal(res.visits.astype(np.int64).sum(axis=1), steps.sum(axis=1) + e):
-        bad("visit counts do not add up to the steps taken")
-    per_step = max(abs(env.wall_reward), abs(env.trap_reward))
-    bound = steps * per_step + float(np.abs(env.terminal_rewards).max(initial=0.0))
-    if not (np.isfinite(res.returns).all() and (np.abs(res.returns) <= bound + 1e-3 * bound
-                                                + 1e-3).all()):
-        bad("returns beyond what this world's rewards allow")
-    for k in [k for k in ("intrinsic", "q") if getattr(res, k) is not None]:
-        if not np.isfinite(getattr(res, k)).all():
-            bad(f"{k} not finite")
-    if res.useful_steps != int(steps.sum()) or res.lane_steps < res.useful_steps:
-        bad("step counters do not match the steps")

@@ -36,6 +36,16 @@ PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocati
                "target_cell")
 PER_STATE = ("visits", "last_visit")
 FIELDS = PER_EPISODE + PER_STATE + ("q",)
+#: the relocating world's extras, and what the NumPy reference gives for them in other worlds
+EXTRA_DEFAULTS = {"relocations": 0, "target_cell": -1}
+
+
+def _get(res, f):
+    """A field of engine Results; a relocating extra that a world without the mechanic lacks
+    reads as the reference's value for such a world (no move, no target)."""
+    if f in EXTRA_DEFAULTS and f not in res.extras:
+        return np.full(res.steps.shape, EXTRA_DEFAULTS[f], np.int32)
+    return getattr(res, f)
 Q_TOL = dict(rtol=1e-6, atol=1e-6)
 
 # ----------------------------------------------------------------------------- worlds, configs
@@ -101,14 +111,14 @@ def reference(env, cfg: Config, params, make_stream=CounterStream, **overrides):
 def assert_results_equal(a, b, q=True):
     """Two Results, field by field, bit for bit."""
     for f in FIELDS if q else FIELDS[:-1]:
-        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+        np.testing.assert_array_equal(_get(a, f), _get(b, f), err_msg=f)
 
 
 def assert_matches_reference(res, ref):
     """Every per-episode and per-state output exactly; Q to float32 rounding (the engine adds the
     update as an increment, ``Q += (Q + alpha (T - Q)) - Q``, which can differ in the last bit)."""
     for f in PER_EPISODE + PER_STATE:
-        np.testing.assert_array_equal(getattr(res, f), ref[f], err_msg=f)
+        np.testing.assert_array_equal(_get(res, f), ref[f], err_msg=f)
     np.testing.assert_allclose(res.q, ref["q"], **Q_TOL)
 
 
@@ -226,7 +236,7 @@ def test_first_index_greedy_is_deterministic_and_equals_reference():
     params = make_params(N, epsilon=0.0, alpha=0.5, gamma=0.9, beta=0.5, seed=np.arange(N) * 31)
     res = run(TWO, cfg, params)
     for f in FIELDS:
-        v = getattr(res, f)
+        v = _get(res, f)
         assert (v == v[:1]).all(), f
     assert_matches_reference(res, reference(TWO, cfg, params))
     assert (res.terminal >= 0).any() and (res.q != 0).any()
@@ -298,7 +308,7 @@ def test_run_values_share_one_compile(method, others):
         # test_tde_epsilon_per_episode); every decision it drove, exactly
         np.testing.assert_allclose(res.epsilon, ref["epsilon"], rtol=1e-6)
         for f in [f for f in PER_EPISODE + PER_STATE if f != "epsilon"]:
-            np.testing.assert_array_equal(getattr(res, f), ref[f], err_msg=f)
+            np.testing.assert_array_equal(_get(res, f), ref[f], err_msg=f)
         if cfg.return_q:
             np.testing.assert_allclose(res.q, ref["q"], **Q_TOL)
     if method == "tde":
@@ -593,7 +603,7 @@ def _devices_job(path):
 
     devices = jax.devices()
     res = learn(TWO, cfg_for("cpm"), PARAMS, devices=devices)
-    np.savez(path, num_devices=len(devices), **{f: getattr(res, f) for f in FIELDS})
+    np.savez(path, num_devices=len(devices), **{f: _get(res, f) for f in FIELDS})
 
 
 @pytest.mark.slow

@@ -145,7 +145,6 @@ FAULTS = {"tampered": (_tamper, "checksum does not match"),
           "forged steps": (_forger("steps", 0), "steps outside [1, horizon=150]"),
           "forged visits": (_forger("visits", 10**6), "visit counts do not add up"),
           "forged epsilon": (_forger("epsilon", 2.0), "epsilon outside [0, 1]"),
-          "forged relocations": (_forger("relocations", -1), "relocations outside"),
           "forged last visit": (_forger("last_visit", 99), "visit records out of range")}
 
 

@@ -300,8 +300,7 @@ def test_to_dataframe_is_long_format(grid):
     df = grid.to_dataframe()
     assert isinstance(df, pd.DataFrame)
     assert list(df.columns) == ["method", "epsilon", "alpha", "gamma", "seed", "episode", "return",
-                                "intrinsic", "steps", "terminal", "episode_epsilon",
-                                "relocations"]
+                                "intrinsic", "steps", "terminal", "episode_epsilon"]
     assert len(df) == grid.returns.size
     means = df.groupby(["epsilon", "gamma"])["return"].mean()
     np.testing.assert_allclose(means.loc[(0.5, 1.0)], grid.returns[2, :, 1].mean(), rtol=1e-6)

@@ -273,7 +273,8 @@ def test_efficient_rate_counts_the_steps_time_outs_spend():
 
 def test_the_engine_records_each_episodes_target_cell():
     """Results.target_cell: the initial target until the first move, then where the target went
-    (its optimum is the BFS distance, never 0 for a reached target); -1 in other worlds."""
+    (its optimum is the BFS distance, never 0 for a reached target); absent in other worlds
+    (a world without the relocating mechanic has no such statistic)."""
     env = jaxim.make_from_layout("S...\n.#..\n...T", relocate_every=2)
     params, _ = jaxim.sweep.grid_params((0.1,), (0.5,), (0.5,), 3)
     res = engine.learn(env, engine.Config(method=engine.METHODS["sarsa"], episodes=12,
@@ -290,4 +291,4 @@ def test_the_engine_records_each_episodes_target_cell():
     two = jaxim.make("two-goals")
     r2 = engine.learn(two, engine.Config(method=engine.METHODS["sarsa"], episodes=3,
                                          horizon=50), params)
-    assert (r2.target_cell == -1).all()
+    assert "target_cell" not in r2.extras

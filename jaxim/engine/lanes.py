@@ -13,8 +13,8 @@ from .. import rng
 # kernel each iteration (~1 ns a lane each); the fields are therefore packed, as int32 words, into
 # [W, <= 8] arrays (XLA:CPU fuses a concatenate of at most 8 operands into one kernel, measured:
 # 9 operands -> one kernel per operand plus the concatenate). Fields a configuration does not
-# use (the moving target outside the relocating world, the intrinsic return without an
-# intrinsic reward) are constants, not carried.
+# use (the intrinsic return without an intrinsic reward) are constants, not carried; a world's
+# mechanic adds its own fields after these (mechanic_fields), a world without one adds none.
 LANE_FIELDS = {
     "s": jnp.int32,        # current state
     "a": jnp.int32,        # action chosen at s
@@ -25,12 +25,7 @@ LANE_FIELDS = {
     "ret": jnp.float32,    # external return so far
     "ctr": jnp.uint32,     # the agent's own iteration counter (its RNG position)
     "iret": jnp.float32,   # intrinsic return so far
-    "nreloc": jnp.int32,   # relocations this episode
-    "target_r": jnp.int32,  # relocating target, row
-    "target_c": jnp.int32,  # relocating target, column
-    "tvisits": jnp.int32,  # visits to the target since it moved
 }
-RELOCATION_FIELDS = ("nreloc", "target_r", "target_c", "tvisits")
 # The lane's agent and its parameters: loaded with the agent (one gather per refill instead of
 # a gather per parameter per iteration); row n of the table (idle lanes) is zeros, so alpha = 0.
 AGENT_FIELDS = {"agent": jnp.int32, "key": jnp.uint32, "eps": jnp.float32,
@@ -59,10 +54,25 @@ def agent_fields(ft=jnp.float32) -> dict:
     return _with_float(AGENT_FIELDS, FLOAT_AGENT_FIELDS, ft)
 
 
-def lane_types(intrinsic_return: bool, relocating: bool, ft=jnp.float32) -> dict:
-    """The lane fields a configuration carries (the others are constants)."""
-    return {k: v for k, v in lane_fields(ft).items()
-            if (k != "iret" or intrinsic_return) and (k not in RELOCATION_FIELDS or relocating)}
+def mechanic_fields(mech) -> dict:
+    """The lane fields of a world's mechanic (:mod:`jaxim.envs.mechanic`): one int32 per
+    tally (its count this episode), then its state fields; none without a mechanic."""
+    if mech is None:
+        return {}
+    fields = {k: jnp.int32 for k in mech.tallies}
+    for k, (dtype, _) in mech.state.items():
+        if k in fields or k in LANE_FIELDS or jnp.dtype(dtype) != jnp.int32:
+            raise ValueError(f"mechanic state {k!r} must be an int32 whose name is not a lane "
+                             f"field ({', '.join(list(LANE_FIELDS) + list(fields))})")
+        fields[k] = jnp.int32
+    return fields
+
+
+def lane_types(intrinsic_return: bool, world_fields: dict, ft=jnp.float32) -> dict:
+    """The lane fields a configuration carries (the others are constants): the engine's, then
+    the world's mechanic's (``world_fields``, :func:`mechanic_fields`)."""
+    return {**{k: v for k, v in lane_fields(ft).items() if k != "iret" or intrinsic_return},
+            **world_fields}
 
 
 def _to_words(x, dtype) -> list:

@@ -36,7 +36,9 @@ from .. import rng
 from ..agents import exploration, intrinsic, td
 from ..agents.columns import col_select
 from ..envs.grid import GridWorld
+from ..envs.mechanic import Transition, statistics
 from . import lanes as ln
+from .lanes import mechanic_fields
 from .results import NSTAT
 from .rules import INTRINSIC_RULES, SCHEDULE_RULES, TD_TARGETS, Step, state_shapes
 from .spec import Config, Params, float_dtype
@@ -85,48 +87,42 @@ def world_table(env: GridWorld) -> np.ndarray:
 
 
 def world_step(env: GridWorld, envtab, L, real, key):
-    """Alg. 2's "take action a, observe r, s'" from the world table; in the relocating world
-    (§3.3.3) the moving target, carried per lane, through :meth:`GridWorld.visit_target`.
-    ``key``: the lanes' stream keys (the relocation draw is the stream's third uniform).
-    Returns ``(s2, r, terminal, goal, tvisits, target, relocated)``."""
-    n_actions = env.num_actions
-    step = envtab[L["s"] * n_actions + L["a"]]
+    """Alg. 2's "take action a, observe r, s'" from the world table, then the world's mechanic
+    (:mod:`jaxim.envs.mechanic`) where it has one, on its per-lane state in ``L``. ``key``: the
+    lanes' stream keys (the mechanic's k-th draw is the stream's uniform 2 + k). Returns
+    ``(s2, r, terminal, goal, state, events)``: the mechanic's new state and its step's events
+    (empty without one)."""
+    step = envtab[L["s"] * env.num_actions + L["a"]]
     s2, r, tid = step[:, 0], ln.as_float32(step[:, 1]), step[:, 2]
-    goal = tid
-    target = jnp.stack([L["target_r"], L["target_c"]], axis=-1)
-    tvisits, relocated = L["tvisits"], jnp.zeros(s2.shape, bool)
-    if env.relocate_every:
-        tcell = L["target_r"] * env.width + L["target_c"]
-        hit = (s2 == tcell) & real
-        tid = jnp.where(hit, 0, -1)
-        goal = jnp.where(hit, tcell, -1)
-        r = r + jnp.where(hit, float(env.terminal_rewards[0]), 0.0)
-        # A target moves once per relocate_every visits: the relocation (its draw included)
-        # runs only in the iterations where some lane's does (docs/design.md §4); the others
-        # only count the visit. Same numbers either way.
-        counted = tvisits + hit.astype(jnp.int32)
-        moved = counted >= env.relocate_every
+    mech = env.mechanic
+    if mech is None:
+        return s2, r, tid, tid, {}, {}
+    tr = Transition(s=L["s"], a=L["a"], s_next=s2, reward=r, terminal=tid, real=real,
+                    uniform=lambda k: rng.uniform(key, L["ctr"], 2 + k))
+    out = mech.step({k: L[k] for k in mech.state}, tr)
+    return out.s_next, r + out.extra_reward, out.terminal, out.goal, out.state, out.events
 
-        def relocate(_):
-            u = rng.uniform(key, L["ctr"], 2)  # the third uniform, alone
-            return jax.vmap(env.visit_target)(tvisits, target, hit, u)
 
-        tvisits, target, relocated = lax.cond(jnp.any(moved), relocate,
-                                              lambda _: (counted, target, moved), None)
-    return s2, r, tid, goal, tvisits, target, relocated
+def _initial_lanes(env, w0: int) -> dict:
+    """The lane fields of a lane about to choose its agent's first action at S: the engine's,
+    then the mechanic's tallies (zero) and state (its initial values)."""
+    zi = jnp.zeros((w0,), jnp.int32)
+    lanes = dict(s=zi + env.start_index, a=zi, qsa=zi, e=zi, t=zi - 1, ret=zi, ctr=zi, iret=zi)
+    mech = env.mechanic
+    if mech is not None:
+        lanes.update({k: zi for k in mech.tallies})
+        lanes.update({k: zi + int(v) for k, (_, v) in mech.state.items()})
+    return lanes
 
 
 def _initial_carry(env, capacity: int, n: int, w0: int, lane_types, ishapes, ptab, queue, ft):
     """Every lane holds the next agent of the queue, about to choose its first action at S."""
     n_states, n_actions = env.num_states, env.num_actions
-    target = tuple(int(v) for v in env.initial_target)
-    zi = jnp.zeros((w0,), jnp.int32)
-    lanes = dict(s=zi + env.start_index, a=zi, qsa=zi, e=zi, t=zi - 1, ret=zi, ctr=zi, iret=zi,
-                 nreloc=zi, target_r=zi + target[0], target_c=zi + target[1], tvisits=zi)
     return Carry(
-        lanes=ln.pack(lanes, lane_types), agents=ln.load(ptab, queue[:w0].astype(jnp.int32)),
+        lanes=ln.pack(_initial_lanes(env, w0), lane_types),
+        agents=ln.load(ptab, queue[:w0].astype(jnp.int32)),
         ptr=jnp.int32(w0), q=jnp.zeros(((n + 1) * n_states, n_actions), ft),
-        stats=jnp.zeros((n + 1, capacity + 1, NSTAT), ft),
+        stats=jnp.zeros((n + 1, capacity + 1, NSTAT + len(statistics(env.mechanic))), ft),
         visits=jnp.zeros(((n + 1) * n_states,), jnp.int32),
         last=jnp.full(((n + 1) * n_states,), -1, jnp.int32),
         istate={k: jnp.zeros((n + 1,) + shape, dtype) for k, (shape, dtype) in ishapes.items()},
@@ -145,12 +141,14 @@ def _outputs(env, n: int, E, capacity: int, out) -> dict:
                 q=out.q.reshape(n + 1, n_states, env.num_actions)[:n])
 
 
-def _next_lanes(v: dict, finished, ended, truncated, real, start: int, target0: tuple) -> dict:
+def _next_lanes(v: dict, finished, ended, truncated, real, start: int, mech) -> dict:
     """The lane fields after a step (``v``: the step's new values): an ended episode resets
-    its sums; a lane whose agent ``finished`` starts the next agent at S. ``t = -1``: a time-out
-    or a new agent spends the next iteration choosing the first action at S."""
+    its sums (the mechanic's tallies and episode state among them); a lane whose agent
+    ``finished`` starts the next agent at S (the mechanic's state at its initial values).
+    ``t = -1``: a time-out or a new agent spends the next iteration choosing the first action
+    at S."""
     reset_ep = ended | finished
-    return dict(
+    out = dict(
         s=jnp.where(finished, start, v["s"]),
         a=jnp.where(finished, 0, v["a"]),
         qsa=jnp.where(finished, 0.0, v["qsa"]),
@@ -158,11 +156,12 @@ def _next_lanes(v: dict, finished, ended, truncated, real, start: int, target0: 
         t=jnp.where(truncated | finished, -1, jnp.where(reset_ep | ~real, 0, v["t"])),
         ret=jnp.where(reset_ep, 0.0, v["ret"]),
         ctr=jnp.where(finished, jnp.uint32(0), v["ctr"]),
-        iret=jnp.where(reset_ep, 0.0, v["iret"]),
-        nreloc=jnp.where(reset_ep, 0, v["nreloc"]),
-        target_r=jnp.where(finished, target0[0], v["target_r"]),
-        target_c=jnp.where(finished, target0[1], v["target_c"]),
-        tvisits=jnp.where(finished, 0, v["tvisits"]))
+        iret=jnp.where(reset_ep, 0.0, v["iret"]))
+    if mech is not None:
+        out.update({k: jnp.where(reset_ep, 0, v[k]) for k in mech.tallies})
+        out.update({k: jnp.where(reset_ep if k in mech.episode_state else finished, init, v[k])
+                    for k, (_, init) in mech.state.items()})
+    return out
 
 
 def _intrinsic_reward(rule, cfg: Config, n: int, pstar, istate, agent_params, goal, terminated,
@@ -183,16 +182,19 @@ def _intrinsic_reward(rule, cfg: Config, n: int, pstar, istate, agent_params, go
     return jnp.where(counts, ri, 0.0), istate
 
 
-def _stat_row(env, L, ret, iret, t1, terminal, eps, nreloc, reloc, ft):
-    """An episode's statistics row ``[W, 7]`` as the lanes stand at its last step: return,
-    intrinsic return, steps, terminal (-1: time-out), epsilon, relocations, the target's cell
-    (-1 outside the relocating world)."""
+def _stat_row(mech, L, ret, iret, t1, terminal, eps, tallies, ft):
+    """An episode's statistics row ``[W, NSTAT + extras]`` as the lanes stand at its last step:
+    return, intrinsic return, steps, terminal (-1: time-out), epsilon, then the mechanic's
+    statistics (its tallies over the episode, then its marks of the state as it stood during
+    that step)."""
     W = t1.shape[0]
-    cell = ((L["target_r"] * env.width + L["target_c"]).astype(jnp.float32) if reloc
-            else jnp.full((W,), -1.0, jnp.float32))
-    return jnp.stack([ret, iret, t1.astype(jnp.float32), terminal.astype(jnp.float32),
-                      eps * jnp.ones((W,), jnp.float32), nreloc.astype(jnp.float32), cell],
-                     axis=-1).astype(ft)
+    cols = [ret, iret, t1.astype(jnp.float32), terminal.astype(jnp.float32),
+            eps * jnp.ones((W,), jnp.float32)]
+    if mech is not None:
+        cols += [tallies[k].astype(jnp.float32) for k in mech.tallies]
+        cols += [fn({k: L[k] for k in mech.state}).astype(jnp.float32)
+                 for fn in mech.marks.values()]
+    return jnp.stack(cols, axis=-1).astype(ft)
 
 
 def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = True):
@@ -204,18 +206,16 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
     C = capacity
     W0 = min(cfg.lanes, n)
     start = env.start_index
-    reloc = env.relocate_every > 0
+    mech = env.mechanic
     rule = INTRINSIC_RULES[cfg.method.intrinsic]
     td_target = TD_TARGETS[cfg.method.td]
     schedule = SCHEDULE_RULES[cfg.method.schedule]
     ishapes = state_shapes(rule, env, cfg)
     env_np = world_table(env)
-    init_target = tuple(int(v) for v in env.initial_target)
     ft = float_dtype(cfg)
-    lane_types = ln.lane_types(rule.reward is not None, reloc, ft)
+    lane_types = ln.lane_types(rule.reward is not None, mechanic_fields(mech), ft)
     all_lane_types, agent_types = ln.lane_fields(ft), ln.agent_fields(ft)
-    lane_consts = dict(iret=0.0, nreloc=0, target_r=init_target[0], target_c=init_target[1],
-                       tvisits=0)
+    lane_consts = dict(iret=0.0)
 
     def run(params: Params, queue, values: RunValues):
         E, H = values.episodes, values.horizon
@@ -235,13 +235,12 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
             live = aid < n
             real = live & (L["t"] >= 0)  # lanes that take an environment step
             # u[:, 0]: explore?; u[:, 1]: which random action or which tied maximiser (only one
-            # is used in a step); the relocation draw (the third) is made by world_step.
+            # is used in a step); a mechanic's draws (the third on) are made by world_step.
             u = rng.uniforms(P_["key"], L["ctr"], 2)
 
             # --- take action a, observe r, s' (Alg. 2)
             s, a, qsa_old = L["s"], L["a"], L["qsa"]
-            s2, r, tid, goal, tvisits, target, relocated = world_step(
-                env, envtab, L, real, P_["key"])
+            s2, r, tid, goal, wstate, events = world_step(env, envtab, L, real, P_["key"])
             s2 = jnp.where(real, s2, start)
             r = jnp.where(real, r, 0.0)
             terminated = real & (tid >= 0)
@@ -289,9 +288,10 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
             # --- per-episode statistics, written at the agent's episode index
             ret = L["ret"] + r
             iret = L["iret"] + ri
-            nreloc = L["nreloc"] + relocated.astype(jnp.int32)
-            stat_row = _stat_row(env, L, ret, iret, t1, jnp.where(terminated, tid, -1),
-                                 schedule(P_["eps"], L["e"], cfg, values), nreloc, reloc, ft)
+            tallies = {k: L[k] + events[k].astype(jnp.int32)
+                       for k in (mech.tallies if mech is not None else ())}
+            stat_row = _stat_row(mech, L, ret, iret, t1, jnp.where(terminated, tid, -1),
+                                 schedule(P_["eps"], L["e"], cfg, values), tallies, ft)
             stats = cs.stats.at[aid, jnp.where(ended, L["e"], C)].set(stat_row)
 
             # --- advance the lanes; a lane whose agent is done loads the next from the queue
@@ -300,9 +300,8 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
             agents, ptr = ln.refill(ptab, queue, cs.ptr, cs.agents, aid, finished, n)
             lanes = _next_lanes(
                 dict(s=s_sel, a=a2, qsa=qsa, e=e, t=t1, ret=ret, ctr=L["ctr"] + jnp.uint32(1),
-                     iret=iret, nreloc=nreloc, target_r=target[:, 0], target_c=target[:, 1],
-                     tvisits=tvisits),
-                finished, ended, truncated, real, start, init_target)
+                     iret=iret, **tallies, **wstate),
+                finished, ended, truncated, real, start, mech)
             return Carry(lanes=ln.pack(lanes, lane_types), agents=agents, ptr=ptr, q=q,
                          stats=stats, visits=visits, last=last, istate=istate,
                          iters=cs.iters + 1)

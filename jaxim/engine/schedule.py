@@ -13,6 +13,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from .. import budget
 from ..devices import configure_cpu_devices
 from ..envs.grid import GridWorld
+from ..envs.mechanic import statistics
 from .loop import local_loop, run_values
 from .results import Results, from_outputs, merge
 from .spec import Config, Params, compile_key, positive_int, precision_scope
@@ -156,7 +157,8 @@ def run_chunk(env: GridWorld, config: Config, params: Params, idx: np.ndarray, d
     fn, mesh = compiled(env, config, per_dev, devices, capacity)
     with precision_scope(config):  # float64 parameters reach the device as float64
         out = _call(fn, mesh, config, local_params, queue)
-    return from_outputs(out, flat_pos, config.return_q, config.episodes)
+    return from_outputs(out, flat_pos, config.return_q, config.episodes,
+                        statistics(env.mechanic))
 
 
 def _call(fn, mesh, config: Config, local_params: Params, queue) -> dict:

@@ -30,6 +30,8 @@ import numpy as np
 
 from .layouts import (ACTION_NAMES, FRUITS, MOVES, PICK, TARGET_CHARS, Layout, parse_layout,
                       reachable_cells)
+from .mechanic import Mechanic
+from .worlds import relocating
 
 NO_TERMINAL = -1
 
@@ -70,11 +72,14 @@ class GridWorld:
       fruit_rewards: rewards for delivering apple, orange, banana (§3.5: 10, 50, 100).
       relocate_every: if set, the ``T`` target relocates after this many visits (§3.3.3).
       wall_reward, trap_reward: the -1 penalties of §3.1 and §3.3.2.
+      mechanic: a callable ``world -> Mechanic`` (:mod:`jaxim.envs.mechanic`) for a rule the
+        tables cannot hold; the engine runs it (this readable :meth:`step` does not). The
+        relocating world's own comes from ``relocate_every``.
     """
 
     def __init__(self, layout, name: str = "custom", target_rewards=None,
                  fruit_rewards=(10.0, 50.0, 100.0), relocate_every: int | None = None,
-                 wall_reward: float = -1.0, trap_reward: float = -1.0):
+                 wall_reward: float = -1.0, trap_reward: float = -1.0, mechanic=None):
         if not isinstance(layout, Layout):
             layout = parse_layout(layout)
         self.layout = layout
@@ -137,17 +142,9 @@ class GridWorld:
         self.start = tuple(int(v) for v in layout.start)
         self.initial_target = (np.array(layout.targets["T"], dtype=np.int32)
                                if self.relocate_every else np.array([-1, -1], dtype=np.int32))
-        # Relocation candidates (§3.3.3): free cells other than S (the current target is
-        # excluded at draw time).
-        free = ~layout.walls
-        free[self.start] = False
-        self.relocation_cells = np.argwhere(free).astype(np.int32)
-        #: each cell's index in ``relocation_cells`` (0 for cells that are none): the current
-        #: target's index in O(1) (:meth:`visit_target`)
-        self.relocation_index = np.zeros(self.num_cells, np.int32)
-        self.relocation_index[self.relocation_cells[:, 0] * self.width
-                              + self.relocation_cells[:, 1]] = np.arange(
-                                  len(self.relocation_cells), dtype=np.int32)
+        # Relocation candidates (§3.3.3) and each cell's index among them
+        self.relocation_cells, self.relocation_index = relocating.candidates(layout.walls,
+                                                                             self.start)
         if self.relocate_every and len(self.relocation_cells) < 2:
             raise ValueError("a relocating world needs at least two free cells besides S for the "
                              f"target to move between; this layout has {len(self.relocation_cells)}")
@@ -155,6 +152,19 @@ class GridWorld:
         self.num_goals = self.num_cells if self.relocate_every else self.num_terminals
         self._tables = None
         self._optimal = None
+        if mechanic is not None and self.relocate_every:
+            raise ValueError("give relocate_every or a mechanic, not both")
+        if mechanic is not None and not callable(mechanic):
+            raise TypeError(f"mechanic must be a callable world -> Mechanic, got {mechanic!r}")
+        #: the world's :class:`~jaxim.envs.mechanic.Mechanic` (None: the tables are the world)
+        self.mechanic = (relocating.mechanic(self) if self.relocate_every
+                         else None if mechanic is None else mechanic(self))
+        if self.mechanic is not None and not isinstance(self.mechanic, Mechanic):
+            raise TypeError(f"mechanic(world) must return a jaxim.envs.mechanic.Mechanic, got "
+                            f"{self.mechanic!r}")
+        self._own_mechanic = mechanic is not None
+        if self._own_mechanic and self.mechanic.num_goals is not None:
+            self.num_goals = int(self.mechanic.num_goals)
 
     # ------------------------------------------------------------------ pure functions
     def reset(self, key: jax.Array | None = None) -> EnvState:
@@ -222,17 +232,8 @@ class GridWorld:
         a cell drawn uniformly, by the uniform number ``u`` in [0, 1), among the free cells other
         than S and the current target. Returns ``(visits, target, relocated)``.
         """
-        visits = visits + hit.astype(jnp.int32)
-        relocated = visits >= self.relocate_every
-        cells = jnp.asarray(self.relocation_cells)
-        n = cells.shape[0]
-        # the target's index among the candidates, by one gather from its flat cell (O(1), not a
-        # search over every candidate); the target is always a candidate
-        current = jnp.asarray(self.relocation_index)[target[0] * self.width + target[1]]
-        k = jnp.minimum((u * (n - 1)).astype(jnp.int32), n - 2)
-        k = k + (k >= current)
-        target = jnp.where(relocated, cells[k], target)
-        return jnp.where(relocated, 0, visits), target, relocated
+        return relocating.visit_target(self.relocation_cells, self.relocation_index, self.width,
+                                       self.relocate_every, visits, target, hit, u)
 
     # ------------------------------------------------------------------ tabular view
     def state_index(self, state: EnvState) -> jax.Array:
@@ -286,7 +287,9 @@ class GridWorld:
         cell (0 for S and walls, which are never targets)."""
         if self._optimal is None:
             nxt, _, term = self.tables()
-            if self.relocate_every:
+            if self._own_mechanic and self.mechanic.optimal_steps is not None:
+                self._optimal = np.asarray(self.mechanic.optimal_steps, np.int32)
+            elif self.relocate_every:
                 d = reachable_cells(self.layout.walls, self.start)
                 self._optimal = np.maximum(d, 0).reshape(-1).astype(np.int32)
             else:
@@ -310,8 +313,9 @@ class GridWorld:
     def content_key(self) -> tuple:
         """Everything that defines the world's dynamics, as a hashable tuple: equal worlds (two
         ``make("market")`` calls, say) share compiled functions and cached results through it."""
-        return (self.layout.text, tuple(self.terminal_rewards.tolist()), self.relocate_every,
-                self.wall_reward, self.trap_reward, tuple(self.layout.fruits.ravel().tolist()))
+        key = (self.layout.text, tuple(self.terminal_rewards.tolist()), self.relocate_every,
+               self.wall_reward, self.trap_reward, tuple(self.layout.fruits.ravel().tolist()))
+        return key + (tuple(self.mechanic.key),) if self._own_mechanic else key
 
     @property
     def action_names(self) -> tuple:

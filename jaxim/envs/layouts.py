@@ -26,6 +26,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .worlds import gridworld as _gridworld
+from .worlds import market as _market
+from .worlds import traps as _traps
+from .worlds import two_goals as _two_goals
+
 LEGEND = {
     ".": "free",
     "#": "wall",
@@ -47,38 +52,12 @@ FRUIT_CHARS = ("A", "O", "B")
 MERCHANT_CHARS = ("a", "o", "b")
 TARGET_CHARS = ("T", "t")
 
-# The five worlds of the thesis, reconstructed from its text (docs/design.md §2).
-FIRST_GRID_WORLD = """
-T.......#...........
-........#.....#.....
-........#.....#....S
-........#.....#.....
-..............#.....
-"""
-
-TWO_GOALS = """
-T.......#...........
-........#.....#.....
-........#.....#t...S
-........#.....#.....
-..............#.....
-"""
-
-TRAPS = """
-......^^....#.......
-......^^....#.......
-T.....^^....#......S
-......^^....#.......
-......^^............
-"""
-
-MARKET = """
-.......o.#..........
-.........#.....#.A..
-.........#.....#...S
-.........#.....#..a.
-B...b.O........#....
-"""
+# The layouts of the thesis's worlds live in their modules (jaxim.envs.worlds); the names below
+# stay for readers of this module (NumPy only: the world modules import nothing).
+FIRST_GRID_WORLD = _gridworld.LAYOUT
+TWO_GOALS = _two_goals.LAYOUT
+TRAPS = _traps.LAYOUT
+MARKET = _market.LAYOUT
 
 # King moves (Fig 3.2) as (dx, dy) with x down and y east; index = action id.
 MOVES = np.array(

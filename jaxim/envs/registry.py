@@ -2,22 +2,12 @@
 
 from __future__ import annotations
 
-from . import layouts
+from . import worlds
 from .grid import GridWorld
 
-#: name -> (layout text, keyword arguments of GridWorld, description)
-WORLDS = {
-    "gridworld": (layouts.FIRST_GRID_WORLD, dict(target_rewards={"T": 10.0}),
-                  "the first grid world (Fig 3.1): T0 = +10"),
-    "two-goals": (layouts.TWO_GOALS, dict(target_rewards={"T": 100.0, "t": 10.0}),
-                  "scenario 1, two goals (Fig 3.4): T0 = +100 far, T1 = +10 near"),
-    "traps": (layouts.TRAPS, dict(target_rewards={"T": 100.0}),
-              "scenario 2, traps (Fig 3.6): T0 = +100 behind a band of -1 traps"),
-    "relocating": (layouts.FIRST_GRID_WORLD, dict(target_rewards={"T": 10.0}, relocate_every=10),
-                   "scenario 3 (§3.3.3): the first grid world, T0 = +10 moves every 10 visits"),
-    "market": (layouts.MARKET, dict(fruit_rewards=(10.0, 50.0, 100.0)),
-               "scenario 4, the market (Fig 3.20): pick a fruit, sell it to its merchant"),
-}
+#: name -> (layout text, keyword arguments of GridWorld, description), built from the world
+#: modules of jaxim.envs.worlds (one module per world); register_world adds entries
+WORLDS = {m.NAME: (m.LAYOUT, dict(m.KWARGS), m.DESCRIPTION) for m in worlds.modules()}
 
 NAMES = tuple(WORLDS)
 

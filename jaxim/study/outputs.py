@@ -272,7 +272,8 @@ def study_arrays(result) -> dict:
     for m, r in result.compare.items():
         for name in ("returns", "intrinsic", "steps", "terminal", "relocations", "visits",
                      "last_visit", "q"):
-            arrays[f"compare_{m}_{name}"] = getattr(r, name)
+            if name in r.arrays():  # a world's extras (relocations) only where it has them
+                arrays[f"compare_{m}_{name}"] = getattr(r, name)
     return arrays
 
 

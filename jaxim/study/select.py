@@ -158,7 +158,7 @@ def cell_scores(grid_result, env=None, criterion_name: str | None = None):
     axes = list(grid_result.axes)
     if axes[-1] != "seed":
         raise ValueError(f"the grid's last axis must be 'seed', got axes {axes}")
-    p = (episode_optimum(env, grid_result.terminal, grid_result.target_cell)
+    p = (episode_optimum(env, grid_result.terminal, getattr(grid_result, "target_cell", None))
          if env is not None else None)
     return crit.per_run(grid_result.returns, grid_result.steps, grid_result.terminal, p)
 
