@@ -120,11 +120,10 @@ def cpm(rs: RewardState, tr: Transition, first_visit: str = "zero-reward"):
     reached, g, l = misachievement(rs, tr)
     theta = rs.hist.shape[-1]
     n_prev = rs.hist_n[g]
-    k = jnp.minimum(n_prev, theta)
-    valid = jnp.arange(theta) < k
-    mean = jnp.sum(jnp.where(valid, rs.hist[g], 0.0)) / jnp.maximum(k, 1)
+    mean, k = intrinsic.window_mean(rs.hist[g], n_prev, theta)
     r = intrinsic.cpm_reward(l, mean, k, rs.c, first_visit)
-    hist = rs.hist.at[g, n_prev % theta].set(jnp.where(reached, l, rs.hist[g, n_prev % theta]))
+    slot = intrinsic.window_slot(n_prev, theta)
+    hist = rs.hist.at[g, slot].set(jnp.where(reached, l, rs.hist[g, slot]))
     hist_n = rs.hist_n.at[g].add(reached.astype(jnp.int32))
     return rs._replace(hist=hist, hist_n=hist_n), jnp.where(reached, r, 0.0)
 

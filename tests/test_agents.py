@@ -336,3 +336,21 @@ def test_cpm_first_visit_readings():
     np.testing.assert_allclose(cpm_reward(l, mean, n, -100.0, "zero-mean"), [25.0, -100.0, -100.0])
     with pytest.raises(ValueError, match="first_visit"):
         cpm_reward(l, mean, n, -100.0, "bogus")
+
+
+def test_cpms_window_is_the_mean_of_the_last_theta_misachievements():
+    """intrinsic.window_mean / window_slot (Alg. 6's window, used by the engine and by
+    jaxim.rewards) against a NumPy deque of the last theta values."""
+    from collections import deque
+
+    from jaxim.agents import intrinsic as ii
+
+    theta, rng = 4, np.random.default_rng(3)
+    window, last = np.zeros(theta, np.float32), deque(maxlen=theta)
+    for n in range(11):
+        mean, k = ii.window_mean(jnp.asarray(window), jnp.int32(n), theta)
+        assert int(k) == len(last)
+        assert float(mean) == pytest.approx(np.mean(last) if last else 0.0, rel=1e-6)
+        value = np.float32(rng.integers(0, 30))
+        window[int(ii.window_slot(n, theta))] = value
+        last.append(value)

@@ -56,6 +56,23 @@ def cpm_reward(l, mean_previous, n_previous, c=-100.0, first_visit="zero-reward"
     return jnp.where(n_previous > 0, r, 0.0)
 
 
+def window_mean(window, n_previous, theta: int, total=None):
+    """CPM's window (Alg. 6, thesis §3.4.3): goal g's last (at most ``theta``) misachievements
+    held in a ring ``window`` ``[..., theta]`` into which ``n_previous`` have been written.
+    Returns ``(mean, k)``: ``k = min(n_previous, theta)`` the entries the mean is over and their
+    mean (0 where ``k = 0``, the first visit). ``total``: the sum over the last axis
+    (``jnp.sum`` by default; the engine passes its unrolled column sum, docs/design.md §4.5).
+    The next misachievement enters at :func:`window_slot`."""
+    k = jnp.minimum(n_previous, theta)
+    masked = jnp.where(jnp.arange(theta) < k[..., None], window, 0.0)
+    return (jnp.sum(masked, axis=-1) if total is None else total(masked)) / jnp.maximum(k, 1), k
+
+
+def window_slot(n_previous, theta: int):
+    """Where the next misachievement enters CPM's ring window (the oldest entry, once full)."""
+    return n_previous % theta
+
+
 def count_reward(visits, beta=0.1):
     """Knowledge-based count bonus (the end of §4.2 suggests "a growing negative intrinsic reward
     for already explored states"): ``-beta * log(1 + n(s'))``, ``n(s')`` the agent's earlier

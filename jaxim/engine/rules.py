@@ -104,8 +104,8 @@ def _cpm(step, state, cfg):
 
     Written so that every read of the state is ordered before its in-place write by a data
     dependence: otherwise XLA cannot prove the order and copies the whole loop-carried state
-    every iteration (the HLO's ``copy`` ops; measured: on the relocating world, 100 goals, CPM
-    ran at 3.8x SARSA's per-step cost with the copies). The visit count is read back after its
+    every iteration (the HLO's ``copy`` ops; measured: on a world of 100 goals, CPM ran at
+    3.8x SARSA's per-step cost with the copies). The visit count is read back after its
     increment (each agent is in one lane, so its cell is its own); the window must be read
     before the write, so the value written depends on it (``isnan`` of a finite mean is false:
     the value is l_g itself)."""
@@ -114,13 +114,10 @@ def _cpm(step, state, cfg):
     counts = (step.write == step.agent).astype(jnp.int32)
     hist_n = state["hist_n"].at[step.write, g].add(1)
     n_prev = hist_n[step.agent, g] - counts
-    k = jnp.minimum(n_prev, theta)
-    window = state["hist"][step.agent, g]  # [W, theta]
-    valid = jnp.arange(theta) < k[:, None]
-    mean = col_sum(jnp.where(valid, window, 0.0)) / jnp.maximum(k, 1)
+    mean, k = intrinsic.window_mean(state["hist"][step.agent, g], n_prev, theta, col_sum)
     ri = intrinsic.cpm_reward(step.misachievement, mean, k, step.c, cfg.cpm_first)
     written = jnp.where(jnp.isnan(mean), mean, step.misachievement)
-    hist = state["hist"].at[step.write, g, n_prev % theta].set(written)
+    hist = state["hist"].at[step.write, g, intrinsic.window_slot(n_prev, theta)].set(written)
     return ri, {"hist": hist, "hist_n": hist_n}
 
 
