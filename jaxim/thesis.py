@@ -7,12 +7,7 @@ jaxim, so every layer may use it; nothing else in jaxim restates these values.
 
 from __future__ import annotations
 
-#: The worlds, in the thesis's order (Fig 3.1, scenarios 1-4); names as in ``jaxim.make``.
-SCENARIOS = ("gridworld", "two-goals", "traps", "relocating", "market")
-
-#: Episodes per run (§3.2-3.5, appendix captions): 100 in the first grid world, 200 in
-#: scenarios 1-3, 300 in the market.
-EPISODES = {"gridworld": 100, "two-goals": 200, "traps": 200, "relocating": 200, "market": 300}
+import dataclasses
 
 #: Steps before a time-out (§3.2: "we limit the horizon to 5000 possible steps per episode").
 HORIZON = 5000
@@ -20,9 +15,6 @@ HORIZON = 5000
 #: Seeds per setting in the appendix parameter study (§3.2: 20 runs per setting).
 STUDY_SEEDS = 20
 
-#: Seeds in the method comparisons: 50 (captions of Figs 4.2-4.4: "averaged over 50
-#: evaluations"), 20 in the market (Fig 4.5).
-EVAL_SEEDS = {"gridworld": 50, "two-goals": 50, "traps": 50, "relocating": 50, "market": 20}
 #: Comparison seeds for a world the thesis does not have (its usual 50).
 DEFAULT_EVAL_SEEDS = 50
 
@@ -41,11 +33,6 @@ def study_grid() -> dict:
 #: The thesis's five methods (§3.2-3.4): SARSA, time-decreasing epsilon, incompetence,
 #: competence and competence-progress motivation.
 THESIS_METHODS = ("sarsa", "tde", "im", "cm", "cpm")
-
-#: Methods compared per world in the thesis (the first grid world shows SARSA only, §3.2).
-METHODS_BY_SCENARIO = {"gridworld": ("sarsa",), "two-goals": THESIS_METHODS,
-                       "traps": THESIS_METHODS, "relocating": THESIS_METHODS,
-                       "market": THESIS_METHODS}
 
 #: TDE's starting epsilon (§3.3.5: "we start off with a high amount of exploration epsilon = 0.5
 #: for the first fourth of the learning episodes"); its schedule is docs/design.md §3.7.
@@ -70,22 +57,64 @@ def final_window(episodes: int) -> int:
     return max(1, int(round(FINAL_FRACTION * episodes)))
 
 
-#: The thesis's published settings (epsilon, alpha, gamma) per scenario and method, §3.2-3.5 and
-#: the appendix captions. Where the text and a caption disagree the text is used (IM scenario 1:
-#: caption A.12 gives alpha 1.0, gamma 0.75; SARSA scenario 2: Fig 3.7's caption gamma 0.9).
-#: ``None`` marks a setting the thesis does not publish; :func:`published_setting` names the
-#: fallback. TDE's epsilon is its schedule, so its epsilon entry is unused.
-PUBLISHED = {
-    "gridworld": {"sarsa": (0.0001, 0.5, 0.5)},
-    "two-goals": {"sarsa": (0.01, 0.5, 0.5), "tde": None, "im": (0.01, 0.75, 1.0),
-                  "cm": (0.01, 0.5, 0.25), "cpm": (0.001, 0.75, 0.0)},
-    "traps": {"sarsa": (0.1, 0.5, 1.0), "tde": (0.5, 0.5, 1.0), "im": (0.1, 0.5, 1.0),
-              "cm": (0.1, 0.5, 1.0), "cpm": (0.1, 0.5, 1.0)},
-    "relocating": {"sarsa": (0.01, 1.0, 0.0), "tde": None, "im": (0.01, 1.0, 0.0),
-                   "cm": (0.01, 1.0, 0.0), "cpm": (0.01, 1.0, 0.0)},
-    "market": {"sarsa": (0.05, 0.75, 0.75), "tde": (0.5, 0.5, 0.75), "im": (0.001, 0.75, 0.25),
-               "cm": (0.01, 0.25, 0.5), "cpm": (0.01, 0.75, 0.75)},
-}
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """One world of the thesis, everything the thesis gives about running it: ``name`` (as in
+    ``jaxim.make``), ``label`` (how the report's figures name it), ``episodes`` per run,
+    ``eval_seeds`` (runs per method in the comparison), ``methods`` (compared there) and the
+    ``published`` settings ``{method: (epsilon, alpha, gamma) or None}`` (None: the thesis
+    publishes none; :func:`published_setting` names the fallback; TDE's epsilon is its
+    schedule, so its epsilon entry is unused)."""
+
+    name: str
+    label: str
+    episodes: int
+    eval_seeds: int
+    methods: tuple
+    published: dict
+
+
+# Episodes per run (§3.2-3.5, appendix captions): 100 in the first grid world, 200 in scenarios
+# 1-3, 300 in the market. Comparison seeds: 50 (captions of Figs 4.2-4.4: "averaged over 50
+# evaluations"), 20 in the market (Fig 4.5). Methods: the first grid world shows SARSA only
+# (§3.2). Published settings: §3.2-3.5 and the appendix captions; where the text and a caption
+# disagree the text is used (IM scenario 1: caption A.12 gives alpha 1.0, gamma 0.75; SARSA
+# scenario 2: Fig 3.7's caption gamma 0.9).
+RECORDS = (
+    Scenario("gridworld", "first grid world", 100, 50, ("sarsa",),
+             {"sarsa": (0.0001, 0.5, 0.5)}),
+    Scenario("two-goals", "scenario 1 (two goals)", 200, 50, THESIS_METHODS,
+             {"sarsa": (0.01, 0.5, 0.5), "tde": None, "im": (0.01, 0.75, 1.0),
+              "cm": (0.01, 0.5, 0.25), "cpm": (0.001, 0.75, 0.0)}),
+    Scenario("traps", "scenario 2 (traps)", 200, 50, THESIS_METHODS,
+             {"sarsa": (0.1, 0.5, 1.0), "tde": (0.5, 0.5, 1.0), "im": (0.1, 0.5, 1.0),
+              "cm": (0.1, 0.5, 1.0), "cpm": (0.1, 0.5, 1.0)}),
+    Scenario("relocating", "scenario 3 (relocating target)", 200, 50, THESIS_METHODS,
+             {"sarsa": (0.01, 1.0, 0.0), "tde": None, "im": (0.01, 1.0, 0.0),
+              "cm": (0.01, 1.0, 0.0), "cpm": (0.01, 1.0, 0.0)}),
+    Scenario("market", "scenario 4 (market)", 300, 20, THESIS_METHODS,
+             {"sarsa": (0.05, 0.75, 0.75), "tde": (0.5, 0.5, 0.75), "im": (0.001, 0.75, 0.25),
+              "cm": (0.01, 0.25, 0.5), "cpm": (0.01, 0.75, 0.75)}),
+)
+
+#: The worlds, in the thesis's order (Fig 3.1, scenarios 1-4); names as in ``jaxim.make``.
+SCENARIOS = tuple(r.name for r in RECORDS)
+
+
+def scenario(name: str) -> Scenario:
+    """The :class:`Scenario` record of ``name``; ``ValueError`` naming the scenarios for any
+    other name."""
+    for r in RECORDS:
+        if r.name == name:
+            return r
+    raise ValueError(f"the thesis has no scenario {name!r}; scenarios: {', '.join(SCENARIOS)}")
+
+
+# Views of the records by scenario name, for readers that look one fact up.
+EPISODES = {r.name: r.episodes for r in RECORDS}
+EVAL_SEEDS = {r.name: r.eval_seeds for r in RECORDS}
+METHODS_BY_SCENARIO = {r.name: r.methods for r in RECORDS}
+PUBLISHED = {r.name: r.published for r in RECORDS}
 
 #: CPM's second published setting on scenario 1 (Fig 3.17 and A.26: "With a set of
 #: epsilon = 0.001, alpha = 0.75, gamma = 0.5 ... a much stronger state-action-function pushing
@@ -101,7 +130,7 @@ FIG47_C = -200.0
 def published_setting(scenario: str, method: str):
     """``(epsilon, alpha, gamma, note)``: the thesis's setting, or a named fallback where it
     publishes none (TDE: SARSA's alpha and gamma; other methods: SARSA's whole setting)."""
-    table = PUBLISHED.get(scenario, {})
+    table = PUBLISHED.get(scenario, {})  # a world the thesis does not have: the fallbacks
     p = table.get(method)
     if p is not None:
         return (*p, "thesis")

@@ -107,3 +107,27 @@ def test_the_chunk_checker_checks_a_mechanics_extras(tmp_path, fault, needle):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         _run(cache)  # the recomputed chunk verifies
+
+
+def test_one_scenario_record_per_world():
+    """thesis.RECORDS: one record per world, in the registry's order; the by-name views and the
+    world modules' labels are read from it."""
+    from jaxim import thesis
+    from jaxim.reproduce.figures import WORLD
+
+    assert tuple(r.name for r in thesis.RECORDS) == thesis.SCENARIOS == worlds_names()
+    for r in thesis.RECORDS:
+        assert thesis.scenario(r.name) is r
+        assert (thesis.EPISODES[r.name], thesis.EVAL_SEEDS[r.name],
+                thesis.METHODS_BY_SCENARIO[r.name], thesis.PUBLISHED[r.name]) == \
+            (r.episodes, r.eval_seeds, r.methods, r.published)
+        assert set(r.published) == set(r.methods)
+        assert WORLD[r.name] == r.label
+    assert [m.LABEL for m in worlds.modules()] == [r.label for r in thesis.RECORDS]
+    assert thesis.scenario("market").episodes == 300 and thesis.scenario("market").eval_seeds == 20
+    with pytest.raises(ValueError, match="no scenario 'maze'; scenarios: gridworld, two-goals"):
+        thesis.scenario("maze")
+
+
+def worlds_names():
+    return tuple(m.NAME for m in worlds.modules())

@@ -32,9 +32,22 @@ LABELS = {**SOURCE_LABEL, "grid": "parameter study arrays",
           "fig317": f"Fig 3.17 setting ({Setting.of(tuple(thesis.FIG317_SETTING)[:3]).text()})",
           "tde-study": "thesis parameters, TDE at its study-best α, γ"}
 
-WORLD = {"gridworld": "first grid world", "two-goals": "scenario 1 (two goals)",
-         "traps": "scenario 2 (traps)", "relocating": "scenario 3 (relocating target)",
-         "market": "scenario 4 (market)"}
+
+
+def world_label(name: str) -> str:
+    """How the figures name a world: its :class:`jaxim.thesis.Scenario` record's label."""
+    return thesis.scenario(name).label
+
+
+class _Labels:
+    """``WORLD[name]``: :func:`world_label`, for readers that index (a view of the records,
+    not a table of its own)."""
+
+    def __getitem__(self, name: str) -> str:
+        return world_label(name)
+
+
+WORLD = _Labels()
 
 
 class Figure(NamedTuple):

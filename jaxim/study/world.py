@@ -148,4 +148,4 @@ def resolve_world(args):
     kw = {}
     if args.relocate_every is not None:
         kw["relocate_every"] = args.relocate_every
-    return make(args.scenario, **kw), args.scenario, thesis.EPISODES[args.scenario]
+    return make(args.scenario, **kw), args.scenario, thesis.scenario(args.scenario).episodes

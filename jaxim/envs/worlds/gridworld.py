@@ -1,6 +1,8 @@
 """The first grid world (thesis Fig 3.1): T0 = +10 beyond two walls, S in the east
 (docs/design.md §2.3)."""
 
+from ... import thesis
+
 NAME = "gridworld"
 LAYOUT = """
 T.......#...........
@@ -11,8 +13,8 @@ T.......#...........
 """
 KWARGS = dict(target_rewards={"T": 10.0})
 DESCRIPTION = "the first grid world (Fig 3.1): T0 = +10"
-#: how the report's figures name it
-LABEL = "first grid world"
+#: how the report\'s figures name it (its thesis.Scenario record\'s label)
+LABEL = thesis.scenario(NAME).label
 #: the sentences of the thesis a reconstruction must keep (checked by BFS in tests)
 SENTENCES = ("S -> T0 = 19 actions (Fig 4.1: 'the optimum of 19 actions')",
              "two walls, counted from S (Fig A.8: 'east to the first wall or between the "

@@ -11,16 +11,17 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from ... import thesis
 from ..mechanic import Mechanic, Outcome
 from . import gridworld
 
 NAME = "relocating"
 LAYOUT = gridworld.LAYOUT
 #: the thesis's period (§3.3.3, §4.2; docs/design.md §3.3 for why 10, not the captions' 5)
-RELOCATE_EVERY = 10
-KWARGS = dict(target_rewards={"T": 10.0}, relocate_every=RELOCATE_EVERY)
+KWARGS = dict(target_rewards={"T": 10.0}, relocate_every=thesis.RELOCATE_EVERY)
 DESCRIPTION = "scenario 3 (§3.3.3): the first grid world, T0 = +10 moves every 10 visits"
-LABEL = "scenario 3 (relocating target)"
+#: how the report\'s figures name it (its thesis.Scenario record\'s label)
+LABEL = thesis.scenario(NAME).label
 SENTENCES = gridworld.SENTENCES + ("the target moves every 10 visits (§3.3.3, §4.2)",)
 VARIANTS = gridworld.VARIANTS
 

@@ -1,6 +1,8 @@
 """Scenario 2, traps (thesis Fig 3.6): T0 = +100 behind a two-column band of -1 traps and one
 wall (docs/design.md §2.3)."""
 
+from ... import thesis
+
 NAME = "traps"
 LAYOUT = """
 ......^^....#.......
@@ -11,7 +13,8 @@ T.....^^....#......S
 """
 KWARGS = dict(target_rewards={"T": 100.0})
 DESCRIPTION = "scenario 2, traps (Fig 3.6): T0 = +100 behind a band of -1 traps"
-LABEL = "scenario 2 (traps)"
+#: how the report\'s figures name it (its thesis.Scenario record\'s label)
+LABEL = thesis.scenario(NAME).label
 SENTENCES = ("T0 = +100 'reachable only by overcoming multiple smaller negative targets' "
              "(§3.3.2): every path from S to T0 ends at least 2 steps on a trap",
              "one wall, with S east of it (Fig A.6: 'mainly east of the wall')",

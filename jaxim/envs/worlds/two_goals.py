@@ -1,6 +1,7 @@
 """Scenario 1, two goals (thesis Fig 3.4): the first grid world plus T1 = +10 four steps west of
 S; T0 = +100 (docs/design.md §2.3)."""
 
+from ... import thesis
 from . import gridworld
 
 NAME = "two-goals"
@@ -13,7 +14,8 @@ T.......#...........
 """
 KWARGS = dict(target_rewards={"T": 100.0, "t": 10.0})
 DESCRIPTION = "scenario 1, two goals (Fig 3.4): T0 = +100 far, T1 = +10 near"
-LABEL = "scenario 1 (two goals)"
+#: how the report\'s figures name it (its thesis.Scenario record\'s label)
+LABEL = thesis.scenario(NAME).label
 SENTENCES = ("the first grid world plus T1 (Fig 3.4)",
              "T1 is 4 steps from S, just east of the first wall (Fig A.4: 'an optimal path "
              "of 4 time-steps ... towards the target T1')",
