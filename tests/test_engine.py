@@ -595,7 +595,7 @@ def test_two_devices_equal_one(background):
 
     one = run(TWO, cfg_for("cpm"), devices=tuple(jax.devices()[:1]))  # 2 here (conftest)
     for f in FIELDS:
-        np.testing.assert_array_equal(out[f], getattr(one, f), err_msg=f)
+        np.testing.assert_array_equal(out[f], _get(one, f), err_msg=f)
 
 
 def _devices_job(path):

@@ -35,6 +35,14 @@ PER_EPISODE = ("returns", "intrinsic", "steps", "terminal", "epsilon", "relocati
 PER_STATE = ("visits", "last_visit")
 
 
+def _get(res, f):
+    """A field of engine Results; a relocating extra that a world without the mechanic lacks
+    reads as the reference's value for such a world (no move, no target)."""
+    if f in ("relocations", "target_cell") and f not in res.extras:
+        return np.full(res.steps.shape, 0 if f == "relocations" else -1, np.int32)
+    return getattr(res, f)
+
+
 def cfg_for(method, precision="float32", **kw):
     return Config(method=resolve_method(method), episodes=10, horizon=40, lanes=8,
                   precision=precision, **kw)
@@ -66,9 +74,9 @@ def assert_same_lives(res, ref, rtol):
     count bonus's log1p is XLA's, a last bit away from NumPy's)."""
     for f in PER_EPISODE + PER_STATE:
         if f in ("returns", "intrinsic", "epsilon"):
-            np.testing.assert_allclose(getattr(res, f), ref[f], rtol=rtol, atol=rtol, err_msg=f)
+            np.testing.assert_allclose(_get(res, f), ref[f], rtol=rtol, atol=rtol, err_msg=f)
         else:
-            np.testing.assert_array_equal(getattr(res, f), ref[f], err_msg=f)
+            np.testing.assert_array_equal(_get(res, f), ref[f], err_msg=f)
 
 
 def q_error(res, ref):
@@ -131,7 +139,7 @@ def test_the_random_stream_is_the_same_in_both_precisions():
     a = learn(RELOC, cfg64, make_params(6, precision="float64", **kw))
     b = learn(RELOC, cfg32, make_params(6, **kw))
     for f in ("steps", "terminal", "relocations", "target_cell") + PER_STATE:
-        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+        np.testing.assert_array_equal(_get(a, f), _get(b, f), err_msg=f)
     np.testing.assert_allclose(a.q, b.q, rtol=1e-5, atol=1e-4)
     assert np.any(a.q != b.q.astype(np.float64))  # the arithmetic is not the same
 
@@ -147,8 +155,8 @@ def test_float32_is_unchanged_and_the_mode_is_scoped():
     assert jnp.zeros(1).dtype == jnp.float32
     after = learn(TWO, cfg32, params_for("float32", 4))
     for f in PER_EPISODE + PER_STATE + ("q",):
-        np.testing.assert_array_equal(getattr(before, f), getattr(after, f), err_msg=f)
-        assert getattr(after, f).dtype == getattr(before, f).dtype
+        np.testing.assert_array_equal(_get(before, f), _get(after, f), err_msg=f)
+        assert _get(after, f).dtype == _get(before, f).dtype
 
 
 def test_float32_parameters_in_a_float64_run_learn_with_their_float32_values():
