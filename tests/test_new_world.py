@@ -153,3 +153,18 @@ def test_a_quick_study_runs_the_new_world():
         assert result.grids[m].keys.shape == result.grids[m].returns.shape
         assert set(result.compare[m].extras) == {"keys", "door_bumps", "had_key"}
         assert result.compare[m].steps.shape == (sizes.eval_seeds, 10)
+
+
+def test_register_world_makes_it_a_named_world(monkeypatch):
+    from jaxim.envs import registry
+
+    monkeypatch.setattr(registry, "WORLDS", dict(registry.WORLDS))
+    jaxim.envs.register_world("key-and-door", LAYOUT, "a door that opens once the key is "
+                              "visited", target_rewards={"T": 10.0}, mechanic=key_and_door)
+    env = jaxim.make("key-and-door")
+    assert env.mechanic.statistics == ("keys", "door_bumps", "had_key")
+    assert env.content_key == make_world().content_key
+    with pytest.raises(TypeError, match="mechanic must be a callable"):
+        jaxim.make_from_layout(LAYOUT, mechanic="door")
+    with pytest.raises(ValueError, match="relocate_every or a mechanic, not both"):
+        jaxim.make_from_layout("S..T", relocate_every=2, mechanic=key_and_door)

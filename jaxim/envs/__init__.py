@@ -1,4 +1,5 @@
-"""Grid worlds: layouts, the pure step, the registry.
+"""Grid worlds: layouts, the pure step, a world's mechanic, the registry (built from the world
+modules of :mod:`jaxim.envs.worlds`).
 
 The names below come from their submodules on first use (PEP 562), so that reading a layout
 (:mod:`jaxim.envs.layouts`, NumPy only) does not import JAX; the step and the registry do.
@@ -11,6 +12,7 @@ import importlib
 _NAMES = {
     "grid": ("NO_TERMINAL", "EnvState", "GridWorld", "StepInfo"),
     "layouts": ("ACTION_NAMES", "LEGEND", "MOVES", "Layout", "parse_layout"),
+    "mechanic": ("Mechanic", "Outcome", "Transition"),
     "registry": ("NAMES", "WORLDS", "make", "make_from_layout", "register_world"),
 }
 _MODULE_OF = {name: module for module, names in _NAMES.items() for name in names}
