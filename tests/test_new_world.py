@@ -168,3 +168,17 @@ def test_register_world_makes_it_a_named_world(monkeypatch):
         jaxim.make_from_layout(LAYOUT, mechanic="door")
     with pytest.raises(ValueError, match="relocate_every or a mechanic, not both"):
         jaxim.make_from_layout("S..T", relocate_every=2, mechanic=key_and_door)
+
+
+def test_a_hook_that_breaks_its_declaration_is_named():
+    def wrong(world):
+        good = key_and_door(world)
+
+        def step(state, tr):
+            return good.step(state, tr)._replace(events={"keys": tr.real})  # no door_bumps
+
+        return Mechanic(state=good.state, step=step, key=("wrong",), tallies=good.tallies)
+
+    env = jaxim.make_from_layout(LAYOUT, target_rewards={"T": 10.0}, mechanic=wrong)
+    with pytest.raises(ValueError, match=r"events for its tallies \['keys', 'door_bumps'\]"):
+        engine.learn(env, engine.Config(episodes=2, horizon=20), engine.make_params(2))

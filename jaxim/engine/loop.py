@@ -36,7 +36,7 @@ from .. import rng
 from ..agents import exploration, intrinsic, td
 from ..agents.columns import col_select
 from ..envs.grid import GridWorld
-from ..envs.mechanic import Transition, statistics
+from ..envs.mechanic import Outcome, Transition, statistics
 from . import lanes as ln
 from .lanes import mechanic_fields
 from .results import NSTAT
@@ -100,6 +100,10 @@ def world_step(env: GridWorld, envtab, L, real, key):
     tr = Transition(s=L["s"], a=L["a"], s_next=s2, reward=r, terminal=tid, real=real,
                     uniform=lambda k: rng.uniform(key, L["ctr"], 2 + k))
     out = mech.step({k: L[k] for k in mech.state}, tr)
+    if not isinstance(out, Outcome) or set(out.events) != set(mech.tallies) \
+            or set(out.state) != set(mech.state):
+        raise ValueError(f"a mechanic's step must return an Outcome with events for its tallies "
+                         f"{list(mech.tallies)} and its state {list(mech.state)}, got {out!r}")
     return out.s_next, r + out.extra_reward, out.terminal, out.goal, out.state, out.events
 
 
