@@ -24,6 +24,9 @@ DESCRIPTION = "scenario 3 (§3.3.3): the first grid world, T0 = +10 moves every 
 LABEL = thesis.scenario(NAME).label
 SENTENCES = gridworld.SENTENCES + ("the target moves every 10 visits (§3.3.3, §4.2)",)
 VARIANTS = gridworld.VARIANTS
+#: the layout's sentences are the first grid world's (the period is no fact of the layout)
+CONSTRAINTS = gridworld.CONSTRAINTS
+sample_layouts = gridworld.sample_layouts
 
 
 def candidates(walls: np.ndarray, start: tuple) -> tuple[np.ndarray, np.ndarray]:

@@ -2,6 +2,7 @@
 wall (docs/design.md §2.3)."""
 
 from ... import thesis
+from .constraints import draw, generator, one, steps, text_of, trap_steps, wall_column, walls
 
 NAME = "traps"
 LAYOUT = """
@@ -35,3 +36,44 @@ T..^^.....#........S
 ...^^...............
 """, "the trap band at columns 3-4, the wall at column 10"),
 }
+
+
+def _two_trap_steps(rows) -> bool:
+    s, t = one(rows, "S"), one(rows, "T")
+    return s is not None and t is not None and trap_steps(rows, s, t) >= 2
+
+
+def _one_wall_s_east(rows) -> bool:
+    s, w = one(rows, "S"), walls(rows)
+    if s is None or len(w) != 1:
+        return False
+    (y, xs), = w.items()
+    return s[1] > y and len(rows) - 2 <= len(xs) < len(rows)
+
+
+def _optimum_19(rows) -> bool:
+    s, t = one(rows, "S"), one(rows, "T")
+    return s is not None and t is not None and steps(rows, s, t) == 19
+
+
+CONSTRAINTS = tuple(zip(SENTENCES, (_two_trap_steps, _one_wall_s_east, _optimum_19)))
+
+
+def propose(rng) -> str:
+    """A layout the sentences leave open: the band's columns and thickness (2 or 3 columns over
+    every row), the wall's column and gap, T0's and S's rows."""
+    rows = [["."] * 20 for _ in range(5)]
+    k = int(rng.integers(2, 4))
+    band = int(rng.integers(2, 10))
+    wall = int(rng.integers(band + k + 1, 17))
+    wall_column(rng, 5, wall, rows)
+    for r in rows:
+        r[band:band + k] = ["^"] * k
+    rows[int(rng.integers(0, 5))][0] = "T"
+    rows[int(rng.integers(0, 5))][19] = "S"
+    return text_of(rows)
+
+
+def sample_layouts(seed: int, n: int) -> list[str]:
+    """``n`` layouts that keep every sentence of :data:`CONSTRAINTS` (checked by BFS)."""
+    return draw(generator(seed), n, propose, CONSTRAINTS)

@@ -3,6 +3,7 @@ S; T0 = +100 (docs/design.md §2.3)."""
 
 from ... import thesis
 from . import gridworld
+from .constraints import cells, draw, generator, failed, one, steps, text_of, walls
 
 NAME = "two-goals"
 LAYOUT = """
@@ -34,3 +35,43 @@ def with_t1(text: str) -> str:
 
 VARIANTS = {name: (with_t1(text), what + "; T1 four cells west of S")
             for name, (text, what) in gridworld.VARIANTS.items()}
+
+
+def _first_grid_world_plus_t1(rows) -> bool:
+    if len(cells(rows, "t")) != 1:
+        return False
+    return not failed(gridworld.CONSTRAINTS, text_of(r.replace("t", ".") for r in rows))
+
+
+def _t1_four_steps_east_of_the_first_wall(rows) -> bool:
+    s, t1, w = one(rows, "S"), one(rows, "t"), walls(rows)
+    return s is not None and t1 is not None and bool(w) and steps(rows, s, t1) == 4 \
+        and t1[1] == max(w) + 1
+
+
+def _optimum_19_with_t1_absorbing(rows) -> bool:
+    s, t0, t1 = one(rows, "S"), one(rows, "T"), one(rows, "t")
+    return None not in (s, t0, t1) and steps(rows, s, t0, absorbing={t1}) == 19
+
+
+CONSTRAINTS = tuple(zip(SENTENCES, (_first_grid_world_plus_t1,
+                                    _t1_four_steps_east_of_the_first_wall,
+                                    _optimum_19_with_t1_absorbing)))
+
+
+def propose(rng) -> str:
+    """A first grid world the sentences allow, and T1 drawn among the cells they allow (just
+    east of the first wall, 4 steps from S)."""
+    rows = [list(r) for r in gridworld.propose(rng).strip("\n").split("\n")]
+    s, w = one(rows, "S"), walls(rows)
+    allowed = [(x, max(w) + 1) for x in range(len(rows)) if rows[x][max(w) + 1] == "."
+               and steps(rows, s, (x, max(w) + 1)) == 4]
+    if allowed:
+        x, y = allowed[int(rng.integers(0, len(allowed)))]
+        rows[x][y] = "t"
+    return text_of(rows)
+
+
+def sample_layouts(seed: int, n: int) -> list[str]:
+    """``n`` layouts that keep every sentence of :data:`CONSTRAINTS` (checked by BFS)."""
+    return draw(generator(seed), n, propose, CONSTRAINTS)
