@@ -83,6 +83,10 @@ class GridEnv(environment.Environment):
                  observation: str = "index", check_actions: bool = False):
         if not isinstance(world, GridWorld):
             raise TypeError(f"world must be a jaxim GridWorld, got {type(world).__name__}")
+        if world.own_mechanic:
+            raise ValueError(f"world {world.name!r} has a mechanic of its own, which only the "
+                             "engine runs (GridWorld.step does not); the gymnax view takes the "
+                             "thesis's worlds and layouts without one")
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         if isinstance(max_steps_in_episode, bool) or not isinstance(

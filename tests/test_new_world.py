@@ -182,3 +182,11 @@ def test_a_hook_that_breaks_its_declaration_is_named():
     env = jaxim.make_from_layout(LAYOUT, target_rewards={"T": 10.0}, mechanic=wrong)
     with pytest.raises(ValueError, match=r"events for its tallies \['keys', 'door_bumps'\]"):
         engine.learn(env, engine.Config(episodes=2, horizon=20), engine.make_params(2))
+
+
+def test_the_gymnax_view_refuses_a_world_whose_mechanic_it_cannot_run():
+    pytest.importorskip("gymnax")
+    from jaxim import gymnax as jg
+
+    with pytest.raises(ValueError, match="has a mechanic of its own, which only the engine"):
+        jg.make(make_world())

@@ -162,8 +162,10 @@ class GridWorld:
         if self.mechanic is not None and not isinstance(self.mechanic, Mechanic):
             raise TypeError(f"mechanic(world) must return a jaxim.envs.mechanic.Mechanic, got "
                             f"{self.mechanic!r}")
-        self._own_mechanic = mechanic is not None
-        if self._own_mechanic and self.mechanic.num_goals is not None:
+        #: a mechanic given by the caller (not the relocating world's): the engine runs it, the
+        #: readable :meth:`step` (and the gym and gymnax views built on it) does not
+        self.own_mechanic = mechanic is not None
+        if self.own_mechanic and self.mechanic.num_goals is not None:
             self.num_goals = int(self.mechanic.num_goals)
 
     # ------------------------------------------------------------------ pure functions
@@ -287,7 +289,7 @@ class GridWorld:
         cell (0 for S and walls, which are never targets)."""
         if self._optimal is None:
             nxt, _, term = self.tables()
-            if self._own_mechanic and self.mechanic.optimal_steps is not None:
+            if self.own_mechanic and self.mechanic.optimal_steps is not None:
                 self._optimal = np.asarray(self.mechanic.optimal_steps, np.int32)
             elif self.relocate_every:
                 d = reachable_cells(self.layout.walls, self.start)
@@ -315,7 +317,7 @@ class GridWorld:
         ``make("market")`` calls, say) share compiled functions and cached results through it."""
         key = (self.layout.text, tuple(self.terminal_rewards.tolist()), self.relocate_every,
                self.wall_reward, self.trap_reward, tuple(self.layout.fruits.ravel().tolist()))
-        return key + (tuple(self.mechanic.key),) if self._own_mechanic else key
+        return key + (tuple(self.mechanic.key),) if self.own_mechanic else key
 
     @property
     def action_names(self) -> tuple:

@@ -15,8 +15,9 @@ NAMES = tuple(WORLDS)
 def register_world(name: str, layout: str, description: str = "", **kwargs) -> None:
     """Add a world under ``name`` so ``jaxim.make(name)`` builds it: the one place a new world
     is added. ``layout`` is its text (legend in :mod:`jaxim.envs.layouts`), ``kwargs`` go to
-    :class:`GridWorld` (``target_rewards``, ``fruit_rewards``, ``relocate_every``, ...). The
-    layout is checked now, so a bad one fails here, naming the problem.
+    :class:`GridWorld` (``target_rewards``, ``fruit_rewards``, ``relocate_every``, ``mechanic``
+    (:mod:`jaxim.envs.mechanic`), ...). The layout is checked now, so a bad one fails here,
+    naming the problem.
 
     >>> register_world("corridor", "S...T", target_rewards={"T": 1.0})
     >>> make("corridor").optimal_steps.tolist()
