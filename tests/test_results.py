@@ -107,7 +107,12 @@ def assert_same(a: GridResult, b: GridResult):
         [type(v) for vals in b.axes.values() for v in vals]
     for f in dataclasses.fields(engine.Results):
         x, y = getattr(a.results, f.name), getattr(b.results, f.name)
-        if isinstance(x, np.ndarray):
+        if f.name == "extras":  # a world's statistics, by name
+            assert sorted(x) == sorted(y)
+            for k in x:
+                assert x[k].dtype == y[k].dtype, k
+                np.testing.assert_array_equal(x[k], y[k], err_msg=k)
+        elif isinstance(x, np.ndarray):
             assert x.dtype == y.dtype, f.name
             np.testing.assert_array_equal(x, y, err_msg=f.name)
         else:
@@ -436,3 +441,26 @@ def test_study_writes_self_describing_arrays_and_episodes_csv(tmp_path):
     pd = pytest.importorskip("pandas")
     df = jresults.to_dataframe(back["compare"])
     assert isinstance(df, pd.DataFrame) and "episode_epsilon" not in df.columns
+
+
+def test_a_worlds_extras_survive_save_load_and_the_tables(tmp_path):
+    """The relocating world's extras (relocations, target_cell) through save/load, sel,
+    to_dataframe and to_xarray, by name; a file whose extra is not an integer array is
+    refused."""
+    g = run_grid(jaxim.make_from_layout("S...\n.#..\n...T", relocate_every=2), "sarsa",
+                 epsilon=[0.1], alpha=[0.5], gamma=[0.5, 0.9], seeds=2, episodes=6, horizon=60)
+    assert set(g.results.extras) == {"relocations", "target_cell"} and g.relocations.sum() > 0
+    path = str(tmp_path / "reloc.npz")
+    g.save(path)
+    assert_same(GridResult.load(path), g)
+    assert g.sel(gamma=0.9).relocations.shape == (1, 1, 2, 6)
+    pd = pytest.importorskip("pandas")
+    df = g.to_dataframe()
+    assert list(df.columns)[-2:] == ["relocations", "target_cell"]
+    assert int(df["relocations"].sum()) == int(g.relocations.sum())
+    assert isinstance(df, pd.DataFrame)
+    arrays, meta = jio.read_arrays(path)
+    arrays["target_cell"] = arrays["target_cell"].astype(np.float32)
+    jio.write_arrays(path, arrays, meta)
+    with pytest.raises(jio.FileCheckError, match="array 'target_cell' is <f4"):
+        GridResult.load(path)
