@@ -11,7 +11,9 @@ agent's episode index.
 
 The loop body is the thesis's Algorithm 2 (SARSA; Alg. 1's Q-learning and expected SARSA through
 the TD table) with the hooks of :mod:`jaxim.engine.rules`: the epsilon schedule, the intrinsic
-reward (§3.4) and the TD target.
+reward (§3.4) and the TD target; and the world's own hook, its mechanic
+(:mod:`jaxim.envs.mechanic`), whose per-lane state and per-episode statistics the loop carries
+without knowing the world (a world without one has no hook, no field and no column).
 
 An agent's random numbers are a pure function of its seed and its own step counter
 (:mod:`jaxim.rng`), so its results are bit-identical whatever the batch, the lane count, the queue
@@ -69,8 +71,9 @@ class Carry(NamedTuple):
     ptr: jax.Array     # next queue position
     q: jax.Array       # ft [(n + 1) * S, A]: every agent's Q table, row agent * S + state (ft:
     #                    the run's float type, spec.float_dtype)
-    stats: jax.Array   # ft [n + 1, C + 1, NSTAT]: per-episode statistics, C >= E the
-    #                    capacity (spec.episode_capacity); column C: scratch
+    stats: jax.Array   # ft [n + 1, C + 1, NSTAT + extras]: per-episode statistics, C >= E
+    #                    the capacity (spec.episode_capacity); column C: scratch; extras: the
+    #                    statistics of the world's mechanic
     visits: jax.Array  # int32 [(n + 1) * S]
     last: jax.Array    # int32 [(n + 1) * S]
     istate: dict       # the intrinsic reward's per-agent state, each [n + 1, ...]

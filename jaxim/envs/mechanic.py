@@ -15,7 +15,8 @@ once a key is visited) is a :class:`Mechanic`:
 * the per-episode statistics it adds: ``tallies`` (each the count of one event over the
   episode, within [0, steps]) and ``marks`` (each ``fn(state)`` as the state stood during the
   episode's last step, within ``limits[name]``). Both come back as int32 ``[agents, E]``
-  arrays in ``Results.extras``, by name.
+  arrays in ``Results.extras``, by name; the loop keeps them beside its own statistics in the
+  run's float type, exact for integers up to 2**24.
 
 A world without a mechanic (``GridWorld.mechanic is None``) carries nothing and pays nothing.
 """
