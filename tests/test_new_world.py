@@ -145,6 +145,7 @@ def test_run_grid_gives_the_numpy_loops_extras(method, kw):
     assert (r.keys[r.terminal >= 0] == 1).all()
 
 
+@pytest.mark.slow
 def test_a_quick_study_runs_the_new_world():
     sizes = Sizes.quick().replace(episodes=10, horizon=120)
     result = run_study(StudySpec(world=make_world(), name="key-and-door",

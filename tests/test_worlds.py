@@ -89,6 +89,7 @@ def _drop(path, name):
     io.write_arrays(path, arrays, meta)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fault, needle", [
     (lambda p: _forge(p, "relocations", -1), "relocations outside [0, steps]"),
     (lambda p: _forge(p, "target_cell", 100), "target_cell outside [0, 100)"),
