@@ -246,51 +246,6 @@ def test_thesis_settings_skip_the_parameter_study():
 
 
 # ----------------------------------------------------------------------------- progress
-class _Lines:
-    def __init__(self):
-        self.lines = []
-
-    def write(self, text):
-        self.lines += [t for t in text.split("\n") if t]
-
-    def flush(self):
-        pass
-
-
-def test_progress_shows_compile_apart_eta_from_the_rate_and_reused_chunks(tmp_path):
-    out = _Lines()
-    p = jaxim.study.Progress(stream=out)
-    cache = tmp_path / "chunks"
-    cache.mkdir()
-    meter = p.meter("study sarsa", 40, str(cache))
-    # chunk 1: 2 s, 1.5 s of it compiling, 10 agents, 1e6 steps, a new chunk file
-    progress_mod._listen("/jax/core/compile/backend_compile_duration", 1.5)
-    (cache / "chunk-a.npz").write_bytes(b"x")
-    meter.chunk(10, 40, 2.0, 10**6)
-    line = out.lines[-1]
-    assert "10/40 agents" in line and "1 M agent-steps" in line
-    assert "2 M agent-steps/s" in line  # 1e6 / (2 - 1.5)
-    assert "ETA 1.5 s" in line  # 30 agents x 0.05 s of running per agent
-    assert "compile 1.5 s" in line
-    # chunk 2: no new file: reused, no rate, no compile
-    meter.chunk(20, 40, 0.01, 10**6)
-    line = out.lines[-1]
-    assert "20/40 agents" in line and "reused" in line and "agent-steps/s" not in line
-    assert "compile" not in line
-    # chunk 3: ran, no compile: the rate is of the ran chunks only
-    (cache / "chunk-b.npz").write_bytes(b"x")
-    meter.chunk(40, 40, 1.0, 10**6)
-    line = out.lines[-1]
-    assert "40/40 agents" in line and "ETA" not in line and "compile" not in line
-    assert f"{2e6 / 1.5 / 1e6:.3g} M agent-steps/s" in line
-    totals = meter.totals()
-    assert (totals["chunks"], totals["reused"]) == (3, 1)
-    quiet = _Lines()
-    m2 = jaxim.study.Progress(stream=quiet, quiet=True).meter("x", 1)
-    m2.chunk(1, 1, 0.1, 5)
-    assert quiet.lines == []
-
-
 def test_compile_seconds_counts_only_compile_events_in_the_window():
     t = time.perf_counter()
     progress_mod._listen("/jax/core/compile/jaxpr_trace_duration", 0.25)
@@ -346,33 +301,8 @@ def test_the_stage_table_shows_compile_apart_and_sums_the_stages():
                    compile_seconds=0.0, run_seconds=0.0, agent_steps=0, lane_steps=0)]
     lines = format_stages(stages).splitlines()
     study, compare, total = lines[2:]
-    assert study.split() == ["study", "im", "40", "2", "(1)", "3.0", "2.0", "4,000,000", "2",
-                             "0.80"]
+    assert study.split() == ["study", "im", "40", "(0)", "2", "(1)", "3.0", "2.0", "4,000,000",
+                             "2", "0.80"]
     assert compare.split()[-2:] == ["-", "-"]  # no run time, no lanes: no rate, no fraction
-    assert total.split() == ["all", "60", "3", "(1)", "3.0", "2.0", "4,000,000", "2", "0.80"]
-
-
-def test_on_a_terminal_a_stage_is_one_line_rewritten_in_place(tmp_path):
-    class Tty(_Lines):
-        def __init__(self):
-            super().__init__()
-            self.raw = ""
-
-        def write(self, text):
-            self.raw += text
-
-        def isatty(self):
-            return True
-
-    out = Tty()
-    p = jaxim.study.Progress(stream=out)
-    meter = p.meter("study im", 20)
-    progress_mod._listen("/jax/core/compile/backend_compile_duration", 1.0)
-    meter.chunk(10, 20, 1.5, 1000)
-    meter.chunk(20, 20, 0.5, 1000)
-    p.stage("next")
-    first, second = out.raw.split("\r")
-    assert "\n" not in first and "10/20 agents" in first and "compile 1.0 s" in first
-    line, header = second.rstrip("\n").split("\n")
-    assert "20/20 agents" in line and "compile 1.0 s" in line  # the stage's, still shown
-    assert len(line) >= len(first) and header == "== next"
+    assert total.split() == ["all", "60", "(0)", "3", "(1)", "3.0", "2.0", "4,000,000", "2",
+                             "0.80"]

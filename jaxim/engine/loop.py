@@ -195,11 +195,24 @@ def _stat_row(env, L, ret, iret, t1, terminal, eps, nreloc, reloc, ft):
                      axis=-1).astype(ft)
 
 
-def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = True):
+#: Who hears a loop's progress reports ``(device, agents finished, agents)``: the callables
+#: here, at the time of each report (a loop compiled with ``report_every``).
+LISTENERS: list = []
+
+
+def _report(device, finished, agents):
+    for listen in list(LISTENERS):
+        listen(int(device), int(finished), int(agents))
+
+
+def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = True,
+               report_every: int = 0):
     """The per-device learning loop over ``n`` agent slots: ``(params, queue, values) ->
     outputs``, for any episode count up to ``capacity`` (``cfg``'s ``spec.RUN_VALUES`` are not
     read: they come as :class:`RunValues`). ``cpu``: apply the XLA:CPU workarounds of
-    :mod:`jaxim.engine.lanes`."""
+    :mod:`jaxim.engine.lanes`. ``report_every``: every that many iterations a host callback
+    tells :data:`LISTENERS` how many of this device's agents finished (0: none, the default;
+    the numbers are the same either way)."""
     n_states, n_actions = env.num_states, env.num_actions
     C = capacity
     W0 = min(cfg.lanes, n)
@@ -233,6 +246,11 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
             P_ = ln.unpack(cs.agents, agent_types)
             aid = P_["agent"]
             live = aid < n
+            if report_every:  # agents finished = agents taken from the queue - lanes busy
+                lax.cond(cs.iters % report_every == 0, lambda: jax.debug.callback(
+                    _report, lax.axis_index("agents"),
+                    jnp.minimum(cs.ptr, n_real) - jnp.sum(live, dtype=jnp.int32), n_real),
+                    lambda: None)
             real = live & (L["t"] >= 0)  # lanes that take an environment step
             # u[:, 0]: explore?; u[:, 1]: which random action or which tied maximiser (only one
             # is used in a step); the relocation draw (the third) is made by world_step.

@@ -24,11 +24,13 @@ _ENVS: dict = {}
 #: world x method at quick sizes, raised the peak RSS by 205 MB), and the quick study and quick
 #: report together use 31, which one process (the test suite, a notebook) should compile once.
 @functools.lru_cache(maxsize=64)
-def _compiled_for(env_key, static: Config, capacity: int, n: int, devices: tuple):
+def _compiled_for(env_key, static: Config, capacity: int, n: int, devices: tuple,
+                  report_every: int = 0):
     env = _ENVS[env_key]
     mesh = Mesh(np.array(devices), ("agents",))
     cpu = devices[0].platform == "cpu"
-    run = jax.shard_map(local_loop(env, static, n, capacity, cpu=cpu), mesh=mesh,
+    run = jax.shard_map(local_loop(env, static, n, capacity, cpu=cpu, report_every=report_every),
+                        mesh=mesh,
                         in_specs=(P("agents"), P("agents"), P()), out_specs=P("agents"),
                         check_vma=False)
     return _scoped(jax.jit(run), static), mesh
@@ -61,7 +63,13 @@ def compiled(env: GridWorld, cfg: Config, n: int, devices: tuple, capacity: int 
     static, cap = compile_key(cfg)
     cap = max(cap, capacity)
     _SHAPES.setdefault((key, static, tuple(devices)), set()).add((n, cap))
-    return _compiled_for(key, static, cap, n, tuple(devices))
+    return _compiled_for(key, static, cap, n, tuple(devices), REPORT_EVERY[0])
+
+
+#: Loop iterations between progress reports to ``loop.LISTENERS`` in the loops compiled from
+#: now on (0: none, the default). A loop that reports is another compile, and one that JAX's
+#: persistent cache does not keep (it holds a host callback); its numbers are the same.
+REPORT_EVERY = [0]
 
 
 #: The loop shapes ``(slots, capacity)`` compiled in this process, by world, static config and

@@ -24,7 +24,8 @@ class StageTiming:
     (tracing, lowering, XLA) and ``run_seconds`` the rest; the ``agents`` it ran, its
     ``chunks`` (``reused`` of them loaded from finished chunk files), ``agent_steps`` (the
     steps run: an ``alpha = 0`` agent run once and copied to the other gammas counts once),
-    ``lane_steps`` (lanes x loop iterations) and ``useful_fraction`` (their ratio)."""
+    ``lane_steps`` (lanes x loop iterations) and ``useful_fraction`` (their ratio); of the
+    ``agents``, ``ran`` were run and ``copied`` are copies (``agents = ran + copied``)."""
 
     stage: str
     method: str
@@ -37,6 +38,8 @@ class StageTiming:
     agent_steps: int
     lane_steps: int
     useful_fraction: float
+    ran: int = 0
+    copied: int = 0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -121,7 +124,8 @@ class _Runner:
         from .. import sweep
 
         run_grid = self.run_grid or sweep.run_grid
-        meter = self.progress.meter(f"{stage} {method}", agents, self.cache_dir)
+        meter = self.progress.meter(f"{stage} {method}", agents, self.cache_dir,
+                                    copied=copies(kw), max_batch=self.kw["max_batch"])
 
         def on_chunk(done, total, seconds, steps):
             meter.chunk(done, total, seconds, steps)
@@ -129,13 +133,27 @@ class _Runner:
             if self.after_chunk is not None:
                 self.after_chunk(self.chunks_done)
 
-        g = run_grid(self.spec.world, method, progress=on_chunk, cache_dir=self.cache_dir,
-                     **self.kw, **kw)
-        self.result.timings.append(StageTiming(
+        with self.progress.running(meter):
+            g = run_grid(self.spec.world, method, progress=on_chunk, cache_dir=self.cache_dir,
+                         **self.kw, **kw)
+        timing = StageTiming(
             stage=stage, method=method, agents=agents, **meter.totals(),
             agent_steps=int(g.results.useful_steps), lane_steps=int(g.results.lane_steps),
-            useful_fraction=float(g.results.useful_fraction)))
+            useful_fraction=float(g.results.useful_fraction))
+        self.result.timings.append(timing)
+        clock = self.progress.clock
+        if clock is not None:
+            clock.finished(clock.key(self.spec, stage, method), timing.seconds, agents)
+            self.progress.stage(f"study: {clock.status()}")
         return g
+
+
+def copies(grid: dict) -> int:
+    """How many of a grid's agents are copies, not run: an ``alpha = 0`` agent never changes
+    its Q table, so it runs once per (epsilon, seed) and is copied to the other gammas
+    (:func:`jaxim.sweep.run_grid`, docs/design.md §4.7)."""
+    n_zero = sum(float(a) == 0.0 for a in grid["alpha"])
+    return n_zero * len(grid["epsilon"]) * (len(grid["gamma"]) - 1) * grid["seeds"]
 
 
 def _parameter_study(runner: _Runner, m: str) -> None:

@@ -18,7 +18,7 @@ from .. import budget, io
 from .experiment import StudyResult, run_study
 from .folder import StudyError, clean_leftovers, remove_own_outputs, write_manifest
 from .outputs import json_default, write_files
-from .progress import Progress
+from .progress import Progress, StudyClock, record_path, seconds_text
 from .spec import StudySpec
 from .summary import format_stages, format_table, summary_of
 
@@ -44,6 +44,20 @@ def _stages(spec: StudySpec):
         except ValueError as e:
             raise StudyError(str(e)) from None
     return runs
+
+
+def study_clock(spec: StudySpec, runs=None) -> StudyClock:
+    """The :class:`~jaxim.study.progress.StudyClock` of ``spec``'s stages (``runs``: its
+    :func:`_stages`), reading and keeping the record beside the compile cache."""
+    from .. import engine
+
+    runs = _stages(spec) if runs is None else runs
+    names = ([("study", m) for m in spec.methods] if spec.settings == "study" else []) \
+        + [("compare", m) for m in spec.methods]
+    clock = StudyClock([], record_path(), len(engine.default_devices()))
+    clock.stages = [(clock.key(spec, st, m), f"{st} {m}", n)
+                    for (st, m), (_, n) in zip(names, runs)]
+    return clock
 
 
 def check_memory(spec: StudySpec, max_batch: int, available: int | None = None) -> int:
@@ -178,9 +192,15 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
         spec.world, spec.sizes.episodes, max(state_bytes(spec.world, cfg) for cfg, _ in runs))
     steps = check_memory(spec, max_batch)
     cost = max(step_cost(spec.world, cfg) for cfg, _ in runs)
-    progress.stage(f"estimate: {budget.describe_steps(steps, cost)}")
+    clock = progress.clock = study_clock(spec, runs)
+    expected = clock.estimate()
+    progress.stage(f"estimate: {budget.describe_steps(steps, cost)}; " + (
+        f"about {seconds_text(expected)} by the last run of these stages on this machine "
+        "(their seconds, scaled to their agents)" if expected is not None
+        else "no earlier run of these stages on record"))
     with study_folder(args.out, force=args.force, strict=args.strict) as chunks:
         result = run_study(spec, progress=progress, cache_dir=chunks, after_chunk=after_chunk)
+        clock.save()
         summary = write_study(result, args.out, lock=False, figures=not args.no_figures,
                               arguments={k: v for k, v in vars(args).items() if k != "argv"},
                               argv=getattr(args, "argv", None))

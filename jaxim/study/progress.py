@@ -1,22 +1,39 @@
-"""The study's progress lines and its time accounting.
+"""The study's progress lines, its time accounting and its estimates.
 
-Each stage (one method's parameter study or comparison) has one line, rewritten on a terminal
-after every finished chunk (a log keeps one line per chunk), saying where the stage stands:
-agents done, agent-steps done, seconds elapsed and an ETA from the measured rate. Compile time
-is measured apart (JAX reports every trace, lowering and XLA compile through
-:mod:`jax.monitoring`) and never folded into the rate: a log shows it once, on the line of the
-chunk that compiled; a terminal's one line shows the stage's compile time so far. A chunk
-loaded from a finished chunk file is marked ``reused`` and has no rate.
+Each stage (one method's parameter study or comparison) has one line. On a terminal it is
+rewritten every second while the stage runs: the loop itself reports from inside its compiled
+``while_loop`` how many agents finished (:data:`jaxim.engine.loop.LISTENERS`, a host callback
+every :data:`REPORT_EVERY` iterations), and the line says agents finished (run, and copied:
+an ``alpha = 0`` agent runs once and its results are copied to the other gammas), agent-steps
+done, seconds elapsed, the rate and an ETA from the measured rate. In a log (not a terminal)
+a stage writes its one line when it ends. Compile time is measured apart (JAX reports every
+trace, lowering and XLA compile through :mod:`jax.monitoring`) and never folded into the rate.
+A chunk loaded from a finished chunk file is counted ``reused`` and has no rate.
+
+The estimate before a study comes from the last run of the same stages on this machine (their
+seconds, kept beside the compile cache in :data:`RECORD`); with none on record it is the upper
+bound of every agent timing out in every episode. ``JAXIM_LIVE_PROGRESS=0`` keeps the loops
+without the callback: a loop that reports is another compile, and one JAX's persistent
+compilation cache does not keep.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import sys
+import threading
 import time
 
 #: JAX's duration events that are compile work (tracing, lowering to MLIR, the XLA compile).
 COMPILE_EVENTS = "/jax/core/compile/"
+#: Loop iterations between the loop's reports (a few hundred microseconds of loop work each).
+REPORT_EVERY = 512
+#: The file, in the compile cache's folder, that keeps each stage's seconds of the last run.
+RECORD = "jaxim-stage-seconds.json"
+#: Seconds between a terminal line's refreshes.
+TICK = 1.0
 
 _compiles: list = []  # (perf_counter at the event's end, seconds), this process's
 _installed = [False]
@@ -36,7 +53,7 @@ def compile_seconds(since: float, until: float | None = None) -> float:
         jax.monitoring.register_event_duration_secs_listener(_listen)
         _installed[0] = True
     until = time.perf_counter() if until is None else until
-    return sum(s for t, s in _compiles if since <= t <= until)
+    return sum(s for t, s in list(_compiles) if since <= t <= until)
 
 
 def _count_chunks(folder: str | None) -> int:
@@ -45,18 +62,26 @@ def _count_chunks(folder: str | None) -> int:
     return sum(n.startswith("chunk-") and n.endswith(".npz") for n in os.listdir(folder))
 
 
-def _seconds(s: float) -> str:
+def seconds_text(s: float) -> str:
+    """``s`` seconds as ``12.3 s`` or, from 10 minutes, ``12.3 min`` (from 2 hours ``h``)."""
+    if s >= 7200:
+        return f"{s / 3600:.1f} h"
     return f"{s / 60:.1f} min" if s >= 600 else f"{s:.1f} s"
 
 
 class StageMeter:
-    """One stage's progress: fed after every chunk by the sweep's ``progress`` callback."""
+    """One stage's progress: fed after every chunk by the sweep's ``progress`` callback and,
+    while a chunk runs, by the loop's reports (:meth:`listen`). ``agents``: the stage's agents
+    as its grid counts them, ``copied`` of them copies of an agent run once (alpha = 0)."""
 
-    def __init__(self, progress: "Progress", label: str, agents: int, cache_dir: str | None):
+    def __init__(self, progress: "Progress", label: str, agents: int, cache_dir: str | None,
+                 copied: int = 0, max_batch: int | None = None):
         from .. import io
 
         compile_seconds(0.0)  # listening from here on
         self.progress, self.label, self.agents, self.cache_dir = progress, label, agents, cache_dir
+        self.copied, self.total = copied, agents - copied
+        self.max_batch = max_batch or self.total
         self.watch = cache_dir is not None and io.is_main_process()  # only process 0 writes
         self.files = _count_chunks(cache_dir) if self.watch else 0
         self.t0 = time.perf_counter()
@@ -64,13 +89,29 @@ class StageMeter:
         self.steps = self.ran_steps = 0
         self.ran_agents = self.ran_seconds = 0.0
         self.last_done, self.last_time, self.compiled = 0, self.t0, 0.0
+        self.live: dict = {}  # device -> (finished, agents) of the call running now
+        self.closed = False
+
+    def listen(self, device: int, finished: int, agents: int) -> None:
+        """A report from inside the running loop: ``finished`` of ``agents`` on ``device``."""
+        self.live[device] = (finished, agents)
+
+    def _live_done(self) -> int:
+        """Agents finished in the call running now (0 while the pilot runs: its agents are
+        one per setting, not the call's)."""
+        live = list(self.live.values())
+        if sum(a for _, a in live) != min(self.max_batch, self.total - self.last_done):
+            return 0
+        return sum(f for f, _ in live)
 
     def chunk(self, done: int, total: int, seconds: float, steps: int) -> None:
-        """A chunk finished: ``done`` of ``total`` (unique) agents, this chunk's ``seconds``
-        and ``steps``."""
+        """A chunk finished: ``done`` of ``total`` (run, not copied) agents, this chunk's
+        ``seconds`` and ``steps``."""
         now = time.perf_counter()
         self.chunks += 1
         self.steps += int(steps)
+        self.total = int(total)
+        self.live = {}
         files = _count_chunks(self.cache_dir) if self.watch else 0
         reused = self.watch and files == self.files
         self.files = files
@@ -85,46 +126,70 @@ class StageMeter:
             self.ran_steps += int(steps)
         self.last_done = done
         self.compiled += compiled
-        if self.progress.tty:  # one line per stage: the stage's compile time so far
-            compiled = self.compiled
-        self.progress.line(self._line(done, total, now, reused, compiled), final=done >= total)
+        final = done >= total
+        if final:
+            self.closed = True
+        if self.progress.tty or final:
+            self.progress.line(self.text(now), final=final)
 
-    def _line(self, done, total, now, reused, compiled) -> str:
+    def tick(self) -> None:
+        """Rewrite the terminal line with the running call's reports (the ticker's call)."""
+        if not self.closed:
+            self.progress.line(self.text(time.perf_counter()), final=False)
+
+    def text(self, now: float) -> str:
+        """The stage's line as it stands at ``now``."""
+        live = self._live_done()
+        done = self.last_done + live
         width = 24
-        filled = int(width * done / max(total, 1))
-        text = (f"   [{'#' * filled}{'.' * (width - filled)}] {self.label}: {done}/{total} "
-                f"agents, {self.steps / 1e6:.3g} M agent-steps, {_seconds(now - self.t0)}")
-        if reused:
-            return text + "; chunk reused (a finished chunk file)"
-        rate = self.ran_steps / self.ran_seconds if self.ran_seconds > 0 else None
-        if done < total:
-            per_agent = self.ran_seconds / self.ran_agents if self.ran_agents else None
-            text += (f", ETA {_seconds((total - done) * per_agent)}" if per_agent is not None
-                     else ", ETA unknown")
-        if rate is not None:
-            text += f", {rate / 1e6:.3g} M agent-steps/s"
+        filled = int(width * done / max(self.total, 1))
+        copied = f" (+{self.copied} copied, alpha = 0)" if self.copied else ""
+        text = (f"   [{'#' * filled}{'.' * (width - filled)}] {self.label}: {done}/{self.total} "
+                f"agents run{copied}, " + (f"{self.steps / 1e6:.3g} M agent-steps, "
+                                           if self.steps else "")
+                + seconds_text(now - self.t0))
+        compiled = self.compiled + (compile_seconds(self.last_time, now) if not self.closed else 0)
+        ran_agents, ran_seconds = self.ran_agents, self.ran_seconds
+        if live:  # the running call so far, its compiling apart
+            ran_agents += live
+            ran_seconds += max(now - self.last_time - compile_seconds(self.last_time, now), 0.0)
+        if done < self.total:
+            text += (f", ETA {seconds_text((self.total - done) * ran_seconds / ran_agents)}"
+                     if ran_agents else ", ETA after the first agents finish")
+        if self.ran_seconds > 0:
+            text += f", {self.ran_steps / self.ran_seconds / 1e6:.3g} M agent-steps/s"
+        if self.reused:
+            text += f"; {self.reused} of {self.chunks} chunks reused (finished chunk files)"
         if compiled >= 0.05:
-            text += f" (compile {_seconds(compiled)}, not in the rate)"
+            text += f" (compile {seconds_text(compiled)}, not in the rate)"
         return text
 
     def totals(self) -> dict:
-        """The stage's chunks, reused chunks, seconds, compile and run seconds (so far)."""
+        """The stage's chunks, reused chunks, seconds, compile and run seconds (so far), the
+        agents run and copied."""
         seconds = time.perf_counter() - self.t0
         compiled = min(compile_seconds(self.t0), seconds)
         return dict(chunks=self.chunks, reused=self.reused, seconds=seconds,
-                    compile_seconds=compiled, run_seconds=seconds - compiled)
+                    compile_seconds=compiled, run_seconds=seconds - compiled, ran=self.total,
+                    copied=self.agents - self.total)
 
 
 class Progress:
-    """The study's lines on stderr: stage headers and each stage's chunk lines; ``quiet``:
-    none. On a terminal a stage's chunk lines rewrite one line in place (one line per stage);
-    in a log every chunk keeps its line."""
+    """The study's lines on stderr: stage headers and each stage's line; ``quiet``: none. On a
+    terminal a stage's line is rewritten in place every :data:`TICK` seconds from the loop's
+    reports (``live``; default: on a terminal unless ``JAXIM_LIVE_PROGRESS=0``); in a log each
+    stage writes one line, when it ends."""
 
-    def __init__(self, stream=None, quiet=False):
+    def __init__(self, stream=None, quiet=False, live: bool | None = None):
         self.stream = stream or sys.stderr
         self.quiet = quiet
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        if live is None:
+            live = self.tty and os.environ.get("JAXIM_LIVE_PROGRESS", "1") not in ("0", "off")
+        self.live = live and not quiet
         self._open = 0  # width of a line left open for rewriting (terminals only)
+        self._lock = threading.Lock()
+        self.clock: StudyClock | None = None
 
     def stage(self, text):
         self.line(f"== {text}")
@@ -133,15 +198,157 @@ class Progress:
         """Print ``text``; ``final=False``: on a terminal, the next line replaces it."""
         if self.quiet:
             return
-        if self.tty and self._open:
-            text = "\r" + text.ljust(self._open)
-        if self.tty and not final:
-            print(text, end="", file=self.stream, flush=True)
-            self._open = len(text.lstrip("\r"))
-        else:
-            print(text, file=self.stream, flush=True)
-            self._open = 0
+        with self._lock:
+            if self.tty and self._open:
+                text = "\r" + text.ljust(self._open)
+            if self.tty and not final:
+                print(text, end="", file=self.stream, flush=True)
+                self._open = len(text.lstrip("\r"))
+            else:
+                print(text, file=self.stream, flush=True)
+                self._open = 0
 
-    def meter(self, label: str, agents: int, cache_dir: str | None = None) -> StageMeter:
-        """The meter of a stage of ``agents`` agents whose chunks are kept in ``cache_dir``."""
-        return StageMeter(self, label, agents, cache_dir)
+    def meter(self, label: str, agents: int, cache_dir: str | None = None, copied: int = 0,
+              max_batch: int | None = None) -> StageMeter:
+        """The meter of a stage of ``agents`` agents (``copied`` of them copies) whose chunks
+        are kept in ``cache_dir``."""
+        return StageMeter(self, label, agents, cache_dir, copied, max_batch)
+
+    def running(self, meter: StageMeter):
+        """A context in which the loops report to ``meter`` and its line ticks (with
+        ``live``; otherwise nothing happens)."""
+        return _Live(meter) if self.live else _Nothing()
+
+
+class _Nothing:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+class _Live:
+    """The loops compiled in here report to the meter; a thread rewrites its line."""
+
+    def __init__(self, meter: StageMeter):
+        self.meter, self.stop = meter, threading.Event()
+
+    def __enter__(self):
+        from ..engine import loop, schedule
+
+        self.saved = schedule.REPORT_EVERY[0]
+        schedule.REPORT_EVERY[0] = REPORT_EVERY
+        loop.LISTENERS.append(self.meter.listen)
+        self.thread = threading.Thread(target=self._tick, daemon=True)
+        self.thread.start()
+        return self
+
+    def _tick(self):
+        while not self.stop.wait(TICK):
+            self.meter.tick()
+
+    def __exit__(self, *exc):
+        from ..engine import loop, schedule
+
+        self.stop.set()
+        self.thread.join()
+        loop.LISTENERS.remove(self.meter.listen)
+        schedule.REPORT_EVERY[0] = self.saved
+        return False
+
+
+# ----------------------------------------------------------------------------- estimates
+def record_path() -> str | None:
+    """Where the stages' seconds are kept: :data:`RECORD` in the compile cache's folder (None
+    while the persistent compile cache is off)."""
+    import jax
+
+    folder = jax.config.jax_compilation_cache_dir
+    if not jax.config.jax_enable_compilation_cache or not folder:
+        return None
+    return os.path.join(folder, RECORD)
+
+
+def stage_key(world, stage: str, method: str, episodes: int, horizon: int, devices: int) -> str:
+    """The record's key of one stage: the world's content, the stage, the method, the sizes
+    and the device count (the agent count scales the recorded seconds)."""
+    digest = hashlib.sha256(repr(world.content_key).encode()).hexdigest()[:16]
+    return f"{world.name}/{digest}/{stage}/{method}/E{episodes}/H{horizon}/D{devices}"
+
+
+def read_record(path: str | None) -> dict:
+    """The record at ``path`` (``{}`` where there is none or it does not read as one)."""
+    if path is None or not os.path.isfile(path):
+        return {}
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except (OSError, ValueError):
+        return {}
+    return {k: v for k, v in data.items() if isinstance(v, dict)
+            and isinstance(v.get("seconds"), (int, float)) and isinstance(v.get("agents"), int)
+            and v["agents"] > 0} if isinstance(data, dict) else {}
+
+
+class StudyClock:
+    """The whole study's estimate: each stage's seconds from the record (scaled by its
+    agents), and after each finished stage the ETA of the rest, from the record scaled by how
+    this run compares with it (or, with no record, this run's seconds per agent so far)."""
+
+    def __init__(self, stages: list, path: str | None, devices: int = 1):
+        self.stages, self.path, self.devices = stages, path, devices  # [(key, label, agents)]
+        self.record = read_record(path)
+        self.done: dict = {}  # key -> (seconds, agents)
+        self.t0 = time.perf_counter()
+
+    def key(self, spec, stage: str, method: str) -> str:
+        """:func:`stage_key` of ``stage`` of ``method`` in the study ``spec``."""
+        return stage_key(spec.world, stage, method, spec.sizes.episodes, spec.sizes.horizon,
+                         self.devices)
+
+    def expected(self, key: str, agents: int) -> float | None:
+        r = self.record.get(key)
+        return None if r is None else r["seconds"] * agents / r["agents"]
+
+    def estimate(self) -> float | None:
+        """The recorded seconds of every stage (None unless every stage has a record)."""
+        each = [self.expected(k, n) for k, _, n in self.stages]
+        return None if any(e is None for e in each) else sum(each)
+
+    def finished(self, key: str, seconds: float, agents: int) -> None:
+        self.done[key] = (seconds, agents)
+
+    def eta(self) -> float | None:
+        """Seconds the stages not finished yet should take."""
+        rest = [(k, n) for k, _, n in self.stages if k not in self.done]
+        if not self.done or not rest:
+            return None if rest else 0.0
+        pairs = [(s, self.expected(k, n)) for k, (s, n) in self.done.items()]
+        if all(e is not None for _, e in pairs) and all(self.expected(k, n) is not None
+                                                        for k, n in rest):
+            scale = sum(s for s, _ in pairs) / max(sum(e for _, e in pairs), 1e-9)
+            return scale * sum(self.expected(k, n) for k, n in rest)
+        per_agent = sum(s for s, _ in self.done.values()) / sum(n for _, n in self.done.values())
+        return per_agent * sum(n for _, n in rest)
+
+    def status(self) -> str:
+        """``k of K stages, T elapsed[, about E to go]``."""
+        eta = self.eta()
+        text = (f"{len(self.done)} of {len(self.stages)} stages done, "
+                f"{seconds_text(time.perf_counter() - self.t0)} elapsed")
+        return text + (f", about {seconds_text(eta)} to go" if eta else "")
+
+    def save(self) -> None:
+        """Keep the finished stages' seconds for the next run's estimate (process 0)."""
+        from .. import io
+
+        if self.path is None or not self.done or not io.is_main_process():
+            return
+        record = read_record(self.path)
+        record.update({k: {"seconds": round(s, 3), "agents": int(n)}
+                       for k, (s, n) in self.done.items()})
+        try:
+            io.atomic_text(self.path, io.strict_json(record, indent=1, sort_keys=True))
+        except OSError:
+            pass  # an estimate is never worth failing a finished study for

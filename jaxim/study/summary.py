@@ -91,19 +91,20 @@ def format_stages(stages) -> str:
     """Where a study's time went, as text: one row per stage (``summary["stages"]``) with its
     agents, chunks (reused), compile and run seconds, agent-steps, the run rate and the useful
     fraction of the lanes; the last row the totals."""
-    head = (f"{'stage':<16} {'agents':>7} {'chunks':>9} {'compile s':>9} {'run s':>8} "
+    head = (f"{'stage':<16} {'agents (copied)':>15} {'chunks':>9} {'compile s':>9} {'run s':>8} "
             f"{'agent-steps':>12} {'M/s run':>8} {'useful':>6}")
-    lines = ["time per stage (compile apart from run; rate = agent-steps / run s)", head]
+    lines = ["time per stage (compile apart from run; rate = agent-steps / run s; copied: "
+             "alpha = 0 agents run once and copied to the other gammas)", head]
 
-    def row(label, agents, chunks, reused, comp, run, steps, lane):
+    def row(label, agents, copied, chunks, reused, comp, run, steps, lane):
         rate = f"{steps / run / 1e6:8.3g}" if run > 0 else f"{'-':>8}"
         useful = f"{steps / lane:6.2f}" if lane else f"{'-':>6}"
-        return (f"{label:<16} {agents:>7} {f'{chunks} ({reused})':>9} {comp:9.1f} {run:8.1f} "
+        return (f"{label:<16} {f'{agents} ({copied})':>15} {f'{chunks} ({reused})':>9} {comp:9.1f} {run:8.1f} "
                 f"{steps:>12,} {rate} {useful}")
 
-    keys = ("agents", "chunks", "reused", "compile_seconds", "run_seconds", "agent_steps",
+    keys = ("agents", "copied", "chunks", "reused", "compile_seconds", "run_seconds", "agent_steps",
             "lane_steps")
     for t in stages:
-        lines.append(row(f"{t['stage']} {t['method']}", *(t[k] for k in keys)))
-    lines.append(row("all", *(sum(t[k] for t in stages) for k in keys)))
+        lines.append(row(f"{t['stage']} {t['method']}", *(t.get(k, 0) for k in keys)))
+    lines.append(row("all", *(sum(t.get(k, 0) for t in stages) for k in keys)))
     return "\n".join(lines)

@@ -1,0 +1,141 @@
+"""The study's progress lines: live reports from inside the compiled loop, one line per stage
+in a log, agents run and copied counted as the stage table counts them, and the estimates
+from the record of the last run."""
+
+import importlib
+import json
+import time
+
+import numpy as np
+import pytest
+
+import jaxim
+from jaxim.study import progress as progress_mod
+from jaxim.study.experiment import copies
+
+loop = importlib.import_module("jaxim.engine.loop")
+schedule = importlib.import_module("jaxim.engine.schedule")
+
+
+class _Lines:
+    def __init__(self):
+        self.lines = []
+
+    def write(self, text):
+        self.lines += [t for t in text.split("\n") if t]
+
+    def flush(self):
+        pass
+
+
+class _Tty(_Lines):
+    def __init__(self):
+        super().__init__()
+        self.raw = ""
+
+    def write(self, text):
+        self.raw += text
+
+    def isatty(self):
+        return True
+
+
+def test_a_log_gets_one_line_per_stage_with_compile_apart_and_reused_chunks(tmp_path):
+    out = _Lines()
+    p = jaxim.study.Progress(stream=out)
+    cache = tmp_path / "chunks"
+    cache.mkdir()
+    meter = p.meter("study sarsa", 48, str(cache), copied=8)
+    # chunk 1: 2 s, 1.5 s of it compiling, 10 agents, 1e6 steps, a new chunk file
+    progress_mod._listen("/jax/core/compile/backend_compile_duration", 1.5)
+    (cache / "chunk-a.npz").write_bytes(b"x")
+    meter.chunk(10, 40, 2.0, 10**6)
+    assert "10/40 agents run" in meter.text(time.perf_counter())
+    assert "ETA 1.5 s" in meter.text(time.perf_counter())  # 30 agents x 0.05 s of running each
+    meter.chunk(20, 40, 0.01, 10**6)  # no new file: reused, no rate
+    (cache / "chunk-b.npz").write_bytes(b"x")
+    meter.chunk(40, 40, 1.0, 10**6)
+    assert len(out.lines) == 1  # a log: the stage's one line, when it ends
+    line = out.lines[0]
+    assert "40/40 agents run (+8 copied, alpha = 0)" in line and "3 M agent-steps" in line
+    assert "ETA" not in line and "1 of 3 chunks reused" in line
+    assert f"{2e6 / 1.5 / 1e6:.3g} M agent-steps/s" in line  # the ran chunks' rate only
+    assert "compile 1.5 s" in line
+    totals = meter.totals()
+    assert (totals["chunks"], totals["reused"], totals["ran"], totals["copied"]) == (3, 1, 40, 8)
+    quiet = _Lines()
+    m2 = jaxim.study.Progress(stream=quiet, quiet=True).meter("x", 1)
+    m2.chunk(1, 1, 0.1, 5)
+    assert quiet.lines == []
+
+
+def test_the_loops_reports_move_the_line_and_its_eta_before_the_chunk_ends():
+    out = _Tty()
+    p = jaxim.study.Progress(stream=out, live=False)
+    meter = p.meter("study im", 100, max_batch=100)
+    time.sleep(0.05)
+    meter.listen(0, 2, 30)  # the pilot: 30 + 30 agents, not the call's 100: not counted
+    meter.listen(1, 3, 30)
+    assert "0/100 agents run" in meter.text(time.perf_counter())
+    meter.listen(0, 10, 50)
+    meter.listen(1, 15, 50)
+    meter.tick()
+    line = out.raw.split("\r")[-1]
+    assert "25/100 agents run" in line and "ETA" in line and "\n" not in out.raw
+    # 25 agents in t s of running: 75 to go take 3 t
+    t = time.perf_counter() - meter.t0
+    eta = float(line.split("ETA ")[1].split(" s")[0])
+    assert 2.5 * t < eta < 3.5 * t + 0.1
+    meter.chunk(100, 100, 0.1, 1000)
+    p.stage("next")
+    assert out.raw.endswith("== next\n") and "100/100 agents run" in out.raw.split("\r")[-1]
+
+
+def test_the_loop_reports_from_inside_and_its_numbers_do_not_change(monkeypatch):
+    env = jaxim.make("two-goals")
+    kw = dict(epsilon=[0.1], alpha=[0.0, 0.5], gamma=[0.5, 0.9], seeds=6, episodes=20)
+    plain = jaxim.sweep.run_grid(env, "sarsa", **kw)
+    seen = []
+    monkeypatch.setattr(schedule, "REPORT_EVERY", [16])
+    monkeypatch.setattr(loop, "LISTENERS", [lambda d, f, n: seen.append((d, f, n))])
+    live = jaxim.sweep.run_grid(env, "sarsa", **kw)
+    for k in ("returns", "steps", "visits"):
+        assert np.array_equal(getattr(plain.results, k), getattr(live.results, k)), k
+    by_device = {}
+    for d, f, n in seen:
+        by_device.setdefault(d, []).append((f, n))
+    assert set(by_device) == set(range(len(jaxim.engine.default_devices())))
+    # 24 agents less the 6 alpha = 0 copies: 18 run, dealt over the devices
+    assert copies(kw) == 6 and sum(v[-1][1] for v in by_device.values()) == 18
+    for v in by_device.values():
+        finished = [f for f, _ in v]
+        assert finished == sorted(finished) and 0 <= finished[0] and finished[-1] <= v[-1][1]
+
+
+def test_copies_counts_the_alpha_zero_agents_the_sweep_runs_once():
+    from jaxim.sweep import _dedupe, grid_params
+
+    grid = dict(epsilon=[0.01, 0.1], alpha=[0.0, 0.5, 1.0], gamma=[0.0, 0.5, 0.9, 1.0], seeds=3)
+    params, _ = grid_params(grid["epsilon"], grid["alpha"], grid["gamma"], grid["seeds"])
+    unique, _ = _dedupe(params)
+    assert copies(grid) == len(params.seed) - len(unique.seed) == 18
+    assert copies(dict(grid, alpha=[0.5])) == 0
+
+
+def test_the_estimate_and_the_eta_come_from_the_record_of_the_last_run(tmp_path):
+    path = str(tmp_path / progress_mod.RECORD)
+    stages = [("a", "study sarsa", 100), ("b", "study im", 200), ("c", "compare im", 10)]
+    clock = progress_mod.StudyClock(stages, path)
+    assert clock.estimate() is None and clock.eta() is None
+    clock.finished("a", 10.0, 100)
+    assert clock.eta() == pytest.approx(0.1 * 210)  # no record: this run's seconds per agent
+    clock.finished("b", 40.0, 200)
+    clock.finished("c", 1.0, 10)
+    clock.save()
+    assert json.load(open(path))["b"] == {"seconds": 40.0, "agents": 200}
+    again = progress_mod.StudyClock([("a", "", 50), ("b", "", 400), ("c", "", 10)], path)
+    assert again.estimate() == pytest.approx(5.0 + 80.0 + 1.0)  # scaled to the agents
+    again.finished("a", 10.0, 50)  # twice as slow as the record: the rest too
+    assert again.eta() == pytest.approx(2 * 81.0)
+    (tmp_path / progress_mod.RECORD).write_text("not json")
+    assert progress_mod.read_record(path) == {}
