@@ -139,3 +139,19 @@ def test_the_estimate_and_the_eta_come_from_the_record_of_the_last_run(tmp_path)
     assert again.eta() == pytest.approx(2 * 81.0)
     (tmp_path / progress_mod.RECORD).write_text("not json")
     assert progress_mod.read_record(path) == {}
+
+
+def test_a_long_runs_eta_follows_the_last_runs_batch_times(tmp_path, monkeypatch):
+    path = str(tmp_path / progress_mod.RECORD)
+    now = [0.0]
+    monkeypatch.setattr(progress_mod.time, "perf_counter", lambda: now[0])
+    first = progress_mod.ReportClock("report/x", path)
+    for t in (1.0, 3.0, 10.0):
+        now[0] = t
+        assert first.after_batch() == ""  # nothing on record yet
+    now[0] = 100.0
+    again = progress_mod.ReportClock("report/x", path)
+    now[0] = 102.0  # batch 1 took 2 s where it took 1: twice as slow, 9 s of the last run left
+    assert again.after_batch() == ("; batch 1 of 3, about 18.0 s to go (the last run's times "
+                                   "at this run's pace)")
+    assert progress_mod.ReportClock("report/other", path).last == []

@@ -45,6 +45,9 @@ class Runner:
         self.batches = 0
         self.reused = 0  # batches whose every chunk came from --cache-dir
         self.studies = {}  # scenario -> the StudyResult of the parameter study run here
+        from ..study.progress import ReportClock
+
+        self.clock = ReportClock(f"report/{sizes.text()}")  # the whole report's ETA
 
     def log(self, text):
         if not self.quiet:
@@ -98,7 +101,7 @@ class Runner:
             self.reused += 1
         self.log(f"{scenario} {method}{'/' + td if td else ''} {label}: "
                  f"{int(np.prod(g.shape))} agents, {g.agent_steps / 1e6:.1f} M steps, "
-                 f"{time.perf_counter() - t:.1f} s")
+                 f"{time.perf_counter() - t:.1f} s{self.clock.after_batch()}")
         self.memo[key] = g
         return g
 

@@ -352,3 +352,40 @@ class StudyClock:
             io.atomic_text(self.path, io.strict_json(record, indent=1, sort_keys=True))
         except OSError:
             pass  # an estimate is never worth failing a finished study for
+
+
+class ReportClock:
+    """A long run of many batches (``python -m jaxim.reproduce``): after each batch, how far
+    the run is and the ETA of the whole, from the last run under the same ``key`` (its seconds
+    after each batch, kept in :data:`RECORD`), scaled by this run's pace against it."""
+
+    def __init__(self, key: str, path: str | None = None):
+        self.key, self.path = key, record_path() if path is None else path
+        last = read_record(self.path).get(key, {})
+        cum = last.get("after_each", [])
+        self.last = [float(c) for c in cum] if isinstance(cum, list) else []
+        self.after_each: list = []
+        self.t0 = time.perf_counter()
+
+    def after_batch(self) -> str:
+        """Note a finished batch; returns ``"; batch k of N, about T to go"`` (or ``""``
+        where the last run is not on record or had fewer batches)."""
+        from .. import io
+
+        now = time.perf_counter() - self.t0
+        self.after_each.append(round(now, 3))
+        if self.path is not None and io.is_main_process():
+            record = read_record(self.path)
+            record[self.key] = {"seconds": now, "agents": len(self.after_each),
+                                "after_each": self.after_each}
+            try:
+                io.atomic_text(self.path, io.strict_json(record, indent=1, sort_keys=True))
+            except OSError:
+                pass
+        k = len(self.after_each)
+        if k > len(self.last) or self.last[k - 1] <= 0:
+            return ""
+        pace = now / self.last[k - 1]
+        return (f"; batch {k} of {len(self.last)}, about "
+                f"{seconds_text(pace * (self.last[-1] - self.last[k - 1]))} to go "
+                "(the last run's times at this run's pace)")
