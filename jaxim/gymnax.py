@@ -95,6 +95,11 @@ class GridEnv(environment.Environment):
         self.check_actions = bool(check_actions)
 
     # ------------------------------------------------------------------ description
+    def __repr__(self) -> str:
+        return (f"GridEnv({self.world.name!r}, {self.world.num_states} states, "
+                f"{self.num_actions} actions, horizon {self.horizon}, "
+                f"observation={self.observation!r})")
+
     @property
     def name(self) -> str:
         return f"jaxim/{self.world.name}"
