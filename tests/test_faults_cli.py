@@ -272,7 +272,7 @@ def test_every_file_a_study_writes_gets_the_umask_mode(tmp_path):
     modes = _files_and_modes(out)
     names = set(modes)
     assert {"summary.json", "curves.csv", "arrays.npz", "layout.png", "comparison.png",
-            "study_sarsa.png", "heatmap_sarsa.png", "policy_sarsa.png", "relocations.png",
+            "study_sarsa.png", "visits_sarsa.png", "policy_sarsa.png", "relocations.png",
             "chunks"} <= names
     assert any(n.startswith("chunks/chunk-") for n in names)
     for n, mode in modes.items():

@@ -44,7 +44,7 @@ def test_quick_study_writes_every_file(quick_runs, scenario):
     methods = ["sarsa", "tde", "im", "cm", "cpm"]
     expected = {"summary.json", "curves.csv", "arrays.npz"}
     figures = {"comparison.png", "layout.png"} | {f"study_{m}.png" for m in methods}
-    figures |= {f"heatmap_{m}.png" for m in methods} | {f"policy_{m}.png" for m in methods}
+    figures |= {f"visits_{m}.png" for m in methods} | {f"policy_{m}.png" for m in methods}
     if scenario == "relocating":
         figures.add("relocations.png")
     if scenario in FIGURE_WORLDS:

@@ -179,41 +179,72 @@ def identical_to(curves: dict) -> dict:
     return same
 
 
+#: Two curves closer than this fraction of their panel's data range at every point lie on one
+#: another as drawn: a panel of about 3 inches is about 330 pixels high at the figures' 110 dpi,
+#: and a line of 1.3 points is 2 pixels wide, so 1% (3 pixels) hides one line under the other.
+COINCIDE = 0.01
+
+
+def covered(curves: dict, log: bool = False, tol: float = COINCIDE) -> dict:
+    """``{key: later key}`` for every curve (1-d array) that a curve drawn after it covers:
+    within ``tol`` of the panel's range (of all the curves; ``log``: in log10) at every point,
+    exact equality included. Such a pair must be named in the legend or drawn so both show."""
+    keys = list(curves)
+    ys = {k: np.asarray(curves[k], np.float64) for k in keys}
+    if log:
+        ys = {k: np.log10(np.maximum(y, 1e-12)) for k, y in ys.items()}
+    finite = [y[np.isfinite(y)] for y in ys.values()]
+    finite = [y for y in finite if y.size]
+    span = (max(float(y.max()) for y in finite) - min(float(y.min()) for y in finite)
+            if finite else 0.0)
+    under = {}
+    for i, k in enumerate(keys):
+        for j in keys[i + 1:]:
+            a, b = ys[k], ys[j]
+            if a.shape == b.shape and (np.array_equal(a, b) or (
+                    span > 0 and np.nanmax(np.abs(a - b)) <= tol * span)):
+                under[k] = j
+                break
+    return under
+
+
 @deferrable
 def comparison(curves: dict, title: str, path: str | None = None, labels: dict | None = None):
     """Fig 4.2-4.5: external reward and steps per episode for each method, mean over runs with a
     Student-t 95% band. ``curves``: method -> (returns [runs, E], steps [runs, E]); ``labels``:
     method -> legend text (default the method's name). A curve identical to an earlier one in
-    its panel is drawn dashed and its label says so; one legend under both panels names each
-    curve, and in which panel it is identical to another when it is in one only."""
+    its panel is drawn dashed and its label says so; a curve that a later one covers at the
+    figure's resolution (:func:`covered`) has the later one dashed over it and its label says
+    which covers it ("under CM's dashed curve"). One legend under both panels names each curve,
+    and in which panel it is identical to or under another when it is in one only."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.2))
     labels = labels or {}
     others: list = []
     panels = ("return", "steps")
     same = [identical_to({m: (c[k],) for m, c in curves.items()}) for k in range(2)]
+    means = [{m: np.asarray(c[k], np.float64).mean(axis=0) for m, c in curves.items()}
+             for k in range(2)]
+    # an exact twin is noted as identical already (its label names the earlier curve)
+    under = [{m: o for m, o in covered(means[k], log=k == 1).items()
+              if o not in same[k] and m not in same[k]} for k in range(2)]
+    over = [set(u.values()) for u in under]
     handles = []
     for m, c in curves.items():
         for k, (ax, log) in enumerate(((a, False), (b, True))):
+            dashed = m in same[k] or m in over[k]
             label = labels.get(m, method_label(m))
             if m in same[k]:
                 label += f" (identical to {method_label(same[k][m])})"
+            elif m in under[k]:
+                label += f" (under {method_label(under[k][m])}'s dashed curve)"
             line = _band(ax, c[k], label, method_colour(m, others), log=log,
-                         ls="--" if m in same[k] else "-")
+                         ls="--" if dashed else "-")
             if k == 0:
                 handles.append(line)
     # One legend for both panels, under them (never on the data); a curve identical to an
-    # earlier one is dashed where it is, and the legend says in which panel.
-    texts = []
-    for m in curves:
-        label = labels.get(m, method_label(m))
-        twins = [same[k].get(m) for k in range(2)]
-        if twins[0] and twins[0] == twins[1]:
-            label += f" (identical to {method_label(twins[0])})"
-        else:
-            for k in range(2):
-                if twins[k]:
-                    label += f" ({panels[k]} identical to {method_label(twins[k])})"
-        texts.append(label)
+    # earlier one, or over one it covers, is dashed where it is, and the legend says in which
+    # panel.
+    texts = [labels.get(m, method_label(m)) + _notes(m, same, under, panels) for m in curves]
     n = {r.shape[0] for r, _ in curves.values()}
     n_text = ", ".join(str(v) for v in sorted(n))
     a.set(xlabel="episode", ylabel="external return per episode")
@@ -230,6 +261,39 @@ def comparison(curves: dict, title: str, path: str | None = None, labels: dict |
     return save_figure(fig, path, fits=[sup, legend, a.title, b.title])
 
 
+def _notes(m, same, under, panels) -> str:
+    """The legend's note on curve ``m``: in which panels it is identical to an earlier curve
+    or under a later one's dashed curve (both panels: said once)."""
+    notes = []
+    for kind, table, text in (("identical", same, "identical to {}"),
+                              ("under", under, "under {}'s dashed curve")):
+        who = [table[k].get(m) for k in range(len(panels))]
+        if who[0] and all(w == who[0] for w in who):
+            notes.append(text.format(method_label(who[0])))
+        else:
+            notes += [f"{panels[k]} " + text.format(method_label(w))
+                      for k, w in enumerate(who) if w]
+    return f" ({'; '.join(notes)})" if notes else ""
+
+
+def _colour_range(s, axes, row, col) -> tuple:
+    """``(vmin, vmax, note)`` of a score map: the range of the cells with alpha > 0 where the
+    map has an alpha = 0 row or column (an agent that never learns scores far off the rest and
+    would make every other cell one colour); its cells then take the scale's end colour, the
+    colour bar is extended and ``note`` says so. Otherwise every cell's range and no note."""
+    finite = s[np.isfinite(s)]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    for k, name in ((0, row), (1, col)):
+        if name != "alpha" or 0.0 not in [float(v) for v in axes["alpha"]]:
+            continue
+        keep = np.asarray([float(v) != 0.0 for v in axes["alpha"]])
+        rest = s[keep] if k == 0 else s[:, keep]
+        rest = rest[np.isfinite(rest)]
+        if rest.size and (rest.min() > lo or rest.max() < hi):
+            return float(rest.min()), float(rest.max()), "\n(colour: the alpha > 0 cells' range)"
+    return lo, hi, ""
+
+
 def _score_panel(ax, scores, axes, chosen, score_name):
     """Criterion scores of the cells over the two longest parameter axes (the others at the
     chosen values), the chosen cell framed."""
@@ -241,8 +305,11 @@ def _score_panel(ax, scores, axes, chosen, score_name):
         s = s[None, :]
     kept = [n for n in names if n in show]
     row, col = kept if len(kept) == 2 else (None, kept[0])
-    im = ax.imshow(s, cmap="cividis", aspect="auto", origin="lower")
-    ax.figure.colorbar(im, ax=ax, label=score_name, fraction=0.04)
+    lo, hi, clip = _colour_range(s, axes, row, col)
+    im = ax.imshow(s, cmap="cividis", aspect="auto", origin="lower", vmin=lo, vmax=hi)
+    extend = ("both" if np.nanmin(s) < lo and np.nanmax(s) > hi else "min"
+              if np.nanmin(s) < lo else "max" if np.nanmax(s) > hi else "neither")
+    ax.figure.colorbar(im, ax=ax, label=score_name + clip, fraction=0.04, extend=extend)
     if row is not None:
         ax.set_yticks(range(len(axes[row])), [f"{v:g}" for v in axes[row]])
     ax.set_xticks(range(len(axes[col])), [f"{v:g}" for v in axes[col]])
@@ -254,10 +321,9 @@ def _score_panel(ax, scores, axes, chosen, score_name):
     for colour, lw in (("black", 4.0), ("white", 1.6)):
         ax.add_patch(Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False, ec=colour, lw=lw,
                                zorder=4))
-    lo, hi = np.nanmin(s), np.nanmax(s)
     for i in range(s.shape[0]):
         for j in range(s.shape[1]):
-            light = (s[i, j] - lo) / (hi - lo) > 0.5 if hi > lo else True
+            light = (np.clip(s[i, j], lo, hi) - lo) / (hi - lo) > 0.5 if hi > lo else True
             ax.text(j, i, f"{s[i, j]:.3g}", ha="center", va="center", zorder=5,
                     fontsize=9 if s.size <= 36 else 7, fontweight="bold",
                     color="black" if light else "white")
@@ -265,6 +331,28 @@ def _score_panel(ax, scores, axes, chosen, score_name):
     panel_title(ax, f"{score_name} per cell" + (f" at {setting_text({n: chosen[n] for n in fixed})}"
                                                 if fixed else "") + " (chosen cell framed)",
                 fontsize=9)
+
+
+def _return_range(curves: dict, values, name: str) -> tuple:
+    """``(low, high, notes)`` of a return panel: where ``name`` is alpha and the alpha = 0
+    curve (an agent that never learns) lies beyond the others' range by more than that range,
+    the panel shows the others' range and ``notes[j]`` says where alpha = 0's curve is
+    instead; otherwise ``(None, None, {})`` (matplotlib's own limits)."""
+    zero = [j for j, v in enumerate(values) if name == "alpha" and float(v) == 0.0]
+    rest = [curves[j][0] for j in curves if j not in zero]
+    if not zero or not rest:
+        return None, None, {}
+    lo = min(float(np.nanmin(r)) for r in rest)
+    hi = max(float(np.nanmax(r)) for r in rest)
+    span = max(hi - lo, 1e-9)
+    z = curves[zero[0]][0]
+    if float(np.nanmin(z)) >= lo - span and float(np.nanmax(z)) <= hi + span:
+        return None, None, {}
+    pad = 0.05 * span
+    where = ("below" if float(np.nanmax(z)) < lo else "above" if float(np.nanmin(z)) > hi
+             else "partly off")
+    note = f"{where} the panel, mean {float(np.nanmean(z)):.3g}"
+    return lo - pad, hi + pad, {zero[0]: note}
 
 
 @deferrable
@@ -296,17 +384,29 @@ def parameter_study(returns: np.ndarray, steps: np.ndarray, axes: dict, title: s
         curves = {j: (np.take(returns, j, axis=k).mean(axis=keep),
                       np.take(steps, j, axis=k).mean(axis=keep)) for j in range(len(axes[name]))}
         same = identical_to(curves)
+        under = [{j: o for j, o in covered({i: c[k] for i, c in curves.items()},
+                                            log=k == 1).items()
+                  if o not in same and j not in same} for k in range(2)]
+        over = set(under[0].values()) | set(under[1].values())
+        low, high, off = _return_range(curves, axes[name], name)
         for j, v in enumerate(axes[name]):
             r, s = curves[j]
             pick = chosen is not None and np.isclose(v, chosen.get(name, np.nan))
+            notes = ([f"identical to {axes[name][same[j]]:g}"] if j in same else []) + [
+                f"{panel} under {name} = {axes[name][under[k][j]]:g}, dashed"
+                for k, panel in enumerate(("return", "steps")) if j in under[k]] + (
+                [off[j]] if j in off else [])
             label = (f"{name} = {v:g}" + (" (chosen)" if pick else "")
-                     + (f" (identical to {axes[name][same[j]]:g})" if j in same else ""))
+                     + (f" ({'; '.join(notes)})" if notes else ""))
             kw = dict(color=cmap(j), lw=2.6 if pick else 1.0, zorder=3 if pick else 2,
-                      ls="--" if j in same else "-")
+                      ls="--" if j in same or j in over else "-")
             grid[row, 0].plot(r, label=label, **kw)
             grid[row, 1].plot(s, label=label, **kw)
+        if low is not None:
+            grid[row, 0].set_ylim(low, high)
         grid[row, 0].set(xlabel="episode", ylabel="external return per episode")
-        panel_title(grid[row, 0], f"{name}: return")
+        panel_title(grid[row, 0], f"{name}: return" + (" (the range of alpha > 0)"
+                                                      if low is not None else ""))
         _log_y(grid[row, 1])
         grid[row, 1].set(xlabel="episode", ylabel="steps per episode (log scale)")
         panel_title(grid[row, 1], f"{name}: steps")

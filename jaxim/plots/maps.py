@@ -176,13 +176,18 @@ def heatmaps(layout_: Layout, last_visit: np.ndarray, visits: np.ndarray, episod
 _CONFIDENT, _UNSURE = "red", "tab:blue"
 
 
-def _arrows(ax, layout_: Layout, q_cells: np.ndarray, threshold: float):
+def _arrows(ax, layout_: Layout, q_cells: np.ndarray, threshold: float, seen=None):
     """One arrow per free cell, centred on it and pointing along the argmax-Q move; a dot for
-    wait or pick. Drawn as one ``quiver`` and one set of dots per panel: a market policy has
-    about 700 cells, and an annotation per cell made it 3.3 s to draw instead of 2.4 s."""
+    wait or pick; nothing where ``seen`` (``[cells]`` bool) is False: a state never visited
+    keeps its Q row at 0, a tie that would read as a policy. Drawn as one ``quiver`` and one
+    set of dots per panel: a market policy has about 700 cells, and an annotation per cell
+    made it 3.3 s to draw instead of 2.4 s."""
     h, w = layout_.shape
     best = q_cells.argmax(axis=-1)
-    x, y = np.nonzero(~layout_.walls)
+    free = ~layout_.walls
+    if seen is not None:
+        free = free & np.asarray(seen, bool).reshape(h, w)
+    x, y = np.nonzero(free)
     a = best[x * w + y]
     colours = np.where(q_cells.max(axis=-1)[x * w + y] > threshold, _CONFIDENT, _UNSURE)
     moves = np.asarray(MOVES)
@@ -202,8 +207,9 @@ _ARROW = Path([(-1, -0.16), (0.2, -0.16), (0.2, -0.5), (1, 0), (0.2, 0.5), (0.2,
                (-1, 0.16), (-1, -0.16)], closed=True)
 
 
-def _policy_legend(threshold):
-    return [Line2D([], [], color=_CONFIDENT, marker=_ARROW, ls="", ms=11, mew=0,
+def _policy_legend(threshold, blank: bool):
+    return ([Patch(fc="white", ec="lightgrey", label="blank: never visited (run 0)")]
+            if blank else []) + [Line2D([], [], color=_CONFIDENT, marker=_ARROW, ls="", ms=11, mew=0,
                    label=f"argmax Q, max Q > {threshold:g}"),
             Line2D([], [], color=_UNSURE, marker=_ARROW, ls="", ms=11, mew=0,
                    label=f"argmax Q, max Q ≤ {threshold:g}"),
@@ -213,18 +219,20 @@ def _policy_legend(threshold):
 
 @deferrable
 def policy(layout_: Layout, q: np.ndarray, title: str, path: str | None = None,
-           threshold: float = 0.01):
+           threshold: float = 0.01, visits: np.ndarray | None = None):
     """Fig 3.3 bottom: argmax-Q arrows per cell, red where max Q exceeds ``threshold``.
     ``q``: [cells, A]; in the market ``[cells * 8, A]`` and one panel per fruit-bit combination
-    (Fig 3.21)."""
+    (Fig 3.21). ``visits`` (the same states as ``q``'s rows, of the same run): a state never
+    visited is left blank."""
     h, w = layout_.shape
     n_cells = h * w
     combos = q.shape[0] // n_cells
-    handles = _policy_legend(threshold) + layout_legend(layout_)
+    seen = None if visits is None else np.asarray(visits).reshape(-1) > 0
+    handles = _policy_legend(threshold, seen is not None) + layout_legend(layout_)
     if combos == 1:
         fig, ax = plt.subplots()
         _draw_layout(ax, layout_)
-        _arrows(ax, layout_, q, threshold)
+        _arrows(ax, layout_, q, threshold, seen)
         texts = _one_map(fig, ax, layout_, title, handles, 4, 9)
         return save_figure(fig, path, fits=texts)
     # The panels share their axes, coordinates on the outer panels only: every text is
@@ -235,7 +243,8 @@ def policy(layout_: Layout, q: np.ndarray, title: str, path: str | None = None,
     for bits in range(combos):
         ax = axes.flat[bits]
         _draw_layout(ax, layout_)
-        _arrows(ax, layout_, q5[:, bits], threshold)
+        _arrows(ax, layout_, q5[:, bits], threshold,
+                None if seen is None else seen.reshape(n_cells, combos)[:, bits])
         held = [f for i, f in enumerate(FRUITS) if bits & (1 << i)] or ["nothing"]
         panel_title(ax, "holding " + ", ".join(held), fontsize=9)
         ax.label_outer()

@@ -129,9 +129,9 @@ def _visit_figures(ctx, path):
         cells_visits = r.visits.reshape(r.visits.shape[0], -1, fs).sum(axis=2)
         label = f"{ctx.name}: {plots.method_label(m)} ({ctx.chosen[m].text()})"
         plots.heatmaps(lay, cells_last, cells_visits, ctx.episodes, label,
-                       path(f"heatmap_{m}.png"))
+                       path(f"visits_{m}.png"))
         plots.policy(lay, r.q[0], label + ", greedy policy of run 0 after "
-                     f"{ctx.episodes} episodes", path(f"policy_{m}.png"))
+                     f"{ctx.episodes} episodes", path(f"policy_{m}.png"), visits=r.visits[0])
 
 
 def _relocation_figure(ctx, path):
