@@ -229,36 +229,57 @@ def curves(metrics):
     return metrics["ret_sum"] / np.maximum(metrics["episodes"], 1)
 
 
-def plot(metrics, rows, cfg: Config, path: str):
+def figure(metrics, rows, cfg: Config):
+    """Return and T0 fraction per update, mean over seeds with a Student-t 95% band per
+    method; a curve that a later one covers (jaxim.plots.covered) has that one dashed over it,
+    and the legend names both."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from jaxim.plots import identical_to, method_colour, save_figure
+    from jaxim.plots import covered, method_colour, method_label
     c = curves(metrics)
     t0 = metrics["t0"] / np.maximum(metrics["episodes"], 1)
     x = (np.arange(c.shape[-1]) + 1) * cfg.num_envs * cfg.num_steps
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
-    means = {m: (c[i].mean(0), t0[i].mean(0)) for i, (m, _, _) in enumerate(rows)}
-    same = identical_to(means)  # drawn dashed over the earlier one, and named in the legend
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.4))
+    names = [m for m, _, _ in rows]
+    bands = {m: (stats.mean_ci(c[i]), stats.mean_ci(t0[i])) for i, m in enumerate(names)}
+    under = [covered({m: bands[m][k][0] for m in names}) for k in range(2)]
+    over = [set(u.values()) for u in under]
     for i, (m, ret, reach) in enumerate(rows):
         colour = method_colour(m if m != "none" else "ppo")
-        # later curves thinner and on top: curves that end on the same value stay visible
-        kw = dict(color=colour, ls="--" if m in same else "-", lw=3.2 - 0.5 * i, zorder=2 + i)
-        label = (f"{m}: final {ret.value:.1f}, greedy reaches T0 in "
+        notes = [f"{panel} under {method_label(under[k][m])}"
+                 for k, panel in enumerate(("return", "T0")) if m in under[k]]
+        label = (f"{method_label(m)}: final {ret.value:.1f}, greedy reaches T0 in "
                  f"{round(reach.value * reach.n)}/{reach.n} seeds"
-                 + (f" (curves identical to {same[m]})" if m in same else ""))
-        a.plot(x, means[m][0], label=label, **kw)
-        b.plot(x, means[m][1], **kw)
+                 + (f" ({'; '.join(notes)}, dashed)" if notes else ""))
+        for k, ax in enumerate((a, b)):
+            (mean, half), lim = bands[m][k], (None if k == 0 else (0.0, 1.0))
+            half = np.nan_to_num(half)
+            lo, hi = mean - half, mean + half
+            if lim is not None:
+                lo, hi = np.clip(lo, *lim), np.clip(hi, *lim)
+            ax.plot(x, mean, label=label, color=colour, lw=1.4, zorder=2 + i,
+                    ls="--" if m in over[k] else "-")
+            ax.fill_between(x, lo, hi, color=colour, alpha=0.15, lw=0)
+    n = c.shape[1]
     a.set(xlabel="environment steps per agent", ylabel="external return per episode",
-          title=f"return (mean of {c.shape[1]} seeds)")
+          title=f"return (mean of {n} seeds, 95% t-interval)")
     b.set(xlabel="environment steps per agent", ylabel="fraction of episodes ending at T0",
-          title="T0 (+100, 19 steps) reached", ylim=(-0.02, 1.02))
-    fig.legend(loc="lower center", ncol=3, frameon=False, fontsize=8,
-               bbox_to_anchor=(0.5, -0.02))
+          title=f"T0 (+100, 19 steps) reached (mean of {n} seeds, 95% t-interval)",
+          ylim=(-0.02, 1.02))
+    fig.legend(*a.get_legend_handles_labels(), loc="lower center", ncol=2, frameon=False,
+               fontsize=8, bbox_to_anchor=(0.5, -0.02))
     fig.suptitle("PPO on two goals (T1: +10 after 4 steps), with each intrinsic reward")
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
-    save_figure(fig, path)
+    fig.tight_layout(rect=(0, 0.17, 1, 1))
+    return fig
+
+
+def plot(metrics, rows, cfg: Config, path: str):
+    """:func:`figure`, saved at ``path``."""
+    from jaxim.plots import save_figure
+
+    save_figure(figure(metrics, rows, cfg), path)
 
 
 def table(rows) -> str:
