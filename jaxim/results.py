@@ -28,6 +28,20 @@ TOTALS = ("useful_fraction", "agent_steps", "useful_steps", "lane_steps")
 #: The name of terminal index -1 (the episode reached the horizon).
 TIMEOUT = "time-out"
 
+#: Each result array's units and what it holds (the ``attrs`` of :meth:`GridResult.to_xarray`'s
+#: variables; a study's ``arrays.npz`` schema says the same).
+UNITS = {"returns": ("reward", "external reward summed over the episode"),
+         "intrinsic": ("reward", "intrinsic reward summed over the episode"),
+         "steps": ("steps", "steps in the episode"),
+         "terminal": ("index", "index into terminal_names; -1 = time-out (the horizon)"),
+         "episode_epsilon": ("probability", "exploration rate epsilon at the episode's start"),
+         "relocations": ("count", "target relocations in the episode"),
+         "target_cell": ("cell index", "the relocating target's cell, x * width + y, at the "
+                                       "episode's end; -1 outside the relocating world"),
+         "visits": ("count", "visits of the state over all episodes, starts included"),
+         "last_visit": ("episode", "last episode the state was occupied; -1 = never"),
+         "q": ("reward", "final action value")}
+
 #: The ``kind`` a GridResult file's record carries (:func:`jaxim.io.write_arrays`).
 KIND = "GridResult/2"
 #: Per-episode arrays are float or int: the kind each must have in a file.
@@ -177,7 +191,8 @@ class GridResult:
 
     def to_xarray(self):
         """An ``xarray.Dataset``: every array with its named dims (the axes, then ``episode``,
-        ``state``, ``action``; the per-episode epsilon as ``episode_epsilon``) and coordinates, and the provenance (method, world, layout,
+        ``state``, ``action``; the per-episode epsilon as ``episode_epsilon``), each with its
+        ``units`` and ``description`` (:data:`UNITS`) in its attrs, and coordinates, and the provenance (method, world, layout,
         config as JSON, seed, versions) in ``attrs``. Needs xarray (``pip install
         'jaxim[xarray]'``)."""
         xr = _optional("xarray", "GridResult.to_xarray")
@@ -196,7 +211,10 @@ class GridResult:
                  "config": json.dumps(self.config, default=_json_number),
                  "seed": -1 if self.seed is None else int(self.seed),
                  "versions": json.dumps(self.versions)}
-        return xr.Dataset(data, coords={k: list(v) for k, v in self.axes.items()}, attrs=attrs)
+        ds = xr.Dataset(data, coords={k: list(v) for k, v in self.axes.items()}, attrs=attrs)
+        for name in ds.data_vars:
+            ds[name].attrs.update(zip(("units", "description"), UNITS[name]))
+        return ds
 
     def save(self, path: str) -> None:
         """Every array, the axes, the method, the terminal names and the provenance in one
@@ -344,9 +362,9 @@ def load_study(path: str, max_bytes: int | None = None) -> dict:
     """A study's ``arrays.npz`` (or its folder) as results: ``{"study": {method: GridResult},
     "compare": {method: GridResult}}``, the parameter study's grids and the comparison runs
     (axis ``seed``). The arrays a study does not write stay None (the parameter study keeps
-    returns, steps and terminals; no stage keeps the per-episode epsilon). ``world`` is the
-    schema's description of the world, ``config`` the study's ``summary.json`` beside it when
-    there is one (its sizes, settings and arguments)."""
+    returns, steps and terminals; no stage keeps the per-episode epsilon). ``world``,
+    ``layout``, ``config``, ``seed`` (the stage's base seed) and ``versions`` are those its
+    :func:`jaxim.sweep.run_grid` call gave, as the schema records them."""
     if os.path.isdir(path):
         path = os.path.join(path, "arrays.npz")
     arrays, schema = load_study_arrays(path, max_bytes)
@@ -396,9 +414,24 @@ def _study_results(path, arrays, schema, summary) -> dict:
         out[stage][method] = GridResult(
             axes=axes, results=res, method=method,
             terminal_names=tuple(schema.get("terminal_names", ())),
-            world=str(schema.get("world", "")), config=summary,
-            seed=summary.get("seed") if isinstance(summary.get("seed"), int) else None)
+            **_provenance(path, schema.get("provenance", {}).get(f"{stage}/{method}"),
+                          schema, summary))
     return out
+
+
+def _provenance(path, rec, schema, summary) -> dict:
+    """A stage's world, layout, config, base seed and versions as its run_grid call gave them
+    (the schema's record); a study written without one: the schema's world description and
+    the summary beside it."""
+    if rec is None:
+        return dict(world=str(schema.get("world", "")), config=summary,
+                    seed=summary.get("seed") if isinstance(summary.get("seed"), int) else None)
+    types = {"world": str, "layout": str, "config": dict, "seed": int, "versions": dict}
+    for k, t in types.items():
+        if not isinstance(rec.get(k), t) or isinstance(rec.get(k), bool):
+            raise io.FileCheckError(path, f"its provenance field {k!r} is {rec.get(k)!r}, "
+                                          f"not a {t.__name__}")
+    return {k: rec[k] for k in types}
 
 
 def _number(axis, v) -> float:

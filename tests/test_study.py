@@ -161,6 +161,22 @@ def test_a_stage_counts_an_alpha_0_agent_once(tmp_path):
     agents = queues.study_agents(out)["sarsa"]
     assert agents["steps"] == t["agent_steps"]
     assert queues.lane_steps(agents["iters"], s["devices"]) == t["lane_steps"]
+    # the stage table counts them as the progress line does: run and copied
+    assert (t["agents"], t["ran"], t["copied"]) == (8, 6, 2)
+    # load_study gives the provenance run_grid gave: the world's name, base seed, config
+    import jaxim
+    from jaxim.results import load_study
+    from jaxim.sweep import run_grid
+
+    back = load_study(out)
+    env = jaxim.make("gridworld")
+    grid = run_grid(env, "sarsa", epsilon=[0.1], alpha=[0, 0.5], gamma=[0.5, 1], seeds=2,
+                    episodes=8, horizon=150, seed=0, return_q=False)
+    got = back["study"]["sarsa"]
+    assert (got.world, got.seed, got.layout) == (grid.world, grid.seed, grid.layout) \
+        == ("gridworld", 0, env.layout.text)
+    assert got.config == json.loads(json.dumps(grid.config)) and got.versions == grid.versions
+    assert back["compare"]["sarsa"].seed == 1 and back["compare"]["sarsa"].world == "gridworld"
 
 
 class _Killed(Exception):

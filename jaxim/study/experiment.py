@@ -50,7 +50,9 @@ class StudyResult:
     """What a study found: per method its parameter-study ``grids`` (GridResult), the
     ``ranked`` best cells (best first, :func:`jaxim.study.select.rank_settings`), the
     ``chosen`` :class:`~jaxim.setting.Setting`, the ``compare`` results (engine Results, with
-    Q tables); the ``timings`` of every stage, the ``max_batch`` used and the ``seconds``."""
+    Q tables); the ``timings`` of every stage, the ``max_batch`` used and the ``seconds``;
+    per ``"study/<method>"`` and ``"compare/<method>"`` the ``provenance`` its
+    :func:`jaxim.sweep.run_grid` gave (world, layout, config, base seed, versions)."""
 
     spec: StudySpec
     max_batch: int
@@ -60,6 +62,7 @@ class StudyResult:
     compare: dict = field(default_factory=dict)
     timings: list = field(default_factory=list)
     seconds: float = 0.0
+    provenance: dict = field(default_factory=dict)
 
     @property
     def env(self):
@@ -141,6 +144,8 @@ class _Runner:
             agent_steps=int(g.results.useful_steps), lane_steps=int(g.results.lane_steps),
             useful_fraction=float(g.results.useful_fraction))
         self.result.timings.append(timing)
+        self.result.provenance[f"{stage}/{method}"] = {
+            k: getattr(g, k, None) for k in ("world", "layout", "config", "seed", "versions")}
         clock = self.progress.clock
         if clock is not None:
             clock.finished(clock.key(self.spec, stage, method), timing.seconds, agents)

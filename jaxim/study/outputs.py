@@ -226,12 +226,14 @@ _ARRAY_KINDS = {
 }
 
 
-def arrays_schema(arrays, env, study_axes) -> str:
+def arrays_schema(arrays, env, study_axes, provenance=None) -> str:
     """The ``__schema__`` entry of ``arrays.npz`` (JSON): for every array its ``dims``, the
     ``coords`` of its named axes (the parameter grid, the action names), ``units`` and a
     description; plus the world's ``terminal_names`` and the state-index rule. Index axes
     (``seed``, ``run``, ``episode``, ``state``) run 0..n-1. ``study_axes`` maps each studied
-    method to its grid's axes (``GridResult.axes``)."""
+    method to its grid's axes (``GridResult.axes``); ``provenance``: per ``"<stage>/<method>"``
+    what its run_grid call recorded (:attr:`jaxim.study.experiment.StudyResult.provenance`),
+    which :func:`jaxim.results.load_study` gives back."""
     import json
 
     described = {}
@@ -257,7 +259,8 @@ def arrays_schema(arrays, env, study_axes) -> str:
     schema = {"format": "jaxim.study.arrays", "version": 1, "world": repr(env),
               "terminal_names": list(env.terminal_names), "timeout_index": -1,
               "state_index": "x * width + y; in the market (x * width + y) * 8 + fruit bits",
-              "shape_hw": [env.height, env.width], "arrays": described}
+              "shape_hw": [env.height, env.width], "arrays": described,
+              "provenance": dict(provenance or {})}
     return json.dumps(schema, default=json_default)
 
 
@@ -282,7 +285,8 @@ def write_files(result, out: str, figures: bool = True) -> tuple[list, list]:
     figures' file names."""
     arrays, env = study_arrays(result), result.env
 
-    schema = arrays_schema(arrays, env, {m: g.axes for m, g in result.grids.items()})
+    schema = arrays_schema(arrays, env, {m: g.axes for m, g in result.grids.items()},
+                           getattr(result, "provenance", None))
     paths = [os.path.join(out, n) for n in ("arrays.npz", "curves.csv", "episodes.csv")]
     # jaxim's one array-file format (record and checksum), with the schema as an array of its
     # own so that plain numpy.load users read it too

@@ -1,0 +1,29 @@
+"""What a loaded result says about where it came from, and the units of its arrays."""
+
+import pytest
+
+import jaxim
+from jaxim import io, results
+
+
+def test_to_xarray_gives_every_variable_its_units():
+    pytest.importorskip("xarray")
+    g = jaxim.sweep.run_grid(jaxim.make("two-goals"), "sarsa", seeds=2, episodes=5)
+    ds = g.to_xarray()
+    assert ds["returns"].attrs == {"units": "reward",
+                                   "description": "external reward summed over the episode"}
+    assert ds["steps"].attrs["units"] == "steps" and ds["visits"].attrs["units"] == "count"
+    assert all("units" in ds[v].attrs for v in ds.data_vars)
+    assert set(results.UNITS) >= set(ds.data_vars)
+
+
+def test_a_studys_provenance_record_is_checked_before_it_is_used():
+    good = {"world": "market", "layout": "S.T", "config": {"episodes": 3}, "seed": 4,
+            "versions": {"jaxim": "x"}}
+    assert results._provenance("p", good, {}, {}) == good
+    for k, v in (("seed", "4"), ("seed", True), ("config", []), ("world", None)):
+        with pytest.raises(io.FileCheckError, match=f"provenance field '{k}'"):
+            results._provenance("p", {**good, k: v}, {}, {})
+    # a study written without the record: the schema's world description and the summary
+    old = results._provenance("p", None, {"world": "GridWorld('market', ...)"}, {"seed": 2})
+    assert old == {"world": "GridWorld('market', ...)", "config": {"seed": 2}, "seed": 2}
