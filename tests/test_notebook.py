@@ -1,4 +1,5 @@
-"""notebooks/explore.ipynb: stored without outputs, and runs top to bottom without an error.
+"""notebooks/explore.ipynb: stored executed (a reader on a code host sees its figures), and runs
+top to bottom without an error.
 
 The kernel is the interpreter running the tests (``sys.executable``), through a kernel spec
 written for the test, so the check needs no installed ``python3`` kernel spec and never picks up
@@ -34,15 +35,26 @@ def _read():
         return nbformat.read(f, as_version=4)
 
 
-def test_notebook_is_stored_without_outputs():
+#: The most bytes the stored notebook may take (its figures inline as PNG).
+STORED_BYTES = 2_000_000
+
+
+def test_notebook_is_stored_executed_top_to_bottom():
+    """Every code cell ran, in order, in one kernel, with no error; the figures are inline; no
+    path of the machine that ran it leaks into the outputs."""
     nb = _read()
     nbformat.validate(nb)
     code = [c for c in nb.cells if c.cell_type == "code"]
     assert code, "the notebook has no code cells"
+    assert [c.get("execution_count") for c in code] == list(range(1, len(code) + 1)), \
+        "store the notebook executed top to bottom in a fresh kernel (jupyter execute --inplace)"
+    outputs = [o for c in code for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.output_type == "error"]
+    assert sum("image/png" in o.get("data", {}) for o in outputs) >= 6
+    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+    assert not re.search(r"(/tmp/|/home/|/root/|/work/)", text), "a local path in the outputs"
+    assert os.path.getsize(NOTEBOOK) <= STORED_BYTES
     for i, cell in enumerate(nb.cells):
-        if cell.cell_type == "code":
-            assert cell.get("outputs") == [], f"cell {i} has stored outputs"
-            assert cell.get("execution_count") is None, f"cell {i} has an execution count"
         assert "attachments" not in cell or not cell.attachments, f"cell {i} has attachments"
 
 
