@@ -244,7 +244,10 @@ def comparison(curves: dict, title: str, path: str | None = None, labels: dict |
     # One legend for both panels, under them (never on the data); a curve identical to an
     # earlier one, or over one it covers, is dashed where it is, and the legend says in which
     # panel.
-    texts = [labels.get(m, method_label(m)) + _notes(m, same, under, panels) for m in curves]
+    texts = []
+    for m in curves:
+        note, label = _notes(m, same, under, panels), labels.get(m, method_label(m))
+        texts.append(label + note if note else label)
     n = {r.shape[0] for r, _ in curves.values()}
     n_text = ", ".join(str(v) for v in sorted(n))
     a.set(xlabel="episode", ylabel="external return per episode")
