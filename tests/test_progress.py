@@ -155,3 +155,22 @@ def test_a_long_runs_eta_follows_the_last_runs_batch_times(tmp_path, monkeypatch
     assert again.after_batch() == ("; batch 1 of 3, about 18.0 s to go (the last run's times "
                                    "at this run's pace)")
     assert progress_mod.ReportClock("report/other", path).last == []
+
+
+def test_the_loops_report_only_where_the_stage_has_no_earlier_run_on_record(monkeypatch):
+    monkeypatch.delenv("JAXIM_LIVE_PROGRESS", raising=False)
+    monkeypatch.setattr(schedule, "REPORT_EVERY", [0])
+    p = jaxim.study.Progress(stream=_Tty())
+    meter = p.meter("study im", 10)
+    with p.running(meter, expected=None):  # a first run: the loops report
+        assert schedule.REPORT_EVERY[0] == progress_mod.REPORT_EVERY
+        assert meter.listen in loop.LISTENERS
+    assert schedule.REPORT_EVERY[0] == 0 and meter.listen not in loop.LISTENERS
+    with p.running(meter, expected=30.0):  # on record: plain loops, the ETA from the record
+        assert schedule.REPORT_EVERY[0] == 0
+        assert "ETA about 30" in meter.text(meter.t0) or "ETA about 29" in meter.text(meter.t0)
+    monkeypatch.setenv("JAXIM_LIVE_PROGRESS", "1")
+    with jaxim.study.Progress(stream=_Tty()).running(meter, expected=30.0):
+        assert schedule.REPORT_EVERY[0] == progress_mod.REPORT_EVERY
+    with jaxim.study.Progress(stream=_Lines()).running(meter, expected=None):  # a log: never
+        assert schedule.REPORT_EVERY[0] == 0

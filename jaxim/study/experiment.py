@@ -136,7 +136,10 @@ class _Runner:
             if self.after_chunk is not None:
                 self.after_chunk(self.chunks_done)
 
-        with self.progress.running(meter):
+        clock = self.progress.clock
+        expected = None if clock is None else clock.stage_seconds(
+            clock.key(self.spec, stage, method), agents)
+        with self.progress.running(meter, expected):
             g = run_grid(self.spec.world, method, progress=on_chunk, cache_dir=self.cache_dir,
                          **self.kw, **kw)
         timing = StageTiming(
@@ -146,7 +149,6 @@ class _Runner:
         self.result.timings.append(timing)
         self.result.provenance[f"{stage}/{method}"] = {
             k: getattr(g, k, None) for k in ("world", "layout", "config", "seed", "versions")}
-        clock = self.progress.clock
         if clock is not None:
             clock.finished(clock.key(self.spec, stage, method), timing.seconds, agents)
             self.progress.stage(f"study: {clock.status()}")

@@ -12,9 +12,10 @@ A chunk loaded from a finished chunk file is counted ``reused`` and has no rate.
 
 The estimate before a study comes from the last run of the same stages on this machine (their
 seconds, kept beside the compile cache in :data:`RECORD`); with none on record it is the upper
-bound of every agent timing out in every episode. ``JAXIM_LIVE_PROGRESS=0`` keeps the loops
-without the callback: a loop that reports is another compile, and one JAX's persistent
-compilation cache does not keep.
+bound of every agent timing out in every episode. A loop that reports is another compile,
+and one JAX's persistent compilation cache does not keep, so only a stage with no earlier run
+on record reports (docs/design.md §4.11); a stage on record takes its ETA from the record.
+``JAXIM_LIVE_PROGRESS=1`` always reports, ``0`` never.
 """
 
 from __future__ import annotations
@@ -91,6 +92,7 @@ class StageMeter:
         self.last_done, self.last_time, self.compiled = 0, self.t0, 0.0
         self.live: dict = {}  # device -> (finished, agents) of the call running now
         self.closed = False
+        self.expected: float | None = None  # the stage's seconds by the last run, if known
 
     def listen(self, device: int, finished: int, agents: int) -> None:
         """A report from inside the running loop: ``finished`` of ``agents`` on ``device``."""
@@ -148,14 +150,18 @@ class StageMeter:
                 f"agents run{copied}, " + (f"{self.steps / 1e6:.3g} M agent-steps, "
                                            if self.steps else "")
                 + seconds_text(now - self.t0))
-        compiled = self.compiled + (compile_seconds(self.last_time, now) if not self.closed else 0)
+        compiled = compile_seconds(self.t0, now)  # the stage's so far (its pilot's included)
         ran_agents, ran_seconds = self.ran_agents, self.ran_seconds
         if live:  # the running call so far, its compiling apart
             ran_agents += live
             ran_seconds += max(now - self.last_time - compile_seconds(self.last_time, now), 0.0)
-        if done < self.total:
-            text += (f", ETA {seconds_text((self.total - done) * ran_seconds / ran_agents)}"
-                     if ran_agents else ", ETA after the first agents finish")
+        if done < self.total and ran_agents:
+            text += f", ETA {seconds_text((self.total - done) * ran_seconds / ran_agents)}"
+        elif done < self.total and self.expected is not None:
+            left = max(self.expected - (now - self.t0), 0.0)
+            text += f", ETA about {seconds_text(left)} (by the last run)"
+        elif done < self.total:
+            text += ", ETA after the first agents finish"
         if self.ran_seconds > 0:
             text += f", {self.ran_steps / self.ran_seconds / 1e6:.3g} M agent-steps/s"
         if self.reused:
@@ -176,17 +182,19 @@ class StageMeter:
 
 class Progress:
     """The study's lines on stderr: stage headers and each stage's line; ``quiet``: none. On a
-    terminal a stage's line is rewritten in place every :data:`TICK` seconds from the loop's
-    reports (``live``; default: on a terminal unless ``JAXIM_LIVE_PROGRESS=0``); in a log each
-    stage writes one line, when it ends."""
+    terminal a stage's line is rewritten in place every :data:`TICK` seconds; in a log each
+    stage writes one line, when it ends. ``live``: whether the loops report from inside
+    (``True``, ``False``; None: ``JAXIM_LIVE_PROGRESS``, ``1`` always, ``0`` never, unset
+    where the stage has no earlier run on record, whose time then gives the ETA instead)."""
 
     def __init__(self, stream=None, quiet=False, live: bool | None = None):
         self.stream = stream or sys.stderr
         self.quiet = quiet
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         if live is None:
-            live = self.tty and os.environ.get("JAXIM_LIVE_PROGRESS", "1") not in ("0", "off")
-        self.live = live and not quiet
+            env = os.environ.get("JAXIM_LIVE_PROGRESS", "").strip().lower()
+            live = True if env in ("1", "on") else False if env in ("0", "off") else None
+        self.live = None if quiet or not self.tty else live  # None: where not on record
         self._open = 0  # width of a line left open for rewriting (terminals only)
         self._lock = threading.Lock()
         self.clock: StudyClock | None = None
@@ -214,10 +222,14 @@ class Progress:
         are kept in ``cache_dir``."""
         return StageMeter(self, label, agents, cache_dir, copied, max_batch)
 
-    def running(self, meter: StageMeter):
-        """A context in which the loops report to ``meter`` and its line ticks (with
-        ``live``; otherwise nothing happens)."""
-        return _Live(meter) if self.live else _Nothing()
+    def running(self, meter: StageMeter, expected: float | None = None):
+        """A context in which ``meter``'s line ticks on a terminal and, where the loops report
+        (``live``, or no ``expected`` seconds of the stage on record), they report to it."""
+        meter.expected = expected
+        if self.quiet or not self.tty:
+            return _Nothing()
+        reports = self.live if self.live is not None else expected is None
+        return _Live(meter, reports)
 
 
 class _Nothing:
@@ -229,16 +241,17 @@ class _Nothing:
 
 
 class _Live:
-    """The loops compiled in here report to the meter; a thread rewrites its line."""
+    """A thread rewrites the meter's line; with ``reports`` the loops compiled in here report
+    to the meter."""
 
-    def __init__(self, meter: StageMeter):
-        self.meter, self.stop = meter, threading.Event()
+    def __init__(self, meter: StageMeter, reports: bool = True):
+        self.meter, self.stop, self.reports = meter, threading.Event(), reports
 
     def __enter__(self):
         from ..engine import loop, schedule
 
         self.saved = schedule.REPORT_EVERY[0]
-        schedule.REPORT_EVERY[0] = REPORT_EVERY
+        schedule.REPORT_EVERY[0] = REPORT_EVERY if self.reports else self.saved
         loop.LISTENERS.append(self.meter.listen)
         self.thread = threading.Thread(target=self._tick, daemon=True)
         self.thread.start()
@@ -310,6 +323,15 @@ class StudyClock:
     def expected(self, key: str, agents: int) -> float | None:
         r = self.record.get(key)
         return None if r is None else r["seconds"] * agents / r["agents"]
+
+    def stage_seconds(self, key: str, agents: int) -> float | None:
+        """The seconds stage ``key`` should take: its record, at this run's pace so far."""
+        e = self.expected(key, agents)
+        pairs = [(s, self.expected(k, n)) for k, (s, n) in self.done.items()]
+        pairs = [(s, x) for s, x in pairs if x]
+        if e is None or not pairs:
+            return e
+        return e * sum(s for s, _ in pairs) / sum(x for _, x in pairs)
 
     def estimate(self) -> float | None:
         """The recorded seconds of every stage (None unless every stage has a record)."""
