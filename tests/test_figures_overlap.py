@@ -119,12 +119,14 @@ def test_a_policy_map_leaves_unvisited_states_blank():
     q = np.zeros((h * w, env.num_actions))  # all ties at 0: argmax wait, a dot everywhere
     visits = np.zeros(h * w, int)
     visits[[0, 5, 21]] = 3
+    q[21, 0] = 0.5  # visited and learned to wait: a dot; the other two visited are ties
     fig = plots.policy(lay, q, "t", visits=visits)
     ax = fig.axes[0]
-    (dots,) = [c for c in ax.collections if isinstance(c, PathCollection)]
+    dots, rings = [c for c in ax.collections if isinstance(c, PathCollection)]
     (arrows,) = [c for c in ax.collections if isinstance(c, Quiver)]
-    at = {(int(round(yx[1])), int(round(yx[0]))) for yx in dots.get_offsets()}
-    assert at == {(0, 0), (0, 5), (1, 1)} and len(arrows.get_offsets()) == 0
+    cells = [{(int(round(yx[1])), int(round(yx[0]))) for yx in c.get_offsets()}
+             for c in (dots, rings)]
+    assert cells == [{(1, 1)}, {(0, 0), (0, 5)}] and len(arrows.get_offsets()) == 0
     texts = [t.get_text() for t in ax.get_legend().get_texts()]
     assert texts[0].startswith("blank: never visited")
     plt.close(fig)

@@ -191,14 +191,21 @@ def _arrows(ax, layout_: Layout, q_cells: np.ndarray, threshold: float, seen=Non
     a = best[x * w + y]
     colours = np.where(q_cells.max(axis=-1)[x * w + y] > threshold, _CONFIDENT, _UNSURE)
     moves = np.asarray(MOVES)
-    dot = (a == 0) | (a >= len(moves))  # wait or pick
-    step = moves[np.where(dot, 0, a)]  # [cells, (dx, dy)]
-    arrow = ~dot
+    # with the visits known, a visited state whose Q row is one value throughout (never
+    # updated away from 0) prefers no action: a hollow ring, not the argmax's "wait"
+    tie = (np.zeros(a.shape, bool) if seen is None
+           else q_cells.max(axis=-1)[x * w + y] == q_cells.min(axis=-1)[x * w + y])
+    dot = ((a == 0) | (a >= len(moves))) & ~tie  # wait or pick
+    step = moves[np.where(dot | tie, 0, a)]  # [cells, (dx, dy)]
+    arrow = ~dot & ~tie
     ax.quiver(y[arrow], x[arrow], 0.6 * step[arrow, 1], 0.6 * step[arrow, 0],
               color=colours[arrow], angles="xy", scale_units="xy", scale=1,
               pivot="middle", units="xy", width=0.05, headwidth=4, headlength=4,
               headaxislength=3.5, zorder=3)
     ax.scatter(y[dot], x[dot], s=9, c=colours[dot], zorder=3)
+    if tie.any():
+        ax.scatter(y[tie], x[tie], s=12, facecolors="none", edgecolors="grey", lw=0.6,
+                   zorder=3)
 
 
 #: The legend's arrow: a shaft and a head pointing right, as a marker path (a math-text arrow
@@ -208,7 +215,9 @@ _ARROW = Path([(-1, -0.16), (0.2, -0.16), (0.2, -0.5), (1, 0), (0.2, 0.5), (0.2,
 
 
 def _policy_legend(threshold, blank: bool):
-    return ([Patch(fc="white", ec="lightgrey", label="blank: never visited (run 0)")]
+    return ([Patch(fc="white", ec="lightgrey", label="blank: never visited (run 0)"),
+             Line2D([], [], color="grey", marker="o", ls="", ms=4, mfc="none", mew=0.6,
+                    label="ring: visited, every action's Q equal")]
             if blank else []) + [Line2D([], [], color=_CONFIDENT, marker=_ARROW, ls="", ms=11, mew=0,
                    label=f"argmax Q, max Q > {threshold:g}"),
             Line2D([], [], color=_UNSURE, marker=_ARROW, ls="", ms=11, mew=0,
