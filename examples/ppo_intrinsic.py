@@ -244,8 +244,12 @@ def figure(metrics, rows, cfg: Config):
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.4))
     names = [m for m, _, _ in rows]
     bands = {m: (stats.mean_ci(c[i]), stats.mean_ci(t0[i])) for i, m in enumerate(names)}
-    under = [covered({m: bands[m][k][0] for m in names}) for k in range(2)]
-    over = [set(u.values()) for u in under]
+    # at each panel's scale, which the bands set (the T0 panel spans 0 to 1)
+    spans = (max(float(np.max(m + np.nan_to_num(h))) for (m, h), _ in bands.values())
+             - min(float(np.min(m - np.nan_to_num(h))) for (m, h), _ in bands.values()), 1.0)
+    under = [covered({m: bands[m][k][0] for m in names}, span=spans[k]) for k in range(2)]
+    over = [[m for m in names if m in set(u.values())] for u in under]
+    dashes = ((0, (5, 3)), (0, (2, 2)), (0, (8, 3, 2, 3)), (3, (3, 5)))  # one each, all show
     for i, (m, ret, reach) in enumerate(rows):
         colour = method_colour(m if m != "none" else "ppo")
         notes = [f"{panel} under {method_label(under[k][m])}"
@@ -260,7 +264,7 @@ def figure(metrics, rows, cfg: Config):
             if lim is not None:
                 lo, hi = np.clip(lo, *lim), np.clip(hi, *lim)
             ax.plot(x, mean, label=label, color=colour, lw=1.4, zorder=2 + i,
-                    ls="--" if m in over[k] else "-")
+                    ls=dashes[over[k].index(m) % len(dashes)] if m in over[k] else "-")
             ax.fill_between(x, lo, hi, color=colour, alpha=0.15, lw=0)
     n = c.shape[1]
     a.set(xlabel="environment steps per agent", ylabel="external return per episode",

@@ -167,6 +167,22 @@ def _band(ax, y, label, colour, log=False, ls="-"):
     return line
 
 
+def _band_span(runs: list, log: bool = False) -> float:
+    """The data range of a panel of :func:`_band` curves (``runs``: each ``[runs, E]``): from
+    the lowest band edge to the highest, in log10 units on a log axis (the lower edge kept
+    above 0 as :func:`_band` keeps it)."""
+    lows, highs = [], []
+    for y in runs:
+        y = np.asarray(y, np.float64)
+        mean, half = mean_ci(y, axis=0)
+        half = np.nan_to_num(half)
+        low = np.maximum(mean - half, max(float(y.min()), 1e-9)) if log else mean - half
+        lows.append(np.nanmin(low))
+        highs.append(np.nanmax(mean + half))
+    lo, hi = min(lows), max(highs)
+    return float(np.log10(hi) - np.log10(lo)) if log else float(hi - lo)
+
+
 def identical_to(curves: dict) -> dict:
     """``{key: earlier key}`` for every curve whose arrays equal an earlier curve's exactly."""
     keys = list(curves)
@@ -183,20 +199,26 @@ def identical_to(curves: dict) -> dict:
 #: another as drawn: a panel of about 3 inches is about 330 pixels high at the figures' 110 dpi,
 #: and a line of 1.3 points is 2 pixels wide, so 1% (3 pixels) hides one line under the other.
 COINCIDE = 0.01
+#: The dash patterns of curves drawn over others, in turn: (offset, (on, off)) in points, so a
+#: third and a fourth curve on the same line show through the gaps of the ones above them.
+_DASHES = ((0, (5, 3)), (0, (2, 2)), (0, (8, 3, 2, 3)), (3, (3, 5)))
 
 
-def covered(curves: dict, log: bool = False, tol: float = COINCIDE) -> dict:
+def covered(curves: dict, log: bool = False, tol: float = COINCIDE,
+            span: float | None = None) -> dict:
     """``{key: later key}`` for every curve (1-d array) that a curve drawn after it covers:
-    within ``tol`` of the panel's range (of all the curves; ``log``: in log10) at every point,
-    exact equality included. Such a pair must be named in the legend or drawn so both show."""
+    within ``tol`` of the panel's range at every point (``span``, the panel's data range in
+    its units, log10 units with ``log``; default the range of the curves themselves), exact
+    equality included. Such a pair must be named in the legend or drawn so both show."""
     keys = list(curves)
     ys = {k: np.asarray(curves[k], np.float64) for k in keys}
     if log:
         ys = {k: np.log10(np.maximum(y, 1e-12)) for k, y in ys.items()}
     finite = [y[np.isfinite(y)] for y in ys.values()]
     finite = [y for y in finite if y.size]
-    span = (max(float(y.max()) for y in finite) - min(float(y.min()) for y in finite)
-            if finite else 0.0)
+    if span is None:
+        span = (max(float(y.max()) for y in finite) - min(float(y.min()) for y in finite)
+                if finite else 0.0)
     under = {}
     for i, k in enumerate(keys):
         for j in keys[i + 1:]:
@@ -224,11 +246,15 @@ def comparison(curves: dict, title: str, path: str | None = None, labels: dict |
     same = [identical_to({m: (c[k],) for m, c in curves.items()}) for k in range(2)]
     means = [{m: np.asarray(c[k], np.float64).mean(axis=0) for m, c in curves.items()}
              for k in range(2)]
-    # an exact twin is noted as identical already (its label names the earlier curve)
-    under = [{m: o for m, o in covered(means[k], log=k == 1).items()
+    # at the panel's scale, which its bands set; an exact twin is noted as identical already
+    # (its label names the earlier curve)
+    under = [{m: o for m, o in covered(means[k], log=k == 1,
+                                        span=_band_span([c[k] for c in curves.values()],
+                                                        k == 1)).items()
               if o not in same[k] and m not in same[k]} for k in range(2)]
     over = [set(u.values()) for u in under]
     handles = []
+    dashes = [[m for m in curves if m in same[k] or m in over[k]] for k in range(2)]
     for m, c in curves.items():
         for k, (ax, log) in enumerate(((a, False), (b, True))):
             dashed = m in same[k] or m in over[k]
@@ -237,8 +263,9 @@ def comparison(curves: dict, title: str, path: str | None = None, labels: dict |
                 label += f" (identical to {method_label(same[k][m])})"
             elif m in under[k]:
                 label += f" (under {method_label(under[k][m])}'s dashed curve)"
+            # several dashed curves on one another: each its own dash pattern, so all show
             line = _band(ax, c[k], label, method_colour(m, others), log=log,
-                         ls="--" if dashed else "-")
+                         ls=_DASHES[dashes[k].index(m) % len(_DASHES)] if dashed else "-")
             if k == 0:
                 handles.append(line)
     # One legend for both panels, under them (never on the data); a curve identical to an

@@ -24,13 +24,13 @@ def _colour(label: str):
     return METHOD_COLOURS.get(label.split()[0].lower()) if label else None
 
 
-def _labels(series: dict, means: dict | None = None) -> tuple[list, set]:
+def _labels(series: dict, means: dict | None = None, span: float | None = None) -> tuple[list, set]:
     """Legend labels and the names to draw dashed: a series equal to an earlier one is marked
     ``(identical to X)``; one that a later series' mean covers at the figure's resolution
-    (``means``: name -> the curve drawn, :func:`jaxim.plots.covered`) ``(under X, dashed)``,
-    and X is drawn dashed."""
+    (``means``: name -> the curve drawn, :func:`jaxim.plots.covered` at the panel's ``span``)
+    ``(under X, dashed)``, and X is drawn dashed."""
     labels, seen = [], []
-    under = covered(means) if means else {}
+    under = covered(means, span=span) if means else {}
     for name, y in series.items():
         same = next((n for n, prev in seen if prev.shape == y.shape and np.array_equal(prev, y)),
                     None)
@@ -60,7 +60,12 @@ def mean_curves(panels, title: str, path: str | None = None, smoothing: str = ""
         series = {k: np.asarray(v, float) for k, v in series.items()}
         cmap = None if colours == "method" else plt.get_cmap(colours, max(len(series), 2))
         seen = {}
-        texts, dashed = _labels(series, {k: y.mean(axis=0) for k, y in series.items()})
+        bands = [mean_ci(y, axis=0) for y in series.values()]
+        span = (max(float(np.nanmax(m + np.nan_to_num(h))) for m, h in bands)
+                - min(float(np.nanmin(m - np.nan_to_num(h))) for m, h in bands))
+        if limits is not None:
+            span = min(span, limits[1] - limits[0])
+        texts, dashed = _labels(series, {k: y.mean(axis=0) for k, y in series.items()}, span)
         for j, ((label, y), text) in enumerate(zip(series.items(), texts)):
             colour = _colour(label) if cmap is None else cmap(j)
             style = _STYLES[seen.get(colour, 0) % len(_STYLES)]  # same method: new line style
