@@ -199,6 +199,9 @@ def identical_to(curves: dict) -> dict:
 #: another as drawn: a panel of about 3 inches is about 330 pixels high at the figures' 110 dpi,
 #: and a line of 1.3 points is 2 pixels wide, so 1% (3 pixels) hides one line under the other.
 COINCIDE = 0.01
+#: ... at this fraction of the points or more: a few spikes where the lower curve shows do not
+#: tell the reader it is there the rest of the way.
+COVER_FRACTION = 0.9
 #: The dash patterns of curves drawn over others, in turn: (offset, (on, off)) in points, so a
 #: third and a fourth curve on the same line show through the gaps of the ones above them.
 _DASHES = ((0, (5, 3)), (0, (2, 2)), (0, (8, 3, 2, 3)), (3, (3, 5)))
@@ -207,9 +210,10 @@ _DASHES = ((0, (5, 3)), (0, (2, 2)), (0, (8, 3, 2, 3)), (3, (3, 5)))
 def covered(curves: dict, log: bool = False, tol: float = COINCIDE,
             span: float | None = None) -> dict:
     """``{key: later key}`` for every curve (1-d array) that a curve drawn after it covers:
-    within ``tol`` of the panel's range at every point (``span``, the panel's data range in
-    its units, log10 units with ``log``; default the range of the curves themselves), exact
-    equality included. Such a pair must be named in the legend or drawn so both show."""
+    within ``tol`` of the panel's range at :data:`COVER_FRACTION` of the points or more
+    (``span``, the panel's data range in its units, log10 units with ``log``; default the
+    range of the curves themselves), exact equality included. Such a pair must be named in
+    the legend or drawn so both show."""
     keys = list(curves)
     ys = {k: np.asarray(curves[k], np.float64) for k in keys}
     if log:
@@ -224,7 +228,7 @@ def covered(curves: dict, log: bool = False, tol: float = COINCIDE,
         for j in keys[i + 1:]:
             a, b = ys[k], ys[j]
             if a.shape == b.shape and (np.array_equal(a, b) or (
-                    span > 0 and np.nanmax(np.abs(a - b)) <= tol * span)):
+                    span > 0 and np.mean(np.abs(a - b) <= tol * span) >= COVER_FRACTION)):
                 under[k] = j
                 break
     return under
