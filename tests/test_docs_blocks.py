@@ -169,3 +169,23 @@ def test_run_grid_given_a_gymnax_env_names_it_readably():
                           "observation='index')")
     with pytest.raises(TypeError, match=r"GridEnv\('market'"):
         run_grid(genv, "sarsa")
+
+
+#: Docs whose numbers would be copied by hand (design.md quotes measurements with the command
+#: that measures each; reproduction.md is generated).
+PROSE = ("README.md", "api.md", "ppo.md", "mutation.md")
+STALE = re.compile(r"\b\d+(?:\.\d+)?\s?(?:s|ms|sec|seconds|min|minutes|h|hours)\b(?![-\w])"
+                   r"|\b\d[\d,]*\s+tests\b", re.I)
+
+
+def test_readme_and_docs_copy_no_timing_or_count_by_hand():
+    """Timings and test counts go stale the day after they are copied: the README and the
+    docs link benchmarks/RESULTS.md, or name the command, instead (code blocks aside)."""
+    found = []
+    for path in FILES:
+        if path.name not in PROSE:
+            continue
+        text = FENCE.sub("", path.read_text())
+        text = re.sub(r"`[^`]*`", "", text)  # options and values in code spans
+        found += [f"{path.name}: {m.group(0)!r}" for m in STALE.finditer(text)]
+    assert not found, found
