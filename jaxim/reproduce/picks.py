@@ -261,13 +261,15 @@ def aggregate_section(runner, settings, sizes, fig) -> list:
          "at family-wise level 0.05 (Agarwal et al. 2021), and a decided P counts as better or "
          f"worse only when it lies at least {stats.MIN_EFFECT:g} from 0.5 (the bound of a small "
          "effect for Vargha and Delaney's A), else negligible.", ""]
-    panels = []
+    panels, estimates = [], []
     for src in ("thesis", "study"):
         scores = {m: {w: normalised(runner, w, runner.one(w, m, settings[w][src][m], label=src))
                       for w in AGGREGATE_WORLDS} for m in methods}
         L += [f"**{src} settings.**", "", "| method | IQM of normalised final return |",
               "|---|---|"]
-        L += [f"| {m.upper()} | {itext(stats.aggregate_iqm(scores[m]))} |" for m in methods]
+        iqm = {m: stats.aggregate_iqm(scores[m]) for m in methods}
+        estimates.append(iqm)
+        L += [f"| {m.upper()} | {itext(iqm[m])} |" for m in methods]
         L += ["", "| X | Y | P(X > Y) [95% CI] | p (P = 0.5) | decision (Holm, smallest effect) |",
               "|---|---|---|---|---|"]
         for row in stats.improvement_table(scores):
@@ -282,7 +284,7 @@ def aggregate_section(runner, settings, sizes, fig) -> list:
 
     report_plots.performance_profiles(
         panels, "performance profiles over " + ", ".join(AGGREGATE_WORLDS) + " (each world "
-        "weighted equally)", fig("aggregate_profiles.png"))
+        "weighted equally)", fig("aggregate_profiles.png"), estimates=estimates)
     return L + ["![performance profiles](figures/aggregate_profiles.png)", ""]
 
 
