@@ -113,3 +113,30 @@ def test_the_market_bfs_counts_the_pick():
     rows = C.rows_of("SAa.O.o.B.b")
     # the orange: 4 moves, the pick, 2 moves (passing a without an apple is an ordinary step)
     assert C.market_steps(rows) == {"A": 3, "O": 4 + 1 + 2, "B": 8 + 1 + 2}
+
+
+def test_features_name_what_a_sampled_layout_varies():
+    """Each world's features, read from its layout text, against values counted here."""
+    g = gridworld.features(gridworld.LAYOUT)  # walls at columns 8 and 14, gaps rows 4 and 0
+    assert g == {"walls": 2, "wall 1 column": 8, "wall 1 gap rows": "4", "wall 2 column": 14,
+                 "wall 2 gap rows": "0", "T0 cell": "(0, 0)", "start": "(2, 19)", "start row": 2}
+    assert two_goals.features(two_goals.LAYOUT)["T1 cell"] == "(2, 15)"
+    t = traps.features(traps.LAYOUT)
+    assert (t["band thickness"], t["band columns"], t["walls"], t["wall 1 gap rows"]) == \
+        (2, "6-7", 1, "4")
+    m = market.features(market.LAYOUT)
+    assert (m["inner walls"], m["apple"], m["apple merchant"]) == (2, "(1, 17)", "(3, 18)")
+    for name, mod in MODULES.items():  # the features change with what the sampler varies
+        texts = mod.sample_layouts(5, 12)
+        feats = [mod.features(x) for x in texts]
+        for text, f in zip(texts, feats):
+            rows = C.rows_of(text)
+            assert f["start"] == C.cell_text(C.one(rows, "S"))
+            key = "inner walls" if name == "market" else "walls"
+            assert f[key] == len(C.walls(rows))
+        if name == "traps":
+            assert {f["band thickness"] for f in feats} == {2, 3}
+        if name == "two-goals":
+            assert len({f["T1 cell"] for f in feats}) >= 3
+        if name == "market":
+            assert len({f["inner walls"] for f in feats}) >= 2

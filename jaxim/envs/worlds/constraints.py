@@ -158,3 +158,26 @@ def generator(seed) -> np.random.Generator:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     return np.random.default_rng(int(seed))
+
+
+def _span(xs) -> str:
+    """Rows as the report names them: ``3`` or ``3-4``; ``none`` for no row."""
+    xs = sorted(xs)
+    if not xs:
+        return "none"
+    return f"{xs[0]}" if xs[0] == xs[-1] else f"{xs[0]}-{xs[-1]}"
+
+
+def cell_text(cell) -> str:
+    return "none" if cell is None else f"({cell[0]}, {cell[1]})"
+
+
+def wall_features(rows) -> dict:
+    """What a layout's walls vary: how many, and per wall (west to east) its column and the
+    rows of its gap."""
+    w = walls(rows)
+    out = {"walls": len(w)}
+    for k, y in enumerate(sorted(w), 1):
+        out[f"wall {k} column"] = y
+        out[f"wall {k} gap rows"] = _span(set(range(len(rows))) - set(w[y]))
+    return out

@@ -2,7 +2,8 @@
 (docs/design.md §2.3)."""
 
 from ... import thesis
-from .constraints import draw, generator, one, steps, text_of, wall_column, walls
+from .constraints import (cell_text, draw, generator, one, rows_of, steps, text_of, wall_column,
+                          wall_features, walls)
 
 NAME = "gridworld"
 LAYOUT = """
@@ -80,3 +81,11 @@ def sample_layouts(seed: int, n: int) -> list[str]:
     """``n`` layouts that keep every sentence of :data:`CONSTRAINTS` (checked by BFS), drawn
     by ``seed`` (the same seed, the same layouts)."""
     return draw(generator(seed), n, propose, CONSTRAINTS)
+
+
+def features(text: str) -> dict:
+    """What a layout varies among those the sentences allow (docs/design.md §2.5): the walls
+    (:func:`~.constraints.wall_features`), T0's cell and the start S."""
+    rows = rows_of(text)
+    return {**wall_features(rows), "T0 cell": cell_text(one(rows, "T")),
+            "start": cell_text(one(rows, "S")), "start row": one(rows, "S")[0]}

@@ -5,7 +5,8 @@ are compiled into the world's tables (``GridWorld.tables``): the market has no m
 import numpy as np
 
 from ... import thesis
-from .constraints import draw, generator, market_steps, one, text_of, wall_column
+from .constraints import (cell_text, draw, generator, market_steps, one, rows_of, text_of,
+                          wall_column, wall_features)
 
 NAME = "market"
 LAYOUT = """
@@ -80,3 +81,13 @@ def propose(rng) -> str:
 def sample_layouts(seed: int, n: int) -> list[str]:
     """``n`` layouts that keep every sentence of :data:`CONSTRAINTS` (checked by BFS)."""
     return draw(generator(seed), n, propose, CONSTRAINTS)
+
+
+def features(text: str) -> dict:
+    """What a layout varies: the inner walls (how many, their columns and gaps:
+    :func:`~.constraints.wall_features`, as ``inner walls`` ...), the start S, the apple and its
+    merchant."""
+    rows = rows_of(text)
+    walls = {k.replace("wall", "inner wall", 1): v for k, v in wall_features(rows).items()}
+    return {**walls, "start": cell_text(one(rows, "S")), "apple": cell_text(one(rows, "A")),
+            "apple merchant": cell_text(one(rows, "a"))}

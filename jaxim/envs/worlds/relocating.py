@@ -27,6 +27,7 @@ VARIANTS = gridworld.VARIANTS
 #: the layout's sentences are the first grid world's (the period is no fact of the layout)
 CONSTRAINTS = gridworld.CONSTRAINTS
 sample_layouts = gridworld.sample_layouts
+features = gridworld.features
 
 
 def candidates(walls: np.ndarray, start: tuple) -> tuple[np.ndarray, np.ndarray]:

@@ -2,7 +2,8 @@
 wall (docs/design.md §2.3)."""
 
 from ... import thesis
-from .constraints import draw, generator, one, steps, text_of, trap_steps, wall_column, walls
+from .constraints import (cell_text, draw, generator, one, rows_of, steps, text_of, trap_steps,
+                          wall_column, wall_features, walls)
 
 NAME = "traps"
 LAYOUT = """
@@ -77,3 +78,14 @@ def propose(rng) -> str:
 def sample_layouts(seed: int, n: int) -> list[str]:
     """``n`` layouts that keep every sentence of :data:`CONSTRAINTS` (checked by BFS)."""
     return draw(generator(seed), n, propose, CONSTRAINTS)
+
+
+def features(text: str) -> dict:
+    """What a layout varies: the trap band's thickness and columns, the wall
+    (:func:`~.constraints.wall_features`), T0's cell and the start S."""
+    rows = rows_of(text)
+    band = sorted({y for r in rows for y, ch in enumerate(r) if ch == "^"})
+    return {"band thickness": len(band),
+            "band columns": f"{band[0]}-{band[-1]}" if band else "none",
+            **wall_features(rows), "T0 cell": cell_text(one(rows, "T")),
+            "start": cell_text(one(rows, "S")), "start row": one(rows, "S")[0]}

@@ -3,7 +3,8 @@ S; T0 = +100 (docs/design.md §2.3)."""
 
 from ... import thesis
 from . import gridworld
-from .constraints import cells, draw, generator, failed, one, steps, text_of, walls
+from .constraints import (cell_text, cells, draw, failed, generator, one, rows_of, steps, text_of,
+                          walls)
 
 NAME = "two-goals"
 LAYOUT = """
@@ -75,3 +76,12 @@ def propose(rng) -> str:
 def sample_layouts(seed: int, n: int) -> list[str]:
     """``n`` layouts that keep every sentence of :data:`CONSTRAINTS` (checked by BFS)."""
     return draw(generator(seed), n, propose, CONSTRAINTS)
+
+
+def features(text: str) -> dict:
+    """What a layout varies: the first grid world's (:func:`.gridworld.features`, T1 read as a
+    free cell) and T1's cell, and its row relative to S's."""
+    rows = rows_of(text)
+    t1, s = one(rows, "t"), one(rows, "S")
+    return {**gridworld.features(text.replace("t", ".")), "T1 cell": cell_text(t1),
+            "T1 row - S row": None if None in (t1, s) else t1[0] - s[0]}
