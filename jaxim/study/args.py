@@ -11,6 +11,7 @@ import sys
 import threading
 
 from .. import __version__, compile_cache, thesis
+from .layouts import argument as sampled_layouts
 from .spec import Sizes, quick_text
 from .world import FLOAT32_MAX
 
@@ -190,6 +191,9 @@ def build_parser() -> Parser:
                         + CRITERIA[DEFAULT_CRITERION].formula.replace("%", "%%") + ")")
     g.add_argument("--grid", type=_grid, default=None, metavar="SPEC",
                    help="override the study grid, e.g. 'epsilon=0.01,0.1;alpha=0.5,1;gamma=1'")
+    g.add_argument("--layouts", type=sampled_layouts, default=None, metavar="sampled:N",
+                   help="run the study on N layouts of --scenario sampled from the thesis's "
+                        "sentences (each into --out/layout-<i>/; jaxim.study.layouts)")
 
     g = p.add_argument_group("sizes (the thesis's by default)")
     g.add_argument("--quick", action="store_true",

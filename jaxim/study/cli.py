@@ -284,10 +284,11 @@ def _start(parser, args) -> None:
 
 def _run(parser, args) -> None:
     from ..sweep import ChunkRejected
+    from .layouts import run_from_args
     from .pipeline import run
 
     try:
-        run(args)
+        (run_from_args if getattr(args, "layouts", None) else run)(args)
     except StudyError as e:
         parser.error(str(e))
     except ChunkRejected as e:
