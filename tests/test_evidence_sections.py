@@ -5,13 +5,16 @@ import numpy as np
 import pytest
 
 from jaxim import stats, thesis
-from jaxim.envs import variants
 from jaxim.reproduce import picks, robustness
 from jaxim.reproduce import runner as runner_mod
 from jaxim.reproduce.verdicts import CONTRADICTED as NOT
 from jaxim.reproduce.verdicts import INCONCLUSIVE as PARTLY
 from jaxim.reproduce.verdicts import REPRODUCED
+from jaxim.reproduce.findings import FINDINGS
+from jaxim.study import layouts as sampled
 from test_reproduce import FakeRunner, _settings, _sizes
+
+WORLDS_OF = {f.key: f.worlds for f in FINDINGS}
 
 
 def test_is_worse_at_its_edges():
@@ -64,18 +67,20 @@ def test_robust_text():
     assert robustness.robust_text(NOT, {"a": None}) == "not re-run (study arrays)"
 
 
-def test_check_runner_runs_the_variants_and_the_doubled_seeds():
+def test_check_runner_runs_the_sampled_layouts_and_the_doubled_seeds():
     sizes = _sizes(trim=False)
     fake = FakeRunner(sizes)
     cks = robustness.checks(fake, sizes)
-    assert [c[0] for c in cks] == ["layouts #1", "layouts #2", "8 fresh seeds",  # twice 4
-                                   "float32"]
-    _, _, lay = cks[0]
+    assert [c[0] for c in cks] == ["8 fresh seeds", "float32"]  # twice 4
+    texts = {w: sampled.sample(w, 1)[0].text for w in ("traps", "market")}
+    lay = robustness.CheckRunner(fake, texts=texts, tag="sampled layout 1")
     s = thesis.published_setting("traps", "sarsa")
     lay.one("traps", "sarsa", s)
-    assert fake.requests[-1][10] == (("variant", variants.names("traps")[0]),)
-    assert lay.env("market").layout.text == variants.make_variant(
-        "market", variants.names("market")[0]).layout.text
+    assert fake.requests[-1][10] == (("layout", texts["traps"]),)
+    assert lay.env("market").layout.text == sampled.make_layout("market",
+                                                                texts["market"]).layout.text
+    assert lay.env("gridworld").layout.text == fake.env("gridworld").layout.text  # not sampled
+    cks = [None, None] + cks
     _, _, dbl = cks[2]
     dbl.one("traps", "sarsa", s)
     assert fake.requests[-1][6] == 2 * fake.seeds_for("traps") and fake.requests[-1][10] == ()
@@ -105,16 +110,25 @@ def test_robustness_judges_every_finding_under_every_check(tmp_path):
 
     results = rp.run_findings(fake, _settings(), traps_study, sizes, fig=None)
     rob = robustness.run_robustness(fake, _settings(), traps_study, sizes, results)
-    assert list(rob.described) == ["layouts #1", "8 fresh seeds", "float32"]  # twice 4 seeds
+    assert list(rob.described) == ["8 fresh seeds", "float32"]  # twice 4 seeds
     for f in results:
         for label in f.judgements:
             per = rob.verdicts[f.key][label]
             assert set(per) == set(rob.described)
             assert all((v is None) == (f.key in ("F3c", "F4b", "F5d")) for v in per.values())
     assert any("smallest detectable difference" in line for line in rob.seeds_note)
-    # the layout check re-ran the first grid world on its variant, nothing else
+    # the layouts re-ran the first grid world on its sampled layouts (trim), nothing else
     varied = {k[0] for k in fake.requests if k[10]}
     assert varied == {"gridworld"}
+    laid = {dict(k[10])["layout"] for k in fake.requests if k[10]}
+    assert laid == {x.text for x in sampled.sample("gridworld", sizes.layouts)}
+    for f in results:
+        for label in f.judgements:
+            share = rob.layouts[f.key][label]
+            assert (share is None) == (f.key in ("F3c", "F4b", "F5d")
+                                       or "gridworld" not in WORLDS_OF[f.key])
+            if share is not None:
+                assert share.n == sizes.layouts and share.main == f.judgements[label].verdict
     # and the float32 check the first grid world only (trim), every finding there again
     wide = {k[0] for k in fake.requests if ("precision", "float32") in k[11]}
     assert wide == {"gridworld"}

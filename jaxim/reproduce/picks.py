@@ -293,4 +293,4 @@ def run_evidence(runner, settings, traps_study, sizes, findings, fig) -> dict:
 
     return {"picks": picks_section(runner, settings, sizes),
             "aggregate": aggregate_section(runner, settings, sizes, fig),
-            "robustness": run_robustness(runner, settings, traps_study, sizes, findings)}
+            "robustness": run_robustness(runner, settings, traps_study, sizes, findings, fig)}

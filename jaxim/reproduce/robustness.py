@@ -1,11 +1,15 @@
-"""Robustness of every verdict: the findings judged again on other layout reconstructions
-(jaxim.envs.variants), on twice the seeds drawn fresh (base seed :data:`FRESH_SEED`, which no
-other run of the report uses), and in float32 (``Config.precision``: the report's runs are
-float64, the precision of record; float32 rounds the learning arithmetic differently on the
+"""Robustness of every verdict: the findings judged again on layouts sampled from the thesis's
+text (every sentence it gives about a world kept, checked by BFS, everything it leaves open
+drawn: jaxim.study.layouts), on twice the seeds drawn fresh (base seed :data:`FRESH_SEED`,
+which no other run of the report uses), and in float32 (``Config.precision``: the report's runs
+are float64, the precision of record; float32 rounds the learning arithmetic differently on the
 same random stream), at the same compared settings (the parameter study is not re-run per
 check: the settings stay the ones chosen on the default layouts).
 
-A verdict is *robust* when every check gives the same verdict; otherwise the report names the
+The sampled layouts give each verdict a share (:class:`LayoutShare`: on how many of
+``sizes.layouts`` layouts per world it holds, with its Wilson interval and n) and the kind of
+layout where it fails (:func:`failing_kind`: the feature value the failing layouts share most
+and the holding ones least). The seeds and float32 checks agree or not; the report names the
 checks that differ, with the interval each differing check rests on.
 """
 
@@ -16,7 +20,7 @@ import dataclasses
 import numpy as np
 
 from .. import stats, thesis
-from ..envs import variants
+from ..study import layouts as sampled
 from .findings import FINDINGS, Evidence, judge
 from .runner import COMPARISON_SEED
 from .verdicts import final_mean
@@ -30,13 +34,17 @@ FRESH_SEED = 2
 
 class CheckRunner:
     """A view of a :class:`~jaxim.reproduce.runner.Runner` whose worlds are the variants in
-    ``layouts`` (world -> variant name; others the default) and whose comparisons run on
+    ``layouts`` (world -> variant name; others the default) or the layout texts in ``texts``
+    (world -> text, e.g. sampled from the thesis's sentences; ``tag`` names them in the progress
+    lines) and whose comparisons run on
     ``seeds`` (world -> seeds; others the runner's), from ``base_seed`` (None: the runner's
     comparison seed) and in ``precision`` (world -> "float32" or "float64"; others the
     runner's). Runs are memoised in the runner; ``studies`` are the runner's."""
 
-    def __init__(self, runner, layouts=None, seeds=None, precision=None, base_seed=None):
+    def __init__(self, runner, layouts=None, seeds=None, precision=None, base_seed=None,
+                 texts=None, tag=""):
         self.runner, self.layouts, self.seeds = runner, dict(layouts or {}), dict(seeds or {})
+        self.texts, self.tag = dict(texts or {}), tag
         self.precision = dict(precision or {})
         self.base_seed = base_seed
         self.sizes = runner.sizes
@@ -46,6 +54,8 @@ class CheckRunner:
         kw = dict(env_kw or {})
         if scen in self.layouts:
             kw["variant"] = self.layouts[scen]
+        if scen in self.texts:
+            kw["layout"] = self.texts[scen]
         return kw
 
     def env(self, scen, **kw):
@@ -66,6 +76,8 @@ class CheckRunner:
         seeds = self.seeds_for(scen) if seeds is None else seeds
         if scen in self.layouts:  # the progress line names the layout
             kw["label"] = f"{kw.get('label', '')} [{self.layouts[scen]} layout]"
+        if scen in self.texts:
+            kw["label"] = f"{kw.get('label', '')} [{self.tag or 'sampled layout'}]"
         if scen in self.precision:
             kw["label"] = f"{kw.get('label', '')} [{self.precision[scen]}]"
             kw["precision"] = self.precision[scen]
@@ -74,18 +86,18 @@ class CheckRunner:
         return self.runner.one(scen, method, setting, seeds, env_kw=self._kw(scen, env_kw), **kw)
 
 
+def checked_worlds(sizes) -> tuple:
+    """The worlds the float32 and sampled-layout checks re-run: every world, or with
+    ``sizes.trim`` (the quick report: fewer compiles) the first grid world only."""
+    return ("gridworld",) if sizes.trim else tuple(thesis.SCENARIOS)
+
+
 def checks(runner, sizes) -> list:
-    """``[(short, description, CheckRunner)]``: each layout variant (the i-th of every world at
-    once; with ``sizes.trim`` only the first grid world's first, to keep --quick's compiles
-    few), twice the comparison seeds (``eval_seeds``) from the fresh base seed
-    :data:`FRESH_SEED`, and float32 (with ``trim`` on the first grid world only)."""
-    worlds = ("gridworld",) if sizes.trim else thesis.SCENARIOS
-    count = 1 if sizes.trim else max(len(variants.names(w)) for w in worlds)
+    """``[(short, description, CheckRunner)]``: twice the comparison seeds (``eval_seeds``) from
+    the fresh base seed :data:`FRESH_SEED`, and float32 (:func:`checked_worlds`). The layouts
+    are judged apart, by share (:func:`run_layouts`)."""
+    worlds = checked_worlds(sizes)
     out = []
-    for i in range(count):
-        lay = {w: variants.names(w)[i] for w in worlds if i < len(variants.names(w))}
-        name = "layouts " + ", ".join(f"{w} {v}" for w, v in lay.items())
-        out.append((f"layouts #{i + 1}", name, CheckRunner(runner, layouts=lay)))
     seeds = {w: 2 * runner.seeds_for(w) for w in thesis.SCENARIOS}
     other = {n for w, n in seeds.items() if w != "market"}
     n = f"{other.pop()}" if len(other) == 1 else "twice the"
@@ -99,19 +111,141 @@ def checks(runner, sizes) -> list:
     return out
 
 
+def failing_kind(features, holds) -> str:
+    """The kind of layout where a verdict fails: over every (feature, value) of ``features``
+    (one dict per layout) the one whose share among the failing layouts (``holds`` False) most
+    exceeds its share among the holding ones (ties: more failing layouts, then the feature with
+    fewer values, then the first), as ``"S row = 0 (3 of 3 failing, 2 of 17 holding)"``; ""
+    when none fails."""
+    holds = [bool(h) for h in holds]
+    fail = [f for f, h in zip(features, holds) if not h]
+    keep = [f for f, h in zip(features, holds) if h]
+    if not fail:
+        return ""
+    best, best_key = "", None
+    for name in dict.fromkeys(k for f in features for k in f):
+        values = list(dict.fromkeys(f.get(name) for f in features))
+        for v in values:
+            a = sum(f.get(name) == v for f in fail)
+            b = sum(f.get(name) == v for f in keep)
+            key = (a / len(fail) - (b / len(keep) if keep else 0.0), a, -len(values))
+            if best_key is None or key > best_key:
+                best_key = key
+                best = f"{name} = {v} ({a} of {len(fail)} failing, {b} of {len(keep)} holding)"
+    return best
+
+
+def measure_of(j) -> tuple:
+    """``(name, value)``: the measure a judgement's first condition reads (the figure's y), or
+    ``("", nan)`` for a judgement without conditions."""
+    if not getattr(j, "conditions", ()):
+        return "", float("nan")
+    c = j.conditions[0]
+    return c.name, float(c.interval.value)
+
+
+@dataclasses.dataclass(frozen=True)
+class LayoutShare:
+    """One verdict row on the sampled layouts: the report's verdict (``main``, on the thesis's
+    layout), each layout's ``verdicts``, what each layout varies (``features``: one dict per
+    layout, ``"world: feature"`` -> value), and the ``measure`` (name) of the row's first
+    condition on each layout (``values``) and on the thesis's layout (``thesis_value``)."""
+
+    main: str
+    verdicts: tuple
+    features: tuple
+    measure: str = ""
+    values: tuple = ()
+    thesis_value: float = float("nan")
+
+    @property
+    def holds(self) -> tuple:
+        return tuple(v == self.main for v in self.verdicts)
+
+    @property
+    def n(self) -> int:
+        return len(self.verdicts)
+
+    @property
+    def interval(self) -> stats.Interval:
+        """The share of layouts on which the verdict holds, with its Wilson interval."""
+        return stats.wilson(sum(self.holds), self.n)
+
+    @property
+    def kind(self) -> str:
+        return failing_kind(self.features, self.holds)
+
+    def text(self) -> str:
+        iv, k = self.interval, sum(self.holds)
+        out = (f"layouts: holds on {k} of {self.n}, {iv.value:.2f} [{iv.low:.2f}, "
+               f"{iv.high:.2f}] (Wilson, n = {self.n})")
+        if k < self.n:
+            other = dict.fromkeys(v for v in self.verdicts if v != self.main)
+            out += f"; else {', '.join(other)}, most where {self.kind}"
+        return out
+
+
 @dataclasses.dataclass
 class Robustness:
     """Per finding and verdict row, each check's verdict (None: not re-run) and primary
-    interval, the checks' descriptions, and the seeds note."""
+    interval, the checks' descriptions, the seeds note, and the sampled layouts' shares
+    (``layouts``: key -> label -> :class:`LayoutShare`, None where the row was not re-run) with
+    the layouts themselves (``sampled``: world -> [jaxim.study.layouts.SampledLayout])."""
 
     verdicts: dict  # key -> label -> {check: verdict or None}
     described: dict  # check -> description
     seeds_note: list
     primaries: dict = dataclasses.field(default_factory=dict)  # key -> label -> {check: text}
+    layouts: dict = dataclasses.field(default_factory=dict)
+    sampled: dict = dataclasses.field(default_factory=dict)
+
+    def cell(self, key: str, label: str, verdict: str) -> str:
+        """The verdict table's *robust* cell of one row: the checks (:func:`robust_text`) and
+        the layouts' share (:meth:`LayoutShare.text`)."""
+        text = robust_text(verdict, self.verdicts[key][label])
+        share = self.layouts.get(key, {}).get(label)
+        return text if share is None else f"checks: {text}; {share.text()}"
 
 
-def run_robustness(runner, settings, traps_study, sizes, results) -> Robustness:
-    """Judge every finding (but F3c, which reads the study's arrays) under each check."""
+def run_layouts(runner, settings, traps_study, sizes, results):
+    """Every finding (but those read from the study's arrays) judged on each of
+    ``sizes.layouts`` layouts per world of :func:`checked_worlds`, sampled from the thesis's
+    sentences (jaxim.study.layouts, seed LAYOUT_SEED), at the compared settings: the i-th
+    layout of every world at once. Returns ``({key: {label: LayoutShare or None}},
+    {world: [SampledLayout]})``; a row none of whose worlds is sampled is None."""
+    worlds = checked_worlds(sizes)
+    lays = {w: sampled.sample(w, sizes.layouts) for w in worlds}
+    main = {f.key: f for f in results}
+    per = {f.key: {label: [] for label in main[f.key].judgements} for f in FINDINGS
+           if f.key in main}
+    for i in range(sizes.layouts):
+        view = CheckRunner(runner, texts={w: lays[w][i].text for w in worlds},
+                           tag=f"sampled layout {i + 1}")
+        ev = Evidence(view, settings, traps_study, sizes)
+        for f in FINDINGS:
+            if f.key not in per or "grid" in f.sources or not set(f.worlds) & set(worlds):
+                continue
+            got = judge(f, ev).judgements
+            feats = {f"{w}: {k}": v for w in f.worlds if w in lays
+                     for k, v in lays[w][i].features.items()}
+            for label, rows in per[f.key].items():
+                if label in got:
+                    rows.append((got[label].verdict, feats, measure_of(got[label])))
+    out = {}
+    for key, rows in per.items():
+        out[key] = {}
+        for label, got in rows.items():
+            j = main[key].judgements[label]
+            out[key][label] = None if not got else LayoutShare(
+                j.verdict, tuple(g[0] for g in got), tuple(g[1] for g in got),
+                measure_of(j)[0], tuple(g[2][1] for g in got), measure_of(j)[1])
+    return out, lays
+
+
+def run_robustness(runner, settings, traps_study, sizes, results, fig=None) -> Robustness:
+    """Judge every finding (but F3c, F4b and F5d, which read the study's arrays) under each
+    check and on the sampled layouts (:func:`run_layouts`); ``fig``: figure name -> path, where
+    the measures across the layouts are drawn (None: not drawn)."""
     out = {f.key: {label: {} for label in f.judgements} for f in results}
     prim = {f.key: {label: {} for label in f.judgements} for f in results}
     described = {}
@@ -129,7 +263,50 @@ def run_robustness(runner, settings, traps_study, sizes, results) -> Robustness:
                 rows[label][short] = got[label].verdict if label in got else None
                 if label in got:
                     prim[f.key][label][short] = got[label].primary
-    return Robustness(out, described, _seeds_note(runner, settings, sizes), prim)
+    shares, lays = run_layouts(runner, settings, traps_study, sizes, results)
+    rob = Robustness(out, described, _seeds_note(runner, settings, sizes), prim, shares, lays)
+    if fig is not None:
+        from ..plots import layouts as layout_plots
+
+        layout_plots.measures_across_layouts(layout_panels(results, rob), fig(LAYOUTS_FIGURE))
+    return rob
+
+
+#: The file name of the figure of each finding's measure across the sampled layouts.
+LAYOUTS_FIGURE = "layouts_measures.png"
+
+
+def layout_panels(results, rob: Robustness) -> list:
+    """One panel per finding re-run on the sampled layouts, its first row's:
+    ``(title, measure, values per layout, holds per layout, the thesis layout's value)``."""
+    panels = []
+    for f in results:
+        rows = [(label, s) for label, s in rob.layouts.get(f.key, {}).items() if s is not None]
+        if rows:
+            label, s = rows[0]
+            panels.append((f"{f.key} ({label})", s.measure, s.values, s.holds, s.thesis_value))
+    return panels
+
+
+def layouts_section(rob: Robustness) -> list:
+    """The report's lines on the sampled layouts: how they were drawn, what each world's vary,
+    and the figure."""
+    if not rob.sampled:
+        return []
+    n = len(next(iter(rob.sampled.values())))
+    L = [f"**Sampled layouts.** Every finding (but those read from the parameter study's "
+         f"arrays) is judged again on {n} layouts per world ({', '.join(rob.sampled)}), drawn "
+         "from the thesis's sentences (`jaxim.study.layouts`, seed "
+         f"{sampled.LAYOUT_SEED}: every sentence kept, each checked by BFS; docs/design.md "
+         "§2.5), at the compared settings, the i-th layout of every world together. The "
+         "*robust* column gives the share of layouts on which the report's verdict holds, "
+         "with its Wilson interval and n, and, where it fails, the feature value the failing "
+         "layouts share most and the holding ones least. What the layouts vary:", ""]
+    for w, lays in rob.sampled.items():
+        names = list(dict.fromkeys(k for lay in lays for k in lay.features))
+        varied = [k for k in names if len({str(lay.features.get(k)) for lay in lays}) > 1]
+        L.append(f"- {w}: " + (", ".join(varied) or "nothing (one layout)"))
+    return L + ["", f"![measures across the sampled layouts](figures/{LAYOUTS_FIGURE})", ""]
 
 
 def robust_text(main_verdict: str, per_check: dict) -> str:

@@ -54,14 +54,17 @@ class Runner:
 
     def env(self, scenario, **kw):
         """The world ``scenario`` with keyword overrides; ``variant``: another reconstruction of
-        its layout (jaxim.envs.variants)."""
+        its layout (jaxim.envs.variants); ``layout``: a layout text sampled from the thesis's
+        sentences (jaxim.study.layouts)."""
         from ..envs import make
         from ..envs.variants import make_variant
+        from ..study.layouts import make_layout
 
         key = (scenario, tuple(sorted(kw.items())))
         if key not in self.envs:
-            variant = kw.pop("variant", None)
-            self.envs[key] = (make(scenario, **kw) if variant is None
+            variant, layout = kw.pop("variant", None), kw.pop("layout", None)
+            self.envs[key] = (make_layout(scenario, layout, **kw) if layout is not None
+                              else make(scenario, **kw) if variant is None
                               else make_variant(scenario, variant, **kw))
         return self.envs[key]
 

@@ -33,7 +33,9 @@ class ReportSizes:
     variant: the quick report's fewer compiles), ``study_horizon`` (the parameter study's
     horizon; None: each world's ``horizon``, as the study's own command line runs it) and
     ``more_seeds``: a finding that is inconclusive at the comparisons' ``eval_seeds`` is judged
-    again on up to ``more_seeds`` x as many (:meth:`seed_cap`; 1: never)."""
+    again on up to ``more_seeds`` x as many (:meth:`seed_cap`; 1: never), and ``layouts``: how
+    many layouts per world, sampled from the thesis's sentences, every finding is judged on
+    again for the robust column (jaxim.reproduce.robustness)."""
 
     worlds: Mapping[str, Sizes]
     sens_seeds: int
@@ -41,6 +43,7 @@ class ReportSizes:
     trim: bool = False
     study_horizon: int | None = None
     more_seeds: int = 1
+    layouts: int = 20
 
     def __post_init__(self):
         worlds = dict(self.worlds)
@@ -58,6 +61,7 @@ class ReportSizes:
         if self.study_horizon is not None:
             _positive("study_horizon", self.study_horizon)
         _positive("more_seeds", self.more_seeds)
+        _positive("layouts", self.layouts)
         if not isinstance(self.trim, bool):
             raise TypeError(f"trim must be True or False, got {self.trim!r}")
 
@@ -66,19 +70,20 @@ class ReportSizes:
         """The thesis's sizes in every world (:meth:`Sizes.thesis`: its episodes, comparison
         seeds, horizon and appendix grid), the sensitivity runs on as many seeds as a setting
         of the parameter study, bands 0, 2 and 5, and an inconclusive verdict judged again on
-        four times the comparison seeds (200 per method, 80 on the market)."""
+        four times the comparison seeds (200 per method, 80 on the market), and every finding
+        judged again on 20 sampled layouts per world."""
         worlds = {w: Sizes.thesis(w) for w in WORLDS}
         return cls(worlds=worlds, sens_seeds=thesis.STUDY_SEEDS, bands=(0.0, 2.0, 5.0),
-                   more_seeds=4)
+                   more_seeds=4, layouts=20)
 
     @classmethod
     def quick(cls) -> "ReportSizes":
         """Tiny sizes that only check that every section renders: :meth:`Sizes.quick` in every
         world with a one-value alpha axis (fewer compiles; in one process, such as the test
         suite, the quick report then reuses the quick study's compiled loops), 2 sensitivity
-        seeds, bands 0 and 5, trimmed."""
+        seeds, bands 0 and 5, 2 sampled layouts, trimmed."""
         worlds = {w: Sizes.quick().replace(grid={"alpha": [0.5]}) for w in WORLDS}
-        return cls(worlds=worlds, sens_seeds=2, bands=(0.0, 5.0), trim=True)
+        return cls(worlds=worlds, sens_seeds=2, bands=(0.0, 5.0), trim=True, layouts=2)
 
     def of(self, world: str) -> Sizes:
         """The sizes of ``world``: its comparisons, sensitivity and future-work runs."""
@@ -99,7 +104,7 @@ class ReportSizes:
         return s if self.study_horizon is None else s.replace(horizon=self.study_horizon)
 
     def replace(self, *, seeds=None, eval_seeds=None, market_eval_seeds=None, horizon=None,
-                study_horizon=None, sens_seeds=None) -> "ReportSizes":
+                study_horizon=None, sens_seeds=None, layouts=None) -> "ReportSizes":
         """A copy with the command line's changes (None: unchanged). ``seeds``, ``eval_seeds``
         and ``horizon`` mean what they mean in :class:`Sizes` and apply to every world;
         ``market_eval_seeds`` then sets the market's ``eval_seeds`` alone."""
@@ -108,8 +113,8 @@ class ReportSizes:
         worlds = {w: s.replace(**per_world) for w, s in self.worlds.items()}
         if market_eval_seeds is not None:
             worlds["market"] = worlds["market"].replace(eval_seeds=market_eval_seeds)
-        own = {k: v for k, v in (("study_horizon", study_horizon), ("sens_seeds", sens_seeds))
-               if v is not None}
+        own = {k: v for k, v in (("study_horizon", study_horizon), ("sens_seeds", sens_seeds),
+                                 ("layouts", layouts)) if v is not None}
         return dataclasses.replace(self, worlds=worlds, **own)
 
     def common(self, name: str):
@@ -137,6 +142,7 @@ class ReportSizes:
                 f"{self.per_world_text('episodes')}, horizon {self.per_world_text('horizon')} — "
                 f"sensitivity seeds {self.sens_seeds}, bands "
                 + ", ".join(f"{b:g}" for b in self.bands)
+                + f", {self.layouts} sampled layouts per world"
                 + (f", inconclusive verdicts again on up to {self.more_seeds}x the eval seeds"
                    if self.more_seeds > 1 else "")
                 + (", one case per sensitivity block" if self.trim else ""))

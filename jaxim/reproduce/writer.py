@@ -11,7 +11,7 @@ from .. import thesis
 from ..io import atomic_text
 from .findings import TITLES
 from .picks import table_setting
-from .robustness import differing, robust_text
+from .robustness import differing, layouts_section
 from .runner import COMPARISON_SEED, SOURCE_LABEL, SOURCES, STUDY_SEED
 
 #: Section headings of the report, in order (the tests check each is present).
@@ -108,15 +108,14 @@ def _settings(settings):
 
 def _findings(findings, robustness=None):
     L = ["## Verdicts", "", "Primary interval: the interval the verdict rests on most, with its "
-         "n. Robust: the same verdict under every check of the section *Robustness* (other "
-         "layout reconstructions, twice the seeds drawn fresh, float32), else the checks that "
-         "differ.", "",
+         "n. Robust: the same verdict under every check of the section *Robustness* (twice "
+         "the seeds drawn fresh, float32), else the checks that differ; and the share of "
+         "layouts sampled from the thesis's text on which it holds.", "",
          "| finding | thesis | jaxim | primary interval | verdict | robust |",
          "|---|---|---|---|---|---|"]
     for f in findings:
         for label, j in f.judgements.items():
-            rob = ("not run" if robustness is None else
-                   robust_text(j.verdict, robustness.verdicts[f.key][label]))
+            rob = "not run" if robustness is None else robustness.cell(f.key, label, j.verdict)
             L.append(f"| {f.key}: {TITLES[f.key]} | {f.source_text} | {label}: {j.reason} | "
                      f"{j.primary or '—'} | **{j.verdict}** | {rob} |")
     L += ["", "## Findings", ""]
@@ -139,13 +138,12 @@ def _robustness(rob, findings):
          "Every finding is judged again under each check below, at the same compared settings "
          "(the settings chosen on the default layouts; the parameter study is not re-run per "
          "variant, which keeps the whole report within about an hour on 2 cores); the verdict "
-         "table's *robust* column gives the outcome. The layout variants are other "
-         "reconstructions that keep every sentence the thesis gives about each world "
-         "(docs/design.md §2.5, `jaxim.envs.variants`, each checked by BFS in "
-         "tests/test_variants.py); the seeds check reruns the comparisons on twice the seeds "
-         "from a base seed no other run of the report uses (an independent replication). F3c, F4b "
-         "and F5d read the parameter study's arrays and are not re-run.", ""]
+         "table's *robust* column gives the outcome. The seeds check reruns the comparisons "
+         "on twice the seeds from a base seed no other run of the report uses (an independent "
+         "replication). F3c, F4b and F5d read the parameter study's arrays and are not "
+         "re-run.", ""]
     L += [f"- **{k}**: {d}" for k, d in rob.described.items()]
+    L += [""] + layouts_section(rob)
     L += ["", "The report's runs are float64, the precision of record "
           "(`Config(precision=\"float64\")`, docs/design.md §4.5); the float32 check reruns the "
           "comparisons in float32 on the same random stream, so it differs from the report's "
