@@ -231,3 +231,17 @@ def test_the_study_command_runs_on_sampled_layouts(tmp_path):
     assert [x["features"] for x in listed["layouts"]] == [x.features for x in want]
     for i in range(2):
         assert (out / f"layout-{i}" / "summary.json").exists()
+
+
+def test_the_figure_draws_the_measure_the_verdict_rests_on():
+    from jaxim.reproduce.verdicts import Condition, judged
+    from jaxim.stats import Interval
+
+    ok = Condition("episode", Interval(10.0, 5.0, 15.0, 20), -math.inf, 60.0)
+    bad = Condition("final steps", Interval(150.0, 140.0, 160.0, 20), 19.0, 25.5)
+    j = judged([ok, bad])
+    assert robustness.measure_of(j) == ("final steps", 150.0)  # the contradicted one
+    assert robustness.measure_of(judged([ok])) == ("episode", 10.0)
+    assert robustness.measure_of(j, "episode") == ("episode", 10.0)
+    name, value = robustness.measure_of(judged([ok]), "final steps")
+    assert name == "final steps" and math.isnan(value)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 from . import plt, save_figure
 from .parallel import deferrable
@@ -40,6 +41,7 @@ def measures_across_layouts(panels, path: str | None = None):
         ax.set_xlabel("sampled layout", fontsize=8)
         ax.set_ylabel(measure or "measure", fontsize=8)
         ax.tick_params(labelsize=7)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     if panels:
         axes.ravel()[0].legend(fontsize=7, loc="best")
     fig.suptitle("each finding's measure across the sampled layouts", fontsize=10)

@@ -23,7 +23,7 @@ from .. import stats, thesis
 from ..study import layouts as sampled
 from .findings import FINDINGS, Evidence, judge
 from .runner import COMPARISON_SEED
-from .verdicts import final_mean
+from .verdicts import CONTRADICTED, INCONCLUSIVE, final_mean
 
 #: Base seed of the seeds check: fresh streams, disjoint from the comparisons' (base seed
 #: runner.COMPARISON_SEED) and the parameter study's (runner.STUDY_SEED) for up to 1,000,003
@@ -135,12 +135,16 @@ def failing_kind(features, holds) -> str:
     return best
 
 
-def measure_of(j) -> tuple:
-    """``(name, value)``: the measure a judgement's first condition reads (the figure's y), or
-    ``("", nan)`` for a judgement without conditions."""
-    if not getattr(j, "conditions", ()):
-        return "", float("nan")
-    c = j.conditions[0]
+def measure_of(j, name: str | None = None) -> tuple:
+    """``(name, value)``: the measure of a judgement that the figure draws: the condition named
+    ``name``, or (None) the one its verdict rests on most (the first contradicted, else the
+    first inconclusive, else the first, as its primary interval); ``("", nan)`` without one."""
+    cs = tuple(getattr(j, "conditions", ()))
+    if name is not None:
+        cs = tuple(c for c in cs if c.name == name)
+    if not cs:
+        return name or "", float("nan")
+    c = next((c for o in (CONTRADICTED, INCONCLUSIVE) for c in cs if c.outcome == o), cs[0])
     return c.name, float(c.interval.value)
 
 
@@ -229,8 +233,9 @@ def run_layouts(runner, settings, traps_study, sizes, results):
             feats = {f"{w}: {k}": v for w in f.worlds if w in lays
                      for k, v in lays[w][i].features.items()}
             for label, rows in per[f.key].items():
-                if label in got:
-                    rows.append((got[label].verdict, feats, measure_of(got[label])))
+                if label in got:  # the measure the report's verdict rests on, on every layout
+                    m = measure_of(main[f.key].judgements[label])[0]
+                    rows.append((got[label].verdict, feats, measure_of(got[label], m)))
     out = {}
     for key, rows in per.items():
         out[key] = {}
