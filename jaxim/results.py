@@ -327,7 +327,7 @@ def load_study_arrays(path: str, max_bytes: int | None = None) -> tuple[dict, di
                                       "than the self-describing arrays.npz, or is not a study's "
                                       "file")
     try:
-        schema = json.loads(str(arrays.pop("__schema__")))
+        schema = io.parse_json(str(arrays.pop("__schema__")), path, "its __schema__")
         described = schema["arrays"]
         ok = set(described) == set(arrays) and all(
             described[k]["shape"] == list(a.shape) and described[k]["dtype"] == a.dtype.str
@@ -352,14 +352,9 @@ def load_study(path: str, max_bytes: int | None = None) -> dict:
     arrays, schema = load_study_arrays(path, max_bytes)
     summary = {}
     beside = os.path.join(os.path.dirname(path), "summary.json")
-    if os.path.exists(beside):
-        try:
-            with open(beside) as f:
-                summary = json.load(f)
-        except ValueError as e:
-            raise io.FileCheckError(beside, f"is not JSON ({e})") from None
-        if not isinstance(summary, dict):
-            raise io.FileCheckError(beside, "is not a study's summary (not a JSON object)")
+    if os.path.lexists(beside):  # the one safe reader: no FIFO, device or link out of it
+        summary = io.load_json(beside, 64 << 20, "the study's summary.json",
+                               within=os.path.dirname(os.path.abspath(path)))
     try:
         return _study_results(path, arrays, schema, summary)
     except (KeyError, TypeError, ValueError, IndexError) as e:

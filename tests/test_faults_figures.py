@@ -133,4 +133,6 @@ def test_a_manifest_intending_other_names_is_not_trusted(killed_while_drawing, n
     (out / folder.MANIFEST).write_text(json.dumps(m))
     with pytest.raises(SystemExit) as e:
         study.main(QUICK + ["--out", str(out), "--force", "--quiet"])
-    assert e.value.code == 2 and "is not a jaxim manifest" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "damaged and proves nothing" in err
+    assert "nothing was removed" in err

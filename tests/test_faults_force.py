@@ -105,7 +105,8 @@ def test_a_forged_manifest_cannot_reach_outside(finished, tmp_path, victim, caps
     m["files"]["../victim/secret.txt"] = folder.sha256_file(str(victim))
     (out / folder.MANIFEST).write_text(json.dumps(m))
     code, err = _force(out, capsys)
-    assert code == 2 and "is not a jaxim manifest" in err
+    assert code == 2 and "is damaged and proves nothing" in err and "nothing was removed" in err
+    assert os.path.exists(victim)
 
 
 def test_a_listed_file_replaced_by_a_link_is_refused(finished, tmp_path, victim, capsys):  # noqa: F811

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import stat
 import secrets
 from typing import BinaryIO, Callable
 class FileCheckError(ValueError):
@@ -121,36 +120,14 @@ def strict_json(obj, default=None, **kw) -> str:
     return json.dumps(clean(plain, ""), allow_nan=False, **kw)
 
 
-def read_text(path: str, limit: int, what: str) -> str:
+def read_text(path: str, limit: int, what: str, within: str | None = None) -> str:
     """The UTF-8 text of the regular file ``path`` (``what`` names it in errors, e.g.
     ``"--layout"``), refused up front when it is a device, a FIFO or a folder (a read could
-    block or never end), larger than ``limit`` bytes, binary or not UTF-8:
-    :class:`FileCheckError` says which."""
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
-    except OSError as e:
-        raise FileCheckError(path, f"{what} cannot be read: {e.strerror}") from None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise FileCheckError(path, f"{what} is not a regular file (a folder, device or "
-                                       "FIFO); name a text file")
-        if st.st_size > limit:
-            raise FileCheckError(path, f"{what} is {st.st_size:,} bytes; at most {limit:,} "
-                                       "are read")
-        data = b""
-        while len(data) <= limit and (block := os.read(fd, 1 << 20)):
-            data += block
-    finally:
-        os.close(fd)
-    if len(data) > limit:
-        raise FileCheckError(path, f"{what} grew past {limit:,} bytes while read")
-    if b"\0" in data:
-        raise FileCheckError(path, f"{what} is a binary file, not text")
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise FileCheckError(path, f"{what} is not UTF-8 text (byte {e.start})") from None
+    block or never end), larger than ``limit`` bytes, binary or not UTF-8, or (``within``) a
+    link out of that folder: :class:`FileCheckError` says which (:mod:`jaxim.io.safe`)."""
+    from .safe import read_text as read
+
+    return read(path, limit, what, within)
 
 
 def is_main_process() -> bool:
@@ -164,3 +141,4 @@ def is_main_process() -> bool:
 from .arrays import (FORMAT, RECORD, checksum, load_npz, max_read_bytes,  # noqa: E402
                      read_arrays, write_arrays)
 from .lock import (LOCK_NAME, FolderLock, describe_holder, lock_holder)  # noqa: E402,F401
+from .safe import load_json, parse_json, read_bytes, set_aside  # noqa: E402,F401

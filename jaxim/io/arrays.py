@@ -50,59 +50,151 @@ def max_read_bytes() -> int:
         return 16 << 30
 
 
-def _check_npz_sizes(path: str, max_bytes: int) -> None:
-    """Refuse, before any array is read, a file larger than ``max_bytes`` or whose entries would
-    unpack to more, and an entry whose ``.npy`` header claims more (or less) data than the entry
-    holds: reading then allocates no more than the entries' recorded sizes."""
+def _entry_header(path: str, zf, info) -> tuple[tuple, np.dtype, int]:
+    """``(shape, dtype, data bytes)`` an ``.npy`` entry's header claims, read without inflating
+    more than the header; refuses Python objects and a claim that does not fill the entry
+    exactly (so reading allocates no more than the entry's recorded size)."""
+    with zf.open(info) as f:
+        version = np.lib.format.read_magic(f)
+        shape, _, dtype = (np.lib.format.read_array_header_1_0(f) if version == (1, 0)
+                           else np.lib.format.read_array_header_2_0(f))
+        header = f.tell()
+    if dtype.hasobject:
+        raise FileCheckError(path, f"entry {info.filename!r} holds Python objects")
+    data = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    if header + data != info.file_size:
+        raise FileCheckError(path, f"entry {info.filename!r} claims {dtype.str}{list(shape)} "
+                                   f"({data} bytes) but holds {info.file_size - header} "
+                                   "(changed after writing)")
+    return shape, dtype, data
+
+
+def _open_zip(path: str, max_bytes: int, within: str | None):
+    """The file object and :class:`zipfile.ZipFile` of the array file ``path``, opened by
+    :func:`jaxim.io.safe.open_regular` (no FIFO, device, or link out of ``within``) and refused
+    when empty, no zip, over ``max_bytes``, or with entries that would unpack to more."""
     import zipfile
 
-    size = os.path.getsize(path)
-    if size == 0:
-        raise FileCheckError(path, "cannot be read as a jaxim .npz file: it is empty")
-    with open(path, "rb") as f:
+    from .safe import open_regular
+
+    if not os.path.exists(path):
+        raise FileCheckError(path, "does not exist")
+    f = os.fdopen(open_regular(path, "the array file", within), "rb")
+    try:
+        size = os.fstat(f.fileno()).st_size
+        if size == 0:
+            raise FileCheckError(path, "cannot be read as a jaxim .npz file: it is empty")
         if f.read(4) != b"PK\x03\x04":
             raise FileCheckError(path, "cannot be read as a jaxim .npz file: its bytes are no "
                                        ".npz archive (overwritten by something else?)")
-    if size > max_bytes:
-        raise FileCheckError(path, f"is {size} bytes, more than the {max_bytes} allowed "
-                                   "(max_bytes)")
-    with zipfile.ZipFile(path) as zf:
-        infos = zf.infolist()
-        total = sum(i.file_size for i in infos)
+        if size > max_bytes:
+            raise FileCheckError(path, f"is {size} bytes, more than the {max_bytes} allowed "
+                                       "(max_bytes)")
+        f.seek(0)
+        zf = zipfile.ZipFile(f)
+        total = sum(i.file_size for i in zf.infolist())
         if total > max_bytes:
             raise FileCheckError(path, f"would unpack to {total} bytes, more than the "
                                        f"{max_bytes} allowed (max_bytes)")
-        for info in infos:
-            with zf.open(info) as f:
-                version = np.lib.format.read_magic(f)
-                shape, _, dtype = (np.lib.format.read_array_header_1_0(f) if version == (1, 0)
-                                   else np.lib.format.read_array_header_2_0(f))
-                header = f.tell()
-            if dtype.hasobject:
-                raise FileCheckError(path, f"entry {info.filename!r} holds Python objects")
-            data = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
-            if header + data != info.file_size:
-                raise FileCheckError(path, f"entry {info.filename!r} claims {dtype.str}"
-                                           f"{list(shape)} ({data} bytes) but holds "
-                                           f"{info.file_size - header} (changed after writing)")
+        return f, zf
+    except BaseException:
+        f.close()
+        raise
 
 
-def load_npz(path: str, max_bytes: int | None = None) -> dict:
-    """Every array of an ``.npz`` file, read only after :func:`_check_npz_sizes` (so a damaged
-    or hostile file costs no more memory than its own recorded size, at most ``max_bytes``,
-    default :func:`max_read_bytes`). Raises :class:`FileCheckError` naming the file for any
-    file that is not a readable ``.npz`` of plain arrays."""
-    limit = max_read_bytes() if max_bytes is None else int(max_bytes)
+def _read_all(path: str, f) -> dict:
+    f.seek(0)
+    with np.load(f, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _guarded(path: str, body):
+    """``body()``, with every failure but :class:`FileCheckError` turned into one naming
+    ``path`` (zipfile.BadZipFile, EOFError, a bad header, zlib, a CRC ...)."""
     try:
-        _check_npz_sizes(path, limit)
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
+        return body()
     except FileCheckError:
         raise
     except FileNotFoundError:
         raise FileCheckError(path, "does not exist") from None
-    except Exception as e:  # zipfile.BadZipFile, EOFError, pickled data, bad header, zlib ...
+    except Exception as e:
         raise FileCheckError(path, f"cannot be read as a jaxim .npz file: {_why(e)}") from None
+
+
+def load_npz(path: str, max_bytes: int | None = None, within: str | None = None) -> dict:
+    """Every array of an ``.npz`` file, read only after every entry's header is checked against
+    its recorded size (so a damaged or hostile file costs no more memory than its own recorded
+    size, at most ``max_bytes``, default :func:`max_read_bytes`). Raises
+    :class:`FileCheckError` naming the file for any file that is not a readable ``.npz`` of
+    plain arrays."""
+    limit = max_read_bytes() if max_bytes is None else int(max_bytes)
+
+    def body():
+        f, zf = _open_zip(path, limit, within)
+        with f, zf:
+            for info in zf.infolist():
+                _entry_header(path, zf, info)
+            return _read_all(path, f)
+
+    return _guarded(path, body)
+
+
+#: The most a record entry may hold (it lists names, shapes and a small meta mapping).
+_RECORD_MAX = 64 << 20
+
+
+def _record(path: str, zf) -> dict:
+    """The parsed record of an open array file, read before any other entry is inflated."""
+    from .safe import parse_json
+
+    name = RECORD + ".npy"
+    try:
+        info = zf.getinfo(name)
+    except KeyError:
+        raise FileCheckError(path, "has no jaxim record (not written by jaxim's "
+                                   "write_arrays/save_results, or by an older version)") from None
+    if info.file_size > _RECORD_MAX:
+        raise FileCheckError(path, f"its record entry is {info.file_size} bytes; at most "
+                                   f"{_RECORD_MAX} are read")
+    shape, dtype, _ = _entry_header(path, zf, info)
+    if shape != () or dtype.kind != "U":
+        raise FileCheckError(path, "its record entry is not one string")
+    with zf.open(info) as f:
+        text = str(np.lib.format.read_array(f, allow_pickle=False))
+    record = parse_json(text, path, "its record")
+    if not isinstance(record, dict) or record.get("format") != FORMAT:
+        raise FileCheckError(path, f"record format is not {FORMAT!r}")
+    want = record.get("arrays", {})
+    if not isinstance(want, dict) or not all(
+            isinstance(v, list) and len(v) == 2 and isinstance(v[0], list)
+            and all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in v[0])
+            and isinstance(v[1], str) for v in want.values()):
+        raise FileCheckError(path, "its record's array list is malformed")
+    meta = record.get("meta", {})
+    if not isinstance(meta, dict):
+        raise FileCheckError(path, "its record's meta is not a mapping")
+    if "hmac" in meta and not (isinstance(meta["hmac"], str)
+                               and len(meta["hmac"]) == 64
+                               and all(c in "0123456789abcdef" for c in meta["hmac"])):
+        raise FileCheckError(path, "its record's hmac is not a SHA-256 hex digest")
+    return record
+
+
+def _check_entries(path: str, zf, want: dict) -> None:
+    """Every entry of the open array file is one the record lists, with the record's shape and
+    dtype, checked on the headers alone (nothing inflated): an entry the record does not list,
+    such as a zip bomb added after writing, is refused before it costs memory."""
+    entries = {i.filename: i for i in zf.infolist()}
+    names = {n[:-4] for n in entries if n.endswith(".npy")} - {RECORD}
+    odd = sorted(n for n in entries if not n.endswith(".npy"))
+    missing, extra = sorted(set(want) - names), sorted((names - set(want)) | set(odd))
+    if missing or extra or len(entries) != len(want) + 1:
+        raise FileCheckError(path, f"arrays missing {missing}, unexpected {extra}")
+    for k, (shape, dtype) in want.items():
+        got_shape, got_dtype, _ = _entry_header(path, zf, entries[k + ".npy"])
+        if list(got_shape) != shape or got_dtype.str != dtype:
+            got = f"{got_dtype.str}{list(got_shape)}"
+            raise FileCheckError(path, f"array {k!r} is {got}, the record says {dtype}{shape}")
 
 
 def write_arrays(path: str, arrays: dict, meta: dict, compressed: bool = False) -> None:
@@ -121,37 +213,25 @@ def write_arrays(path: str, arrays: dict, meta: dict, compressed: bool = False) 
     _files.atomic_write(path, write)
 
 
-def read_arrays(path: str, max_bytes: int | None = None) -> tuple[dict, dict]:
-    """``(arrays, meta)`` of a :func:`write_arrays` file, after checking that every recorded
-    array is there with its shape and dtype and that the checksum matches. Raises
-    :class:`FileCheckError` naming the file and the problem (missing, truncated, too large, not
-    such a file, a missing or extra array, changed contents); reads through :func:`load_npz`."""
-    arrays = load_npz(path, max_bytes)
-    if RECORD not in arrays:
-        raise FileCheckError(path, "has no jaxim record (not written by jaxim's "
-                                   "write_arrays/save_results, or by an older version)")
-    try:
-        record = json.loads(str(arrays.pop(RECORD)))
-    except ValueError as e:
-        raise FileCheckError(path, f"its record is not JSON ({e})") from None
-    if not isinstance(record, dict) or record.get("format") != FORMAT:
-        raise FileCheckError(path, f"record format is not {FORMAT!r}")
-    want = record.get("arrays", {})
-    if not isinstance(want, dict) or not all(
-            isinstance(v, list) and len(v) == 2 and isinstance(v[0], list)
-            and isinstance(v[1], str) for v in want.values()):
-        raise FileCheckError(path, "its record's array list is malformed")
-    missing = sorted(set(want) - set(arrays))
-    extra = sorted(set(arrays) - set(want))
-    if missing or extra:
-        raise FileCheckError(path, f"arrays missing {missing}, unexpected {extra}")
-    for k, (shape, dtype) in want.items():
-        if list(arrays[k].shape) != shape or arrays[k].dtype.str != dtype:
-            got = f"{arrays[k].dtype.str}{list(arrays[k].shape)}"
-            raise FileCheckError(path, f"array {k!r} is {got}, the record says {dtype}{shape}")
+def read_arrays(path: str, max_bytes: int | None = None,
+                within: str | None = None) -> tuple[dict, dict]:
+    """``(arrays, meta)`` of a :func:`write_arrays` file, after checking, before any array is
+    inflated, that its record is strict JSON and that every entry is one the record lists with
+    its shape and dtype; then that the checksum matches. Raises :class:`FileCheckError` naming
+    the file and the problem (missing, truncated, too large, a FIFO, device or link out of
+    ``within``, not such a file, a missing or extra array, changed contents)."""
+    limit = max_read_bytes() if max_bytes is None else int(max_bytes)
+
+    def body():
+        f, zf = _open_zip(path, limit, within)
+        with f, zf:
+            record = _record(path, zf)
+            _check_entries(path, zf, record.get("arrays", {}))
+            arrays = _read_all(path, f)
+        arrays.pop(RECORD)
+        return arrays, record
+
+    arrays, record = _guarded(path, body)
     if checksum(arrays) != record.get("checksum"):
         raise FileCheckError(path, "checksum does not match its contents (changed after writing)")
-    meta = record.get("meta", {})
-    if not isinstance(meta, dict):
-        raise FileCheckError(path, "its record's meta is not a mapping")
-    return arrays, meta
+    return arrays, record.get("meta", {})

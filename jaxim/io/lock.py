@@ -101,11 +101,16 @@ def lock_holder(folder: str) -> dict | None:
 
 
 def _parse_holder(text: str) -> dict:
+    """The holder's record in a lock file's ``text``; ``{}`` for anything that is not one (a
+    damaged or hostile lock file names no holder, so a stale one is taken over)."""
+    from . import FileCheckError
+    from .safe import parse_json
+
     try:
-        d = json.loads(text)
-        return d if isinstance(d, dict) else {}
-    except ValueError:
+        d = parse_json(text, LOCK_NAME, "the lock file")
+    except FileCheckError:
         return {}
+    return d if isinstance(d, dict) else {}
 
 
 def describe_holder(holder: dict) -> str:

@@ -182,6 +182,8 @@ def check_out(args) -> None:
                          f"{io.describe_holder(holder)}; wait for it, or choose another --out")
     if args.force:
         check_force_target(out)
+    if args.resume and os.path.isdir(out):
+        check_resume(args)
     if os.path.isdir(out) and not (args.resume or args.force) and has_results(out):
         raise StudyError(f"--out {out!r} already holds results; pass --resume to continue "
                          "them or --force to overwrite them")
@@ -192,6 +194,68 @@ def check_out(args) -> None:
                              f"({', '.join(map(repr, taken[:5]))}) but no finished study; a "
                              "study would overwrite them: move them away or choose another "
                              "--out")
+
+
+#: The summary's entries (dotted: within a mapping) that say which study it is; a --resume
+#: must ask for the same values, or it would replace that study with another one's results.
+IDENTITY = ("scenario", "world", "arguments.methods", "sizes.seeds", "sizes.eval_seeds",
+            "sizes.episodes", "sizes.horizon", "sizes.grid", "seeds.study_base_seed",
+            "arguments.params", "arguments.select", "arguments.c", "arguments.beta",
+            "arguments.tau", "arguments.band", "arguments.theta", "arguments.ties")
+
+
+def _identity(summary: dict) -> dict:
+    def get(key):
+        value = summary
+        for part in key.split("."):
+            value = value.get(part) if isinstance(value, dict) else None
+        return value
+
+    return {k: get(k) for k in IDENTITY}
+
+
+def requested_identity(args) -> dict:
+    """What a summary of the study ``args`` ask for would record under :data:`IDENTITY`."""
+    import json
+
+    from .spec import StudySpec
+
+    spec, _ = StudySpec.from_args(args)
+    wanted = {"scenario": spec.name, "world": repr(spec.world),
+              "arguments": {"methods": list(spec.methods), "params": spec.settings,
+                            "select": spec.criterion, "c": spec.c, "beta": spec.beta,
+                            "tau": spec.tau, "band": spec.band, "theta": spec.theta,
+                            "ties": spec.ties},
+              "sizes": spec.sizes.as_dict(), "seeds": {"study_base_seed": spec.seed}}
+    return _identity(json.loads(json.dumps(wanted)))
+
+
+def check_resume(args) -> None:
+    """A ``--resume`` of a finished study must ask for that study (:data:`IDENTITY`), or it is
+    refused naming each difference; a ``summary.json`` that cannot be read is set aside (the
+    chunks, named by what they hold, decide what is reused)."""
+    path = os.path.join(args.out, "summary.json")
+    if not os.path.lexists(path):
+        return
+    try:
+        recorded = _identity(io.load_json(path, 64 << 20, "summary.json", within=args.out))
+    except io.FileCheckError as e:
+        if os.path.islink(path) or not os.path.isfile(path):
+            raise StudyError(f"{path!r} is not a study's summary ({e.reason}); move it away or "
+                             "choose another --out") from None
+        moved = io.set_aside(path)
+        print(f"warning: {e}; set aside as {os.path.basename(moved)!r}, the study resumes from "
+              "its chunks", file=sys.stderr)
+        return
+    wanted = requested_identity(args)
+    differ = [f"{k.split('.')[-1]} {recorded[k]!r} (asked: {wanted[k]!r})" for k in IDENTITY
+              if recorded[k] != wanted[k] and k != "world"]
+    if not differ and recorded["world"] != wanted["world"]:
+        differ = ["the world's layout or rewards"]
+    if differ:
+        shown = "; ".join(d if len(d) < 200 else d[:197] + "..." for d in differ)
+        raise StudyError(f"--resume: {args.out!r} holds another study: {shown}; resume it with "
+                         "its own arguments (--config " + path + "), or choose another --out")
 
 
 #: The longest name a study writes inside --out (chunks/chunk-<20 hex>.npz.rejected), rounded up.

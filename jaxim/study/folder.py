@@ -22,6 +22,7 @@ import json
 import os
 import re
 import stat
+import sys
 
 from .. import io
 
@@ -93,41 +94,53 @@ def sha256_file(path: str) -> str:
     return h.hexdigest()
 
 
-def read_manifest(out: str) -> dict | None:
-    """``{relative path: sha256}`` of ``out``'s manifest, None without one; a manifest that is
-    a link, no regular file, too large or not this format raises :class:`StudyError`."""
-    record = _read_record(out)
+def read_manifest(out: str, damaged: str = "raise") -> dict | None:
+    """``{relative path: sha256}`` of ``out``'s manifest, None without one. A manifest that is
+    a link, no regular file, too large, not JSON or not this format is damaged: ``damaged``
+    says what then happens: ``"raise"`` a :class:`StudyError`, ``"ignore"`` read as none,
+    ``"set aside"`` renamed to ``*.rejected`` (with a warning) and read as none."""
+    record = _read_record(out, damaged)
     return None if record is None else record["files"]
 
 
-def read_intended(out: str) -> list[str]:
+def read_intended(out: str, damaged: str = "raise") -> list[str]:
     """The figure names ``out``'s manifest lists as about to be drawn (none without one)."""
-    record = _read_record(out)
+    record = _read_record(out, damaged)
     return [] if record is None else list(record.get("intended", []))
 
 
-def _read_record(out: str) -> dict | None:
+def _valid_record(record) -> bool:
+    if not isinstance(record, dict) or record.get("format") != MANIFEST_FORMAT:
+        return False
+    files, intended = record.get("files"), record.get("intended", [])
+    return isinstance(files, dict) and all(
+        isinstance(k, str) and _LISTED.fullmatch(k) and k not in ("chunks/.", "chunks/..")
+        and k not in (".", "..") and isinstance(v, str) and re.fullmatch(r"[0-9a-f]{64}", v)
+        for k, v in files.items()) and isinstance(intended, list) and all(
+        isinstance(n, str) and _is_figure_name(n) for n in intended)
+
+
+def _read_record(out: str, damaged: str = "raise") -> dict | None:
     path = os.path.join(out, MANIFEST)
     if not os.path.lexists(path):
         return None
-    bad = f"{path!r} is not a jaxim manifest"
-    if not _regular(path) or os.lstat(path).st_size > _MANIFEST_MAX:
-        raise StudyError(f"{bad} (a link, no regular file, or over {_MANIFEST_MAX >> 20} MB); "
-                         "--force will not trust it: move it away or choose another --out")
     try:
-        with open(path, "rb") as f:
-            record = json.loads(f.read().decode("utf-8"))
-        files, intended = record["files"], record.get("intended", [])
-        ok = record["format"] == MANIFEST_FORMAT and isinstance(files, dict) and all(
-            isinstance(k, str) and _LISTED.fullmatch(k) and k not in ("chunks/.", "chunks/..")
-            and k not in (".", "..") and isinstance(v, str) and re.fullmatch(r"[0-9a-f]{64}", v)
-            for k, v in files.items()) and isinstance(intended, list) and all(
-            isinstance(n, str) and _is_figure_name(n) for n in intended)
-    except (OSError, ValueError, KeyError, TypeError):
-        ok = False
-    if not ok:
-        raise StudyError(f"{bad} ({MANIFEST_FORMAT} with relative names and SHA-256 sums); "
-                         "--force will not trust it: move it away or choose another --out")
+        if os.path.islink(path):
+            raise io.FileCheckError(path, "is a link")
+        record = io.load_json(path, _MANIFEST_MAX, "the manifest", within=out)
+        if not _valid_record(record):
+            raise io.FileCheckError(path, f"is not {MANIFEST_FORMAT} with relative names and "
+                                          "SHA-256 sums")
+    except io.FileCheckError as e:
+        if damaged == "ignore":
+            return None
+        if damaged == "set aside" and not os.path.islink(path) and _regular(path):
+            moved = io.set_aside(path)
+            print(f"warning: {path!r} is not a jaxim manifest ({e.reason}); set aside as "
+                  f"{os.path.basename(moved)!r}, and nothing it lists is trusted", file=sys.stderr)
+            return None
+        raise StudyError(f"{path!r} is not a jaxim manifest ({e.reason}); --force will not "
+                         "trust it: move it away or choose another --out") from None
     return record
 
 
@@ -168,17 +181,30 @@ def _chunk_entries(out: str, proven: set, foreign: list) -> None:
             foreign.append(rel)
 
 
-def force_plan(out: str) -> list[str]:
-    """The relative paths ``--force`` removes from ``out``: its manifest's files whose content
-    still matches, verified chunks, jaxim's temporaries. Raises :class:`StudyError` naming
-    every file under a study's name that is none of these (nothing is removed then)."""
+def _listed_own(out: str, rel: str) -> bool:
+    """Whether the manifest entry ``rel`` is under a name a study writes (a name in a manifest
+    is not enough): one of its own names, a chunk's name, or a registered figure's ``.png``
+    that is a PNG file. Any other entry is left alone, neither removed nor refused."""
+    if "/" in rel:
+        return rel.startswith("chunks/") and _CHUNK.fullmatch(rel[len("chunks/"):]) is not None
+    if own_name(rel):
+        return True
+    return rel.endswith(".png") and _is_png(os.path.join(out, rel))
+
+
+def force_plan(out: str, damaged: str = "ignore") -> list[str]:
+    """The relative paths ``--force`` removes from ``out``: the files under a study's names
+    whose content still matches its manifest, verified chunks, jaxim's temporaries. Raises
+    :class:`StudyError` naming every file under a study's name that is none of these (nothing
+    is removed then). A damaged manifest proves nothing (``damaged``: :func:`read_manifest`)."""
     if not os.path.isdir(out):
         return []
-    listed = read_manifest(out) or {}
-    proven, foreign = set(), []
+    listed = read_manifest(out, damaged)
+    broken = listed is None and os.path.lexists(os.path.join(out, MANIFEST))
+    listed, proven, foreign = listed or {}, set(), []
     for rel, digest in sorted(listed.items()):
         path = os.path.join(out, *rel.split("/"))
-        if not os.path.lexists(path):
+        if not os.path.lexists(path) or not _listed_own(out, rel):
             continue
         try:
             same = _regular(path) and sha256_file(path) == digest
@@ -186,11 +212,12 @@ def force_plan(out: str) -> list[str]:
             same = False
         (proven.add(rel) if same else foreign.append(f"{rel} (changed since the study wrote "
                                                      "it)"))
-    for name in read_intended(out):  # drawn, or half-drawn, by a study killed while drawing
+    for name in read_intended(out, "ignore"):  # drawn, or half-drawn, by a killed study
         if name not in listed and _is_png(os.path.join(out, name)):
             proven.add(name)
-    if listed or os.path.lexists(os.path.join(out, MANIFEST)):
-        proven.add(MANIFEST)
+    if listed or (os.path.lexists(os.path.join(out, MANIFEST))
+                  and _regular(os.path.join(out, MANIFEST))):
+        proven.add(MANIFEST)  # replaced by the study's own (a damaged one is set aside first)
     for name in sorted(os.listdir(out)):
         if name in proven or name == io.LOCK_NAME:
             continue
@@ -206,7 +233,9 @@ def force_plan(out: str) -> list[str]:
         shown = ", ".join(repr(n) for n in foreign[:5]) + (" ..." if len(foreign) > 5 else "")
         raise StudyError(f"--force removes only files this project wrote into {out!r} (listed "
                          f"in its {MANIFEST} unchanged, or verified chunks); not proven its own: "
-                         f"{shown}; nothing was removed: move them away or choose another --out")
+                         f"{shown}" + (f" (its {MANIFEST} is damaged and proves nothing)"
+                                       if broken else "")
+                         + "; nothing was removed: move them away or choose another --out")
     return sorted(proven)
 
 
@@ -232,7 +261,7 @@ def check_force_target(out: str) -> None:
 def remove_own_outputs(out: str) -> None:
     """Delete what :func:`force_plan` proves a study wrote, nothing else; an emptied
     ``chunks/`` goes too."""
-    for rel in force_plan(out):
+    for rel in force_plan(out, "set aside"):
         path = os.path.join(out, *rel.split("/"))
         if _regular(path):
             os.remove(path)
@@ -261,7 +290,9 @@ def clean_leftovers(out: str) -> list[str]:
 def write_manifest(out: str, names, pending: dict | None = None, intended=()) -> None:
     """Write ``out``'s manifest: the SHA-256 of each file in ``names`` (relative to ``out``)
     and of every chunk in ``chunks/``, plus ``pending`` (``{name: text}`` of files about to be
-    written, hashed from that text), so that ``--force`` can later prove each its own; and the
+    written, hashed from that text), so that ``--force`` can later prove each its own (and the
+    earlier manifest's files that are still there unchanged, such as the figures of a run
+    resumed with ``--no-figures``); and the
     figure names ``intended`` to be drawn next. Only names under a study's figure names are
     kept there (a registered figure's own name is proven by its checksum once drawn)."""
     intended = sorted({n for n in intended if _is_figure_name(n)})
@@ -273,6 +304,11 @@ def write_manifest(out: str, names, pending: dict | None = None, intended=()) ->
             files[rel] = sha256_file(path)
     for rel, text in (pending or {}).items():
         files[rel] = hashlib.sha256(text.encode()).hexdigest()
+    for rel, digest in (read_manifest(out, "ignore") or {}).items():  # still there, unchanged:
+        path = os.path.join(out, *rel.split("/"))  # figures drawn before a --no-figures resume
+        if rel not in files and "/" not in rel and _listed_own(out, rel) and _regular(path) \
+                and sha256_file(path) == digest:
+            files[rel] = digest
     record = {"format": MANIFEST_FORMAT, "files": files}
     if intended:
         record["intended"] = intended

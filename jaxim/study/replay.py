@@ -12,7 +12,6 @@ compilation cache's folder (a setting of the machine, not of the study).
 from __future__ import annotations
 
 import argparse
-import json
 
 from .. import io
 
@@ -27,19 +26,14 @@ def _given(argv, flag: str) -> bool:
     return any(a == flag or a.startswith(flag + "=") for a in argv)
 
 
-def _reject_constant(name):
-    raise ValueError(f"{name} is not JSON")
-
-
 def read_recorded(path: str) -> dict:
     """The ``arguments`` a summary.json recorded; ValueError naming what is wrong."""
     try:
-        text = io.read_text(path, MAX_CONFIG_BYTES, "--config")
-        recorded = json.loads(text, parse_constant=_reject_constant)["arguments"]
+        recorded = io.load_json(path, MAX_CONFIG_BYTES, "--config")["arguments"]
     except io.FileCheckError as e:
         raise ValueError(f"is not a summary.json with recorded arguments: {e.reason}") from None
-    except (ValueError, KeyError, TypeError) as e:
-        raise ValueError(f"is not a summary.json with recorded arguments ({type(e).__name__}: "
+    except KeyError as e:
+        raise ValueError(f"is not a summary.json with recorded arguments (KeyError: "
                          f"{e})") from None
     if not isinstance(recorded, dict):
         raise ValueError("records its arguments as something other than an object")
