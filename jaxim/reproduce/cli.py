@@ -35,7 +35,7 @@ DEFAULT_OUT = os.path.join("results", "reproduction")
 EXAMPLES = """examples:
   python -m jaxim.reproduce --quick
       every section rendered at tiny sizes, in a few minutes, into results/reproduction/
-  python -m jaxim.reproduce --cache-dir /tmp/repro-cache --out docs
+  python -m jaxim.reproduce --cache-dir /tmp/repro-cache --out docs --force
       the repository's docs/reproduction.md at the thesis's sizes (resumable through the cache)
   python -m jaxim.reproduce --use-study-results --results-dir results
       settings read from earlier `python -m jaxim.study` runs instead of a parameter study
@@ -122,6 +122,12 @@ def build_parser():
                    help="where --use-study-results looks (default results/)")
     g.add_argument("--cache-dir", default=None, metavar="DIR",
                    help="keep finished chunks here so an interrupted run resumes")
+    g.add_argument("--force", action="store_true",
+                   help="replace the report already in --out (only its own files: "
+                        "reproduction.md and the figures it lists, unchanged)")
+    g.add_argument("--resume", action="store_true",
+                   help="replace the report already in --out only if it ran at the same sizes "
+                        "(finished work is reused through --cache-dir)")
     g.add_argument("--quiet", action="store_true", help="no progress lines")
     compile_cache.add_flag(p)
     return p
@@ -141,12 +147,66 @@ def sizes_from_args(args) -> tuple[ReportSizes, list[str]]:
     return sizes, notes
 
 
+def _folder_arg(path, flag: str) -> None:
+    """``path`` must be a folder this user can write, or one that can be made there."""
+    if not path or not path.strip():
+        raise ValueError(f"{flag} is empty; name a folder")
+    if os.path.lexists(path) and not os.path.isdir(path):
+        raise ValueError(f"{flag} {path!r} is not a folder")
+    probe = path
+    while probe and not os.path.exists(probe):
+        probe = os.path.dirname(os.path.abspath(probe))
+    if probe and (not os.path.isdir(probe) or not os.access(probe, os.W_OK)):
+        raise ValueError(f"{flag} {path!r} is not writable ({probe!r} is "
+                         + ("not a folder" if not os.path.isdir(probe) else "read-only") + ")")
+
+
+def identity(args, sizes) -> dict:
+    """What ``--resume`` compares: the sizes the report runs at and where its settings come
+    from."""
+    return {"sizes": sizes.text(), "quick": bool(args.quick),
+            "use_study_results": bool(args.use_study_results)}
+
+
+def check_args(args, sizes, argv=()):
+    """Every input of the report checked before anything compiles (ValueError, one line);
+    returns its :class:`~jaxim.reproduce.writer.ReportFolder`."""
+    from .writer import ReportFolder
+
+    if args.force and args.resume:
+        raise ValueError("--resume and --force exclude each other")
+    _folder_arg(args.out, "--out")
+    if args.cache_dir is not None:
+        _folder_arg(args.cache_dir, "--cache-dir")
+    if args.use_study_results and os.path.lexists(args.results_dir) \
+            and not os.path.isdir(args.results_dir):
+        raise ValueError(f"--results-dir {args.results_dir!r} is not a folder")
+    if args.use_study_results:
+        from .runner import read_study_summary
+
+        for scen in thesis.SCENARIOS:
+            read_study_summary(args, scen)
+    folder = ReportFolder(args.out, identity(args, sizes), force=args.force,
+                          resume=args.resume,
+                          command=" ".join(["python -m jaxim.reproduce", *argv]))
+    folder.check()
+    return folder
+
+
 def main(argv=None) -> int:
-    """Parse, run, write; Ctrl-C ends in one line (exit 130), a --cache-dir keeps what was done."""
+    """Parse, check, run, write; a bad input is one line (exit 2) before anything runs, a run
+    that had to stop one line (exit 1); Ctrl-C ends in one line (exit 130), a --cache-dir keeps
+    what was done."""
+    from .. import io
+
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
     sizes, notes = sizes_from_args(args)
+    try:
+        folder = check_args(args, sizes, argv)
+    except ValueError as e:
+        parser.error(str(e))
     if not args.quiet:
         for note in notes:
             print(f"== {note}", file=sys.stderr)
@@ -154,27 +214,23 @@ def main(argv=None) -> int:
 
     keep_ctrl_c()
     try:
-        return _run(args, argv, sizes)
+        return _run(args, argv, sizes, folder)
     except KeyboardInterrupt:
         parser.exit(130, f"{parser.prog}: stopped"
                          + ("; the same command continues from --cache-dir\n" if args.cache_dir
                             else " (--cache-dir DIR would let a rerun continue)\n"))
+    except (io.FolderLocked, io.FileCheckError, ValueError, MemoryError) as e:
+        parser.exit(1, f"{parser.prog}: error: {e}\n")
+    except OSError as e:
+        where = getattr(e, "filename2", None) or e.filename or args.out
+        parser.exit(1, f"{parser.prog}: error: cannot write {where!r}: {e.strerror or e}"
+                       + ("; --cache-dir keeps finished work for a rerun\n" if args.cache_dir
+                          else "\n"))
 
 
-def _run(args, argv, sizes) -> int:
-    from ..devices import configure_cpu_devices
-
-    configure_cpu_devices(announce=not args.quiet)
-    compile_cache.enable(args.compile_cache)
-    t0 = time.perf_counter()
-    figdir = os.path.join(args.out, "figures")
-    os.makedirs(figdir, exist_ok=True)
-
-    def fig(name):
-        return os.path.join(figdir, name)
-
-    runner = Runner(sizes, cache_dir=args.cache_dir, quiet=args.quiet)
-    runner.log(f"reproduce: {'QUICK ' if args.quick else ''}sizes: {sizes.text()}")
+def _experiments(args, sizes, fig, runner):
+    """Every experiment of the report, its figures drawn through ``fig(name)``: ``(settings,
+    findings, sens, future, extra)``."""
     settings, traps_study = choose_settings(runner, args, sizes)
     from .. import plots
 
@@ -183,11 +239,30 @@ def _run(args, argv, sizes) -> int:
         extra = run_evidence(runner, settings, traps_study, sizes, findings, fig)
         sens = run_sensitivity(runner, settings, sizes, fig)
         future = run_future(runner, settings, sizes, fig)
-    seconds = time.perf_counter() - t0
-    path = os.path.join(args.out, "reproduction.md")
-    write_report(path, args, argv, sizes, settings, findings, sens, future, runner, seconds,
-                 extra)
-    runner.log(f"wrote {path} in {seconds:.1f} s")
+    return settings, findings, sens, future, extra
+
+
+def _run(args, argv, sizes, folder) -> int:
+    from ..devices import configure_cpu_devices
+
+    configure_cpu_devices(announce=not args.quiet)
+    compile_cache.enable(args.compile_cache)
+    t0 = time.perf_counter()
+    drawn = []
+
+    def fig(name):
+        drawn.append(name)
+        return os.path.join(folder.figures, name)
+
+    with folder:
+        runner = Runner(sizes, cache_dir=args.cache_dir, quiet=args.quiet)
+        runner.log(f"reproduce: {'QUICK ' if args.quick else ''}sizes: {sizes.text()}")
+        settings, findings, sens, future, extra = _experiments(args, sizes, fig, runner)
+        seconds = time.perf_counter() - t0
+        write_report(folder.report, args, argv, sizes, settings, findings, sens, future, runner,
+                     seconds, extra)
+        folder.finish(drawn)
+    runner.log(f"wrote {folder.report} in {seconds:.1f} s")
     for f in findings:
         for label, j in f.judgements.items():
             print(f"{f.key:4s} {label:40s} {j.verdict}")

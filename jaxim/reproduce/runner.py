@@ -8,7 +8,6 @@ selects settings for.
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -122,12 +121,50 @@ def same_settings(scenario) -> dict:
     return {m: (*s[:3], "SARSA's thesis setting") for m in thesis.METHODS_BY_SCENARIO[scenario]}
 
 
-def _load_summary(args, scen):
-    path = os.path.join(args.results_dir, scen, "summary.json")
-    if not (args.use_study_results and os.path.exists(path)):
+def _number_in_unit(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 1
+
+
+def read_study_summary(args, scen):
+    """``(summary, path)`` of ``RESULTS/<scen>/summary.json`` with ``--use-study-results``
+    (``(None, path)`` without the flag or the file), read through the one safe reader and
+    checked to be a parameter study of the world ``scen`` whose chosen settings are numbers in
+    [0, 1]; ValueError (one line, naming the file) for anything else."""
+    from .. import io
+
+    folder = os.path.join(args.results_dir, scen)
+    path = os.path.join(folder, "summary.json")
+    if not (args.use_study_results and os.path.lexists(path)):
         return None, path
-    with open(path) as f:
-        return json.load(f), path
+    try:
+        summary = io.load_json(path, 64 << 20, "--use-study-results", within=folder)
+    except io.FileCheckError as e:
+        raise ValueError(str(e)) from None
+    recorded = summary.get("arguments")
+    if summary.get("scenario") != scen or not isinstance(recorded, dict) \
+            or recorded.get("layout") is not None:
+        raise ValueError(f"{path}: is the summary of a study of "
+                         f"{summary.get('scenario')!r}, not of the thesis's {scen!r} world; "
+                         f"put that study's folder under {args.results_dir}/{scen}/")
+    if recorded.get("params", "study") != "study":
+        raise ValueError(f"{path}: that study compared the thesis's settings (--params "
+                         f"{recorded.get('params')}), it chose none; run it without --params")
+    chosen, sizes = summary.get("chosen_settings", {}), summary.get("sizes", {})
+    if not isinstance(chosen, dict) or not isinstance(sizes, dict):
+        raise ValueError(f"{path}: chosen_settings and sizes must be JSON objects")
+    for m in thesis.METHODS_BY_SCENARIO[scen]:
+        s = chosen.get(m)
+        if s is None:
+            continue
+        if not isinstance(s, dict) or not all(_number_in_unit(s.get(k))
+                                              for k in ("epsilon", "alpha", "gamma")):
+            raise ValueError(f"{path}: chosen_settings.{m} must hold epsilon, alpha and gamma "
+                             f"as numbers in [0, 1], got {str(s)[:120]}")
+    return summary, path
+
+
+def _load_summary(args, scen):
+    return read_study_summary(args, scen)
 
 
 def _study_run(runner, sizes, scen, methods):
@@ -149,16 +186,31 @@ def _study_run(runner, sizes, scen, methods):
 
 
 def _traps_study_from_results(args, loaded):
-    arrays = os.path.join(args.results_dir, "traps", "arrays.npz")
-    if not (loaded and os.path.exists(arrays)):
+    """The traps SARSA parameter study's ``(returns, axes)`` from the study's arrays.npz
+    (verified by :func:`jaxim.io.read_arrays`, its shape checked against the grid the summary
+    records), or None where there is none."""
+    from .. import io
+
+    folder = os.path.join(args.results_dir, "traps")
+    arrays = os.path.join(folder, "arrays.npz")
+    if not (loaded and os.path.lexists(arrays)):
         return None
-    with np.load(arrays) as z:
-        if "study_sarsa_returns" not in z.files:
-            return None
+    got, _ = io.read_arrays(arrays, within=folder)
+    if "study_sarsa_returns" not in got:
+        return None
+    try:
         ax = dict(loaded["parameter_study"]["sarsa"]["grid"])
-        r = z["study_sarsa_returns"]
-        ax["seed"] = list(range(r.shape[-2]))
-        return r, ax
+        r = got["study_sarsa_returns"]
+        want = tuple(len(v) for v in ax.values())
+    except (KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"{arrays}: its summary's parameter_study.sarsa.grid is malformed "
+                         f"({e!r})") from None
+    if r.ndim != len(want) + 2 or r.shape[:len(want)] != want:
+        raise ValueError(f"{arrays}: study_sarsa_returns is {list(r.shape)}, which does not fit "
+                         f"the grid its summary records ({list(want)} settings x seeds x "
+                         "episodes)")
+    ax["seed"] = list(range(r.shape[-2]))
+    return r, ax
 
 
 def choose_settings(runner, args, sizes):
@@ -174,6 +226,9 @@ def choose_settings(runner, args, sizes):
         settings[scen] = {"thesis": {m: thesis.published_setting(scen, m) for m in methods},
                           "study": {}, "same": same_settings(scen)}
         loaded, path = _load_summary(args, scen)
+        if loaded is not None and loaded.get("world") != repr(runner.env(scen)):
+            raise ValueError(f"{path}: its world is not the report's {scen!r} world (another "
+                             "layout or rewards); its settings were chosen for another world")
         recorded = (loaded or {}).get("chosen_settings", {})
         for m in methods:
             if m in recorded:

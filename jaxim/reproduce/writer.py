@@ -6,6 +6,8 @@ from __future__ import annotations
 import datetime
 import json
 import os
+import re
+import sys
 
 from .. import thesis
 from ..io import atomic_text
@@ -207,3 +209,176 @@ def write_report(path, args, argv, sizes, settings, findings, sens, future, runn
     text = "\n".join(L)
     atomic_text(path, text)
     return text
+
+
+# ----------------------------------------------------------------------------- the folder
+#: What the report writes into --out, besides ``figures/``: the list of its files with their
+#: SHA-256 and the sizes it ran at, so that ``--force`` proves a file its own and ``--resume``
+#: proves the report the same.
+REPORT = "reproduction.md"
+MANIFEST = "jaxim-report.json"
+MANIFEST_FORMAT = "jaxim-report/1"
+#: The first line of every report: a reproduction.md that starts so and has no manifest (the
+#: repository's own docs/) is the report's.
+HEADER = "# Reproduction report: the thesis's findings in jaxim\n"
+_FIGURE = re.compile(r"figures/[A-Za-z0-9_.+-]+\.png")
+
+
+class ReportFolder:
+    """``--out`` held for the report, as a study holds its own (docs/design.md §4.8): its lock;
+    ``figures/`` never a link; ``reproduction.md`` replaced only with ``--force`` (when it is
+    proven the report's: unchanged since listed in :data:`MANIFEST`, or under the report's
+    :data:`HEADER` where there is no manifest) or ``--resume`` (an earlier report of the same
+    ``identity``); with ``--force`` the listed figures removed first, nothing else. Use
+    :meth:`check` before anything runs, then as a context manager; :meth:`finish` lists what
+    was written."""
+
+    def __init__(self, out: str, identity: dict, *, force=False, resume=False, command=""):
+        self.out, self.identity = out, identity
+        self.force, self.resume, self.command = force, resume, command
+        self.figures = os.path.join(out, "figures")
+        self.report = os.path.join(out, REPORT)
+        self._lock = None
+
+    # -- what is there
+    def _manifest(self, damaged: str) -> dict | None:
+        from .. import io
+
+        path = os.path.join(self.out, MANIFEST)
+        if not os.path.lexists(path):
+            return None
+        try:
+            rec = io.load_json(path, 16 << 20, "the report's manifest", within=self.out)
+            files = rec.get("files")
+            if rec.get("format") != MANIFEST_FORMAT or not isinstance(files, dict) or not all(
+                    isinstance(k, str) and (k == REPORT or _FIGURE.fullmatch(k))
+                    and isinstance(v, str) and re.fullmatch(r"[0-9a-f]{64}", v)
+                    for k, v in files.items()) or not isinstance(rec.get("identity"), dict):
+                raise io.FileCheckError(path, f"is not a {MANIFEST_FORMAT} manifest")
+        except io.FileCheckError as e:
+            if damaged == "set aside" and os.path.isfile(path) and not os.path.islink(path):
+                moved = io.set_aside(path)
+                print(f"warning: {e}; set aside as {os.path.basename(moved)!r}", file=sys.stderr)
+            return None
+        return rec
+
+    def _matches(self, rel: str, digest: str) -> bool:
+        from ..study.folder import _regular, sha256_file
+
+        path = os.path.join(self.out, *rel.split("/"))
+        try:
+            return _regular(path) and sha256_file(path) == digest
+        except OSError:
+            return False
+
+    def _is_report(self, listed: dict) -> bool:
+        from .. import io
+
+        if REPORT in listed:
+            return self._matches(REPORT, listed[REPORT])
+        try:
+            return io.read_text(self.report, 64 << 20, REPORT, within=self.out).startswith(HEADER)
+        except io.FileCheckError:
+            return False
+
+    def check(self, damaged: str = "ignore", locked: bool = False) -> list[str]:
+        """Refuse (ValueError, one line) what the report must not write into; returns the
+        relative paths ``--force`` would remove. ``locked``: the lock is this process's."""
+        from .. import io
+
+        out = self.out
+        if os.path.lexists(out) and not os.path.isdir(out):
+            raise ValueError(f"--out {out!r} is not a folder")
+        for path in (self.figures, self.report):
+            if os.path.islink(path):
+                raise ValueError(f"{path!r} is a symlink; the report never writes through a "
+                                 "link: remove it or choose another --out")
+        if os.path.lexists(self.figures) and not os.path.isdir(self.figures):
+            raise ValueError(f"{self.figures!r} is not a folder; the report draws its figures "
+                             "there: move it away or choose another --out")
+        if os.path.lexists(self.report) and not os.path.isfile(self.report):
+            raise ValueError(f"{self.report!r} is not a regular file: move it away")
+        if os.path.isdir(out) and not locked:
+            try:
+                holder = io.lock_holder(out)
+            except io.FolderLocked as e:
+                raise ValueError(str(e)) from None
+            if holder is not None:
+                raise ValueError(f"--out {out!r} is in use: {io.describe_holder(holder)}; wait "
+                                 "for it, or choose another --out")
+        rec = self._manifest(damaged)
+        listed = (rec or {}).get("files", {})
+        there = os.path.lexists(self.report)
+        if there and not (self.force or self.resume):
+            raise ValueError(f"--out {out!r} already holds a report ({REPORT}); pass --force to "
+                             "replace it, or choose another --out")
+        if there and not self._is_report(listed):
+            raise ValueError(f"{self.report!r} is not proven the report's (changed since it was "
+                             f"written, or no report); nothing was removed: move it away or "
+                             "choose another --out")
+        if self.resume and there:
+            self._check_identity(rec)
+        plan = [rel for rel in sorted(listed) if rel != REPORT
+                and os.path.lexists(os.path.join(out, *rel.split("/")))]
+        changed = [rel for rel in plan if not self._matches(rel, listed[rel])]
+        if changed and self.force:
+            raise ValueError(f"--force removes only the report's own files; changed since the "
+                             f"report drew them: {', '.join(map(repr, changed[:5]))}; nothing "
+                             "was removed: move them away or choose another --out")
+        if not (there or self.force or self.resume) and os.path.isdir(self.figures) and any(
+                n.endswith(".png") for n in os.listdir(self.figures)):
+            raise ValueError(f"{self.figures!r} holds figures but no report; the report would "
+                             "overwrite them: move them away or choose another --out")
+        return plan
+
+    def _check_identity(self, rec) -> None:
+        if rec is None:
+            raise ValueError(f"--resume: {self.out!r} has no readable {MANIFEST} recording the "
+                             "report's sizes; pass --force to replace the report")
+        old = rec["identity"]
+        differ = [f"{k} {old.get(k)!r} (asked: {v!r})" for k, v in self.identity.items()
+                  if old.get(k) != v]
+        if differ:
+            raise ValueError(f"--resume: {self.out!r} holds a report of other sizes: "
+                             f"{'; '.join(differ)}; pass --force to replace it, or choose "
+                             "another --out")
+
+    # -- holding it
+    def __enter__(self):
+        from .. import io
+        from ..study.folder import _regular, clean_leftovers
+
+        os.makedirs(self.out, exist_ok=True)
+        self._lock = io.FolderLock(self.out, command=self.command).__enter__()
+        try:
+            plan = self.check("set aside", locked=True)  # again, under the lock
+            clean_leftovers(self.out)
+            for rel in plan if self.force else []:
+                path = os.path.join(self.out, *rel.split("/"))
+                if _regular(path):
+                    os.remove(path)
+            os.makedirs(self.figures, exist_ok=True)
+            if os.path.islink(self.figures):
+                raise ValueError(f"{self.figures!r} became a symlink; nothing was written")
+        except BaseException:
+            self._lock.__exit__(None, None, None)
+            raise
+        return self
+
+    def finish(self, figures) -> None:
+        """List the report and the ``figures`` it drew (file names) in :data:`MANIFEST`."""
+        from .. import io
+        from ..study.folder import _regular, sha256_file
+
+        files = {}
+        for rel in [REPORT] + [f"figures/{n}" for n in sorted(set(figures))]:
+            path = os.path.join(self.out, *rel.split("/"))
+            if (rel == REPORT or _FIGURE.fullmatch(rel)) and _regular(path):
+                files[rel] = sha256_file(path)
+        io.atomic_text(os.path.join(self.out, MANIFEST), json.dumps(
+            {"format": MANIFEST_FORMAT, "files": files, "identity": self.identity}, indent=1,
+            sort_keys=True, allow_nan=False))
+
+    def __exit__(self, *exc):
+        self._lock.__exit__(*exc)
+        return False
