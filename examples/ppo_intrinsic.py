@@ -6,7 +6,9 @@ surrogate, GAE) trains on ``jaxim.gymnax.make("two-goals")`` wrapped by
 :class:`jaxim.rewards.IntrinsicWrapper`, with no intrinsic reward and with each of the thesis's
 IM, CM, CPM (c = -100, theta = 10) and the count bonus. Every (method, seed) pair is one agent of
 **one** ``jit(vmap(train))`` call: the method is a traced index that picks the rule with
-``lax.switch``, each parallel environment keeps its own reward state in the wrapper's state.
+``lax.switch``, each parallel environment keeps its own reward state in the wrapper's state
+(the networks are initialised before it, one agent after another: see ``init`` in
+:func:`make_train`).
 
 Reported per method, over seeds: the final return (the mean external return of the episodes
 finished in the last 20% of training, the window of docs/design.md §3.10) and the fraction of seeds whose
@@ -92,10 +94,22 @@ def make_train(cfg: Config):
     batch = cfg.num_envs * cfg.num_steps
     mb = batch // cfg.minibatches
 
-    def train(key, method):
+    def init(keys):
+        """Every agent's initial network, one agent after another: the orthogonal
+        initialiser's QR must not run batched inside a jitted program. jaxlib's CPU LAPACK
+        kernel splits a batched QR into chunks on XLA's intra-op thread pool and blocks its pool
+        thread until they finish; the actor's and the critic's QRs run at once, so on a 2-core
+        machine both pool threads block and the chunks never run (the run hangs, every thread
+        in futex_wait). One matrix per call runs inline, with the same numbers."""
+        def one(key):
+            k_net = jax.random.split(key, 3)[0]  # the key train's split gives the network
+            return net.init(k_net, jnp.zeros(world.num_states))
+
+        return jax.jit(lambda ks: jax.lax.map(one, ks))(keys)
+
+    def train(key, method, net_params):
         env = rewards.IntrinsicWrapper(base, mixed_reward(method), rewards.read_jaxim(base), rs0)
-        k_net, k_env, key = jax.random.split(key, 3)
-        net_params = net.init(k_net, jnp.zeros(world.num_states))
+        _, k_env, key = jax.random.split(key, 3)
         sched = optax.linear_schedule(cfg.lr, 0.0, cfg.num_updates * cfg.epochs * cfg.minibatches)
         tx = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm),
                          optax.adam(sched, eps=1e-5))
@@ -196,16 +210,17 @@ def make_train(cfg: Config):
                                          jax.random.split(jax.random.key(1), cfg.horizon))
         return hit
 
-    return train
+    return init, train
 
 
 def run(num_seeds: int = 8, cfg: Config = Config(), seed: int = 0):
-    """Every method x seed in one compiled call: ``(metrics, reached)`` as NumPy arrays
-    ``[methods, seeds, updates]`` and ``[methods, seeds]``."""
-    train = make_train(cfg)
+    """Every method x seed in one compiled call (after the networks' initialisation, see
+    ``init`` in :func:`make_train`): ``(metrics, reached)`` as NumPy arrays ``[methods, seeds,
+    updates]`` and ``[methods, seeds]``."""
+    init, train = make_train(cfg)
     methods = jnp.repeat(jnp.arange(len(METHODS)), num_seeds)
     keys = jax.random.split(jax.random.key(seed), len(METHODS) * num_seeds)
-    metrics, reached = jax.jit(jax.vmap(train))(keys, methods)
+    metrics, reached = jax.jit(jax.vmap(train))(keys, methods, init(keys))
     shape = (len(METHODS), num_seeds)
     metrics = {k: np.asarray(v).reshape(shape + v.shape[1:]) for k, v in metrics.items()}
     return metrics, np.asarray(reached).reshape(shape)
