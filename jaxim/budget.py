@@ -119,3 +119,33 @@ def announce(env, cfg, n_agents: int, stream=None, cost: float = 1.0) -> None:
     if steps * cost >= ANNOUNCE_STEPS:
         print(f"note: {n_agents:,} agents in {env.name}: {describe_steps(steps, cost)}",
               file=stream or sys.stderr, flush=True)
+
+
+def bootstrap_bytes(n: int) -> int:
+    """What :func:`jaxim.stats.bootstrap_interval` allocates for ``n`` values at its default
+    repetitions: ``jaxim.stats.bootstrap_bytes(n)`` where the statistics say so, else the model
+    of SciPy's vectorised BCa bootstrap, the resamples (``reps x n`` float64 values and their
+    int64 indices) and the jackknife (``n x (n - 1)`` float64 values)."""
+    from . import stats
+
+    own = getattr(stats, "bootstrap_bytes", None)
+    if own is not None:
+        return int(own(n))
+    reps = int(stats.BOOTSTRAP_REPS)
+    return 16 * reps * int(n) + 8 * int(n) * max(int(n) - 1, 0)
+
+
+def check_evaluation(eval_seeds: int, held: int = 0, available: int | None = None) -> None:
+    """Raise ``MemoryError`` if the comparison's statistics over ``eval_seeds`` runs per
+    method (a bootstrap interval of the final steps), beside the ``held`` bytes of results,
+    would not fit in ``available`` memory (default: MemAvailable), before any agent runs."""
+    available = available_memory() if available is None else available
+    need_b = bootstrap_bytes(eval_seeds)
+    if available is not None and held > available:
+        return  # the results alone do not fit: the run's own check (check) says so, in full
+    if available is not None and need_b + held > available:
+        raise MemoryError(f"the comparison's bootstrap interval over {eval_seeds:,} runs per "
+                          f"method would need about {gb(need_b)} of memory beside the "
+                          f"{gb(held)} of results it is computed from, but {gb(available)} is "
+                          "available (MemAvailable in /proc/meminfo); run fewer --eval-seeds")
+

@@ -78,9 +78,13 @@ def init(optimal_steps, *, c=thesis.C, theta: int = thesis.THETA, band=0.0, beta
     if isinstance(num_states, bool) or not isinstance(num_states, (int, np.integer)) \
             or num_states < 0:
         raise ValueError(f"num_states must be an integer >= 0, got {num_states!r}")
-    for name, v in (("c", c), ("band", band), ("beta", beta)):
-        if not isinstance(v, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(v, float))):
-            raise ValueError(f"{name} must be a finite number, got {v!r}")
+    from .engine.spec import float32_finite  # finite in float32, none flushed to zero
+
+    for name, v in (("c", c), ("band", band), ("beta", beta), ("optimal_steps", opt)):
+        if v is not None and not isinstance(v, jax.core.Tracer):
+            if not np.all(np.isfinite(np.asarray(v, float))):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
+            float32_finite(name, v)
     if not isinstance(band, jax.core.Tracer) and np.any(np.asarray(band) < 0):
         raise ValueError(f"band must be >= 0 (0 is the thesis's misachievement), got {band!r}")
     optimal = jnp.asarray(optimal_steps, jnp.float32)
@@ -92,13 +96,26 @@ def init(optimal_steps, *, c=thesis.C, theta: int = thesis.THETA, band=0.0, beta
                        visits=jnp.zeros((int(num_states),), jnp.int32))
 
 
+def _index(name: str, value, n: int):
+    """``value`` (-1 for none) as int32 indices into ``n`` entries: a concrete index outside
+    [-1, n) is a ValueError, never clamped to the last entry."""
+    if not isinstance(value, jax.core.Tracer):
+        v = np.asarray(value)
+        if v.size and (np.any(v < -1) or np.any(v >= n)):
+            raise ValueError(f"{name} must be in [-1, {n}) (-1: none), got "
+                             f"{v[(v < -1) | (v >= n)].ravel()[0].item()!r}")
+    return jnp.asarray(value, jnp.int32)
+
+
 def misachievement(rs: RewardState, tr: Transition):
     """``(reached, g, l_g)``: whether a goal was reached, its index (0 where none) and
-    ``l_g = |p*_g - p_g|`` (docs/design.md §3.5, ranged by ``band``)."""
-    goal = jnp.asarray(tr.goal, jnp.int32)
+    ``l_g = |p*_g - p_g|`` (docs/design.md §3.5, ranged by ``band``). A traced goal index out
+    of range reads p*_g as NaN (so r_i is NaN, not another goal's reward)."""
+    goal = _index("goal", tr.goal, rs.optimal.shape[-1])
     reached = goal >= 0
     g = jnp.maximum(goal, 0)
-    return reached, g, intrinsic.misachievement(rs.optimal[g], tr.steps, rs.band)
+    optimal = rs.optimal.at[g].get(mode="fill", fill_value=jnp.nan)
+    return reached, g, intrinsic.misachievement(optimal, tr.steps, rs.band)
 
 
 def im(rs: RewardState, tr: Transition):
@@ -138,7 +155,7 @@ def count(rs: RewardState, tr: Transition):
                          "rewards.init(..., num_states=N)")
     if tr.state is None:
         raise ValueError("count needs the state entered: Transition(goal, steps, state=s')")
-    s = jnp.asarray(tr.state, jnp.int32)
+    s = _index("state", tr.state, rs.visits.shape[-1])
     known = s >= 0
     idx = jnp.maximum(s, 0)
     r = intrinsic.count_reward(rs.visits[idx], rs.beta)

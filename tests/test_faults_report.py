@@ -131,7 +131,8 @@ def test_a_held_folder_is_refused(tmp_path, capsys, fake_report):
     (["--out", ""], "--out is empty"),
     (["--force", "--resume"], "exclude each other"),
 ])
-def test_bad_folders_are_one_line_exit_2(tmp_path, capsys, argv, needle):
+def test_bad_folders_are_one_line_exit_2(tmp_path, capsys, monkeypatch, argv, needle):
+    monkeypatch.chdir(tmp_path)  # an empty --out must not mean the current folder
     f = tmp_path / "file"
     f.write_text("x")
     argv = [a.replace("{file}", str(f)) for a in argv]

@@ -39,7 +39,7 @@ def _exit(argv, capsys, out):
 @pytest.mark.parametrize("extra, needle", [
     (["--methods", "count", "--beta", "1e39"], "--beta: expected a number within +-3.4e38"),
     (["--c=-1e39"], "--c: expected a number within +-3.4e38"),
-    (["--methods", "tde", "--tau", "1e-50"], "tau x episodes = 8e-50 is not a normal float32"),
+    (["--methods", "tde", "--tau", "1e-50"], "--tau 1e-50 would flush to zero in float32"),
     (["--horizon", "2147483648"], "--horizon: expected a positive integer up to 2**31 - 1"),
     (["--episodes", "100000", "--horizon", "100000"], "could pass the int32 counters"),
     (["--seed", "4294967295"], "--seed: expected an integer in [0, 2**32 - 2]"),

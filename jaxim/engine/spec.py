@@ -166,6 +166,11 @@ def float32_finite(name: str, values) -> np.ndarray:
     if big.any():
         raise ValueError(f"{name} must be within +-3.4e38 (the engine computes in float32), "
                          f"got {v[big].ravel()[0].item()!r}")
+    tiny = (v != 0) & (np.abs(v) < np.finfo(np.float32).tiny)
+    if tiny.any():
+        raise ValueError(f"{name} {v[tiny].ravel()[0].item()!r} would flush to zero in float32 "
+                         "(the engine computes in float32): give 0 or a value of at least "
+                         "1.2e-38 in magnitude")
     return v.astype(np.float32)
 
 
@@ -205,7 +210,8 @@ def validate_config(cfg: Config) -> Config:
                          "run fewer episodes or a shorter horizon")
     if not (cfg.tau > 0 and math.isfinite(cfg.tau)):
         raise ValueError(f"tau must be a positive number, got {cfg.tau!r}")
-    scale = np.float32(cfg.tau) * np.float32(cfg.episodes)
+    with np.errstate(over="ignore", under="ignore"):  # an overflow is the error below
+        scale = np.float32(cfg.tau) * np.float32(cfg.episodes)
     if not (np.isfinite(scale) and scale >= np.finfo(np.float32).tiny):
         raise ValueError(f"tau x episodes = {cfg.tau * cfg.episodes!r} is not a normal float32 "
                          "(TDE's epsilon would be NaN or stuck): tau must be within about "

@@ -78,6 +78,8 @@ class GridWorld:
         if not isinstance(layout, Layout):
             layout = parse_layout(layout)
         self.layout = layout
+        if not isinstance(name, str) or not name.isprintable():  # printed in every progress line
+            raise ValueError(f"name must be printable text, got {name!r}")
         self.name = name
         self.height, self.width = layout.shape
         target_rewards = {"T": 10.0, "t": 10.0, **(target_rewards or {})}

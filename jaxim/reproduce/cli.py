@@ -173,6 +173,9 @@ def check_args(args, sizes, argv=()):
     returns its :class:`~jaxim.reproduce.writer.ReportFolder`."""
     from .writer import ReportFolder
 
+    from ..devices import requested
+
+    requested()  # JAXIM_CPU_DEVICES readable, before anything starts
     if args.force and args.resume:
         raise ValueError("--resume and --force exclude each other")
     _folder_arg(args.out, "--out")

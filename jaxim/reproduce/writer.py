@@ -263,11 +263,11 @@ class ReportFolder:
         return rec
 
     def _matches(self, rel: str, digest: str) -> bool:
-        from ..study.folder import _regular, sha256_file
+        from ..study.folder import regular_file, sha256_file
 
         path = os.path.join(self.out, *rel.split("/"))
         try:
-            return _regular(path) and sha256_file(path) == digest
+            return regular_file(path) and sha256_file(path) == digest
         except OSError:
             return False
 
@@ -346,7 +346,7 @@ class ReportFolder:
     # -- holding it
     def __enter__(self):
         from .. import io
-        from ..study.folder import _regular, clean_leftovers
+        from ..study.folder import clean_leftovers, regular_file
 
         os.makedirs(self.out, exist_ok=True)
         self._lock = io.FolderLock(self.out, command=self.command).__enter__()
@@ -355,7 +355,7 @@ class ReportFolder:
             clean_leftovers(self.out)
             for rel in plan if self.force else []:
                 path = os.path.join(self.out, *rel.split("/"))
-                if _regular(path):
+                if regular_file(path):
                     os.remove(path)
             os.makedirs(self.figures, exist_ok=True)
             if os.path.islink(self.figures):
@@ -368,12 +368,12 @@ class ReportFolder:
     def finish(self, figures) -> None:
         """List the report and the ``figures`` it drew (file names) in :data:`MANIFEST`."""
         from .. import io
-        from ..study.folder import _regular, sha256_file
+        from ..study.folder import regular_file, sha256_file
 
         files = {}
         for rel in [REPORT] + [f"figures/{n}" for n in sorted(set(figures))]:
             path = os.path.join(self.out, *rel.split("/"))
-            if (rel == REPORT or _FIGURE.fullmatch(rel)) and _regular(path):
+            if (rel == REPORT or _FIGURE.fullmatch(rel)) and regular_file(path):
                 files[rel] = sha256_file(path)
         io.atomic_text(os.path.join(self.out, MANIFEST), json.dumps(
             {"format": MANIFEST_FORMAT, "files": files, "identity": self.identity}, indent=1,

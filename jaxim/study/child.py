@@ -65,6 +65,17 @@ def watch_parent() -> None:
         parent = int(os.environ.get(CHILD_ENV, ""))
     except ValueError:
         return
+    if parent != os.getppid():
+        try:
+            alive = parent <= 1 or os.kill(parent, 0) is None  # pid 1 never starts a study
+        except ProcessLookupError:
+            alive = False
+        except (PermissionError, OverflowError, ValueError):
+            alive = True
+        if alive:  # set by hand, or inherited: not the command that started this process
+            print(f"warning: {CHILD_ENV}={os.environ[CHILD_ENV]!r} names no parent of this "
+                  "process; it is jaxim's own variable, ignored here", file=sys.stderr)
+            return
 
     def watch():  # not SIGTERM: JAX's runtime catches it in a multi-process run
         while os.getppid() == parent:

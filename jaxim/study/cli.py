@@ -40,16 +40,65 @@ def check_args(args) -> None:
 
         try:
             load_layout_world(args.layout, args.rewards)
+            check_reward_range(args)
         except WorldFileError as e:
             raise StudyError(str(e))
     elif args.rewards is not None:
         raise StudyError("--rewards applies only to a --layout world")
     if args.relocate_every is not None and args.scenario != "relocating":
         raise StudyError("--relocate-every applies only to --scenario relocating")
+    if args.params == "thesis" and args.grid is not None:
+        raise StudyError("--grid sets the parameter study's grid, which --params thesis does not "
+                         "run (it compares the thesis's published settings): drop one of them")
+    from ..devices import requested
+
+    try:
+        requested()
+    except ValueError as e:
+        raise StudyError(str(e)) from None
     check_processes(args)
     if args.resume and args.force:
         raise StudyError("--resume and --force exclude each other")
+    check_evaluation(args)
     check_out(args)
+
+
+def check_evaluation(args) -> None:
+    """The comparison's statistics must fit in memory (:func:`jaxim.budget.check_evaluation`),
+    checked before any agent runs."""
+    from .. import budget
+    from .pipeline import _stages
+    from .spec import StudySpec
+
+    spec = StudySpec.from_args(args)[0]
+    kept = sum(budget.need(spec.world, cfg, n, None)[0] for cfg, n in _stages(spec))
+    try:  # the results are all held while the statistics are computed
+        budget.check_evaluation(spec.sizes.eval_seeds, held=kept)
+    except MemoryError as e:
+        raise StudyError(str(e)) from None
+
+
+def check_reward_range(args) -> None:
+    """A ``--layout`` world's rewards (its header's, then ``--rewards``) in the range float32
+    holds over a whole episode: none that would flush to zero, and none whose sum over the
+    horizon's steps would overflow (returns and Q values are float32 sums of rewards)."""
+    from ..engine.spec import FLOAT32_MAX, float32_finite
+    from .spec import Sizes
+    from .world import parse_rewards, read_layout_file
+
+    header, _ = read_layout_file(args.layout)
+    given = {**parse_rewards(header.get("rewards", ""), "the layout's rewards"),
+             **parse_rewards(args.rewards or "", "--rewards")}
+    horizon = args.horizon or (Sizes.quick().horizon if args.quick else thesis.HORIZON)
+    for key, v in given.items():
+        try:
+            float32_finite(f"reward {key}", v)
+        except ValueError as e:
+            raise StudyError(str(e)) from None
+        if abs(v) * (horizon + 1) > FLOAT32_MAX:
+            raise StudyError(f"reward {key}={v:g} over an episode of {horizon} steps could sum "
+                             f"past float32's 3.4e38 (returns and Q values are float32 sums): "
+                             f"give |{key}| <= {FLOAT32_MAX / (horizon + 1):.3g}")
 
 
 #: Integer arguments and their least value; all are held in int32 by the engine.
@@ -183,6 +232,8 @@ def check_out(args) -> None:
     if args.force:
         check_force_target(out)
     if args.resume and os.path.isdir(out):
+        from .replay import check_resume
+
         check_resume(args)
     if os.path.isdir(out) and not (args.resume or args.force) and has_results(out):
         raise StudyError(f"--out {out!r} already holds results; pass --resume to continue "
@@ -194,68 +245,6 @@ def check_out(args) -> None:
                              f"({', '.join(map(repr, taken[:5]))}) but no finished study; a "
                              "study would overwrite them: move them away or choose another "
                              "--out")
-
-
-#: The summary's entries (dotted: within a mapping) that say which study it is; a --resume
-#: must ask for the same values, or it would replace that study with another one's results.
-IDENTITY = ("scenario", "world", "arguments.methods", "sizes.seeds", "sizes.eval_seeds",
-            "sizes.episodes", "sizes.horizon", "sizes.grid", "seeds.study_base_seed",
-            "arguments.params", "arguments.select", "arguments.c", "arguments.beta",
-            "arguments.tau", "arguments.band", "arguments.theta", "arguments.ties")
-
-
-def _identity(summary: dict) -> dict:
-    def get(key):
-        value = summary
-        for part in key.split("."):
-            value = value.get(part) if isinstance(value, dict) else None
-        return value
-
-    return {k: get(k) for k in IDENTITY}
-
-
-def requested_identity(args) -> dict:
-    """What a summary of the study ``args`` ask for would record under :data:`IDENTITY`."""
-    import json
-
-    from .spec import StudySpec
-
-    spec, _ = StudySpec.from_args(args)
-    wanted = {"scenario": spec.name, "world": repr(spec.world),
-              "arguments": {"methods": list(spec.methods), "params": spec.settings,
-                            "select": spec.criterion, "c": spec.c, "beta": spec.beta,
-                            "tau": spec.tau, "band": spec.band, "theta": spec.theta,
-                            "ties": spec.ties},
-              "sizes": spec.sizes.as_dict(), "seeds": {"study_base_seed": spec.seed}}
-    return _identity(json.loads(json.dumps(wanted)))
-
-
-def check_resume(args) -> None:
-    """A ``--resume`` of a finished study must ask for that study (:data:`IDENTITY`), or it is
-    refused naming each difference; a ``summary.json`` that cannot be read is set aside (the
-    chunks, named by what they hold, decide what is reused)."""
-    path = os.path.join(args.out, "summary.json")
-    if not os.path.lexists(path):
-        return
-    try:
-        recorded = _identity(io.load_json(path, 64 << 20, "summary.json", within=args.out))
-    except io.FileCheckError as e:
-        if os.path.islink(path) or not os.path.isfile(path):
-            raise StudyError(f"{path!r} is not a study's summary ({e.reason}); move it away or "
-                             "choose another --out") from None
-        moved = io.set_aside(path)
-        print(f"warning: {e}; set aside as {os.path.basename(moved)!r}, the study resumes from "
-              "its chunks", file=sys.stderr)
-        return
-    wanted = requested_identity(args)
-    differ = [f"{k.split('.')[-1]} {recorded[k]!r} (asked: {wanted[k]!r})" for k in IDENTITY
-              if recorded[k] != wanted[k] and k != "world"]
-    if not differ and recorded["world"] != wanted["world"]:
-        differ = ["the world's layout or rewards"]
-    if differ:
-        shown = "; ".join(d if len(d) < 200 else d[:197] + "..." for d in differ)
-        raise StudyError(f"--resume: {args.out!r} holds another study: {shown}; resume it with "
-                         "its own arguments (--config " + path + "), or choose another --out")
 
 
 #: The longest name a study writes inside --out (chunks/chunk-<20 hex>.npz.rejected), rounded up.
@@ -346,10 +335,21 @@ def _start(parser, args) -> None:
     child.announce_joined()
 
 
+def _finished_since(out: str, started: float) -> bool:
+    """Whether ``out`` holds a summary.json written after ``started`` (this run finished)."""
+    try:
+        return os.lstat(os.path.join(out, "summary.json")).st_mtime >= started - 1
+    except OSError:
+        return False
+
+
 def _run(parser, args) -> None:
     from ..sweep import ChunkRejected
     from .pipeline import run
 
+    import time
+
+    started = time.time()
     try:
         run(args)
     except StudyError as e:
@@ -361,6 +361,10 @@ def _run(parser, args) -> None:
     except (io.FolderLocked, io.FileCheckError, FloatingPointError, MemoryError) as e:
         parser.exit(1, f"{parser.prog}: error: {e}\n")
     except OSError as e:  # a disk that filled up, a folder made read-only during the run
+        if e.filename is None and _finished_since(args.out, started):  # stdout, not --out
+            parser.exit(1, f"{parser.prog}: error: cannot print the results table "
+                           f"({e.strerror or e}); the study's results in {args.out!r} are "
+                           "complete\n")
         where = getattr(e, "filename2", None) or e.filename or args.out
         parser.exit(1, f"{parser.prog}: error: cannot write {where!r}: "
                        f"{e.strerror or e}; finished chunks are kept: fix it and run again "

@@ -73,11 +73,15 @@ def _is_png(path: str) -> bool:
         os.close(fd)
 
 
-def _regular(path: str) -> bool:
+def regular_file(path: str) -> bool:
+    """Whether ``path`` is a regular file itself (a link to one is not)."""
     try:
         return stat.S_ISREG(os.lstat(path).st_mode)
     except OSError:
         return False
+
+
+_regular = regular_file
 
 
 def sha256_file(path: str) -> str:

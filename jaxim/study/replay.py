@@ -1,4 +1,5 @@
-"""``--config SUMMARY_JSON``: a recorded study's arguments replayed as a command line.
+"""``--config SUMMARY_JSON``: a recorded study's arguments replayed as a command line; and
+``--resume``'s check that a finished study in ``--out`` is the one asked for.
 
 The recorded arguments are turned back into flags and parsed by the study's own parser, before
 the flags given on the command line (which win), so a replayed value passes exactly the checks
@@ -12,12 +13,21 @@ compilation cache's folder (a setting of the machine, not of the study).
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 
 from .. import io
+from .folder import StudyError
 
 #: Recorded arguments never replayed (see the module docstring).
 NOT_REPLAYED = ("config", "out", "resume", "force", "coordinator", "num_processes", "process_id",
                 "layout", "compile_cache")
+#: Recorded arguments of the recorded world, left behind when the command line names another
+#: world (``--rewards`` belongs to a ``--layout`` world, ``--relocate-every`` to the relocating
+#: one).
+WORLD_ONLY = ("scenario", "rewards", "relocate_every")
+#: Options that are no argument of a study (they print and exit): never in a recorded study.
+NOT_ARGUMENTS = ("help", "version")
 #: The largest summary.json read for its arguments.
 MAX_CONFIG_BYTES = 64 << 20
 
@@ -82,7 +92,7 @@ def config_argv(parser, argv: list) -> list:
     except ValueError as e:
         parser.error(f"{where} {e}")
     actions = {a.dest: a for a in parser._actions if a.option_strings}
-    unknown = sorted(set(recorded) - set(actions))
+    unknown = sorted(set(recorded) - set(actions) | set(recorded) & set(NOT_ARGUMENTS))
     if unknown:
         parser.error(f"{where} records unknown arguments {unknown}")
     if recorded.get("layout") and not (_given(argv, "--layout") or _given(argv, "--scenario")):
@@ -92,7 +102,7 @@ def config_argv(parser, argv: list) -> list:
     world_given = _given(argv, "--layout") or _given(argv, "--scenario")
     front = []
     for name, value in recorded.items():
-        if name in NOT_REPLAYED or (name == "scenario" and world_given):
+        if name in NOT_REPLAYED or (name in WORLD_ONLY and world_given):
             continue
         action = actions[name]
         try:
@@ -107,3 +117,66 @@ def config_argv(parser, argv: list) -> list:
             parser.error(f"{where} records {action.option_strings[-1]} {value!r}: {e}")
         front += tokens
     return front + list(argv)
+
+
+# ----------------------------------------------------------------------------- --resume
+#: The summary's entries (dotted: within a mapping) that say which study it is; a --resume
+#: must ask for the same values, or it would replace that study with another one's results.
+IDENTITY = ("scenario", "world", "arguments.methods", "sizes.seeds", "sizes.eval_seeds",
+            "sizes.episodes", "sizes.horizon", "sizes.grid", "seeds.study_base_seed",
+            "arguments.params", "arguments.select", "arguments.c", "arguments.beta",
+            "arguments.tau", "arguments.band", "arguments.theta", "arguments.ties")
+
+
+def _identity(summary: dict) -> dict:
+    def get(key):
+        value = summary
+        for part in key.split("."):
+            value = value.get(part) if isinstance(value, dict) else None
+        return value
+
+    return {k: get(k) for k in IDENTITY}
+
+
+def requested_identity(args) -> dict:
+    """What a summary of the study ``args`` ask for would record under :data:`IDENTITY`."""
+    import json
+
+    from .spec import StudySpec
+
+    spec, _ = StudySpec.from_args(args)
+    wanted = {"scenario": spec.name, "world": repr(spec.world),
+              "arguments": {"methods": list(spec.methods), "params": spec.settings,
+                            "select": spec.criterion, "c": spec.c, "beta": spec.beta,
+                            "tau": spec.tau, "band": spec.band, "theta": spec.theta,
+                            "ties": spec.ties},
+              "sizes": spec.sizes.as_dict(), "seeds": {"study_base_seed": spec.seed}}
+    return _identity(json.loads(json.dumps(wanted)))
+
+
+def check_resume(args) -> None:
+    """A ``--resume`` of a finished study must ask for that study (:data:`IDENTITY`), or it is
+    refused naming each difference; a ``summary.json`` that cannot be read is set aside (the
+    chunks, named by what they hold, decide what is reused)."""
+    path = os.path.join(args.out, "summary.json")
+    if not os.path.lexists(path):
+        return
+    try:
+        recorded = _identity(io.load_json(path, 64 << 20, "summary.json", within=args.out))
+    except io.FileCheckError as e:
+        if os.path.islink(path) or not os.path.isfile(path):
+            raise StudyError(f"{path!r} is not a study's summary ({e.reason}); move it away or "
+                             "choose another --out") from None
+        moved = io.set_aside(path)
+        print(f"warning: {e}; set aside as {os.path.basename(moved)!r}, the study resumes from "
+              "its chunks", file=sys.stderr)
+        return
+    wanted = requested_identity(args)
+    differ = [f"{k.split('.')[-1]} {recorded[k]!r} (asked: {wanted[k]!r})" for k in IDENTITY
+              if recorded[k] != wanted[k] and k != "world"]
+    if not differ and recorded["world"] != wanted["world"]:
+        differ = ["the world's layout or rewards"]
+    if differ:
+        shown = "; ".join(d if len(d) < 200 else d[:197] + "..." for d in differ)
+        raise StudyError(f"--resume: {args.out!r} holds another study: {shown}; resume it with "
+                         "its own arguments (--config " + path + "), or choose another --out")
