@@ -170,3 +170,18 @@ def test_a_full_stdout_is_not_a_failed_write_of_the_results(tmp_path):
     assert done.returncode == 1 and "results in" in done.stderr and "complete" in done.stderr
     assert "--resume" not in done.stderr.splitlines()[-1]
     assert (tmp_path / "o" / "summary.json").exists()
+
+
+def test_an_action_out_of_range_is_an_error_and_relocate_every_an_int32():
+    import jax
+
+    world = jaxim.make("market")
+    state = world.reset(jax.random.key(0))
+    with pytest.raises(ValueError, match=r"action must be in \[0, 10\)"):
+        world.step(state, 10, jax.random.key(1))
+    world.step(state, 9, jax.random.key(1))  # the market's pick-up
+    with pytest.raises(ValueError, match=r"action must be in \[0, 9\)"):
+        jaxim.make("gridworld").step(jaxim.make("gridworld").reset(jax.random.key(0)), 9,
+                                     jax.random.key(1))
+    with pytest.raises(ValueError, match="up to 2\\*\\*31 - 1"):
+        jaxim.make("relocating", relocate_every=2**40)

@@ -103,8 +103,9 @@ class GridWorld:
                                  "in size: the engine computes in float32)")
         if relocate_every is not None:
             if isinstance(relocate_every, bool) or not isinstance(relocate_every, (int, np.integer)) \
-                    or relocate_every < 1:
-                raise ValueError(f"relocate_every must be a positive integer, got {relocate_every!r}")
+                    or not 1 <= relocate_every <= 2**31 - 1:  # an int32 counter
+                raise ValueError(f"relocate_every must be a positive integer up to 2**31 - 1, "
+                                 f"got {relocate_every!r}")
             if list(layout.targets) != ["T"] or layout.is_market:
                 raise ValueError("a relocating world needs exactly one target 'T' and no other "
                                  "terminal (no 't', no fruits or merchants)")
@@ -180,6 +181,10 @@ class GridWorld:
 
         ``key`` (a ``jax.random`` key) is used only for the relocation draw.
         """
+        if not isinstance(action, jax.core.Tracer) and np.any(
+                (np.asarray(action) < 0) | (np.asarray(action) >= self.num_actions)):
+            raise ValueError(f"action must be in [0, {self.num_actions}) in {self.name!r}, got "
+                             f"{action!r}")
         action = jnp.asarray(action, jnp.int32)
         moves = jnp.asarray(MOVES)
         move = moves[jnp.clip(action, 0, 8)] * (action != PICK)
