@@ -193,6 +193,11 @@ CLUSTER_VARIABLES = {"SLURM": ("SLURM_JOB_ID", "SLURM_STEP_NODELIST", "SLURM_NTA
                      "Open MPI": ("OMPI_MCA_orte_hnp_uri",)}
 
 
+#: Seconds without a heartbeat after which the runtime declares a process of the study gone
+#: (JAX's default, 100 s, left the others waiting that long before saying anything).
+HEARTBEAT_TIMEOUT_S = 10
+
+
 def initialize(coordinator: str | None = None, num_processes: int | None = None,
                process_id: int | None = None, timeout_s: float | None = None) -> None:
     """Join (or, as process 0, start) a multi-process JAX runtime with gloo CPU collectives.
@@ -213,7 +218,8 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
             wait_for_coordinator(coordinator, timeout_s)
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes,
-                               process_id=process_id, initialization_timeout=int(timeout_s))
+                               process_id=process_id, initialization_timeout=int(timeout_s),
+                               heartbeat_timeout_seconds=HEARTBEAT_TIMEOUT_S)
 
 
 def detected_cluster(environ=None) -> str | None:
@@ -297,7 +303,16 @@ def describe() -> str:
 
 #: What the runtime's error says when a collective lost a peer process (gloo's TCP pairs).
 _LOST_PEER = ("Connection closed by peer", "Connection reset by peer", "Broken pipe",
-              "heartbeat", "unhealthy")
+              "heartbeat", "unhealthy", "DEADLINE_EXCEEDED")
+
+
+def peer_in(text: str) -> str | None:
+    """``process N`` where the runtime's ``text`` names the task it lost (``/task:N``)."""
+    import re
+
+    m = re.search(r"task:(\d+)", text) or re.search(r"stopped sending heartbeats\):\s*(\d+)",
+                                                    text)
+    return f"process {m.group(1)}" if m else None
 
 
 def lost_peer(error: BaseException) -> str | None:
@@ -307,14 +322,19 @@ def lost_peer(error: BaseException) -> str | None:
     text = str(error)
     if not isinstance(error, RuntimeError) or not any(m in text for m in _LOST_PEER):
         return None
+    peer = peer_in(text)
     try:
         import jax
 
         me = f"process {jax.process_index()} of {jax.process_count()}"
+        if peer is None and jax.process_count() == 2:  # the one other process
+            peer = f"process {1 - jax.process_index()}"
     except Exception:  # the runtime may be past answering
         me = "this process"
     first = next((ln.strip() for ln in text.splitlines() if ln.strip()), text)[:200]
+    named = f"it was {peer}: " if peer else ""
     return (f"{me}: another process of this study stopped in the middle of the run ({first}); "
+            f"{named}"
             "see that process's own output for why, then start every process again with "
             "--resume (the finished chunks are kept)")
 

@@ -130,6 +130,13 @@ def explain(args, rc: int, joined: bool, log: list[str], timeout_s: float) -> st
         return (f"{me}: lost the coordinator at {address} (process 0) in the middle of the "
                 f"run{said}; see process 0's own output for why, then start every process "
                 "again with --resume (the finished chunks are kept)")
+    from ..distributed import peer_in
+
+    peer = peer_in(" ".join(log))
+    if peer is not None:
+        return (f"{me}: another process of this study stopped in the middle of the run"
+                f"{said}; it was {peer}: see that process's own output for why, then start "
+                "every process again with --resume (the finished chunks are kept)")
     return (f"{me}: the runtime ended this process in the middle of the run{said}; another "
             "process of this study may have stopped: see each one's output, then start every "
             "process again with --resume (the finished chunks are kept)")
@@ -146,6 +153,7 @@ class _Relay:
         self.said = False  # the child printed its own closing line (an error, "stopped")
         self.joined = threading.Event()
         self.dump = False  # after "Fatal Python error": the dying process's thread dump
+        self.more = False  # inside a runtime message that continues on the next lines
         self.thread = threading.Thread(target=self._run, daemon=True, name="jaxim-relay")
         self.thread.start()
 
@@ -171,9 +179,14 @@ class _Relay:
             return
         if _DYING.match(line):
             self.dump = True
-        if not self.show_all and (self.dump or _RUNTIME_LINE.match(line)):
+        runtime = _RUNTIME_LINE.match(line)
+        if self.more and not runtime and (line.startswith(("== ", f"{self.prog}: ", "   ["))):
+            self.more = False  # the study's own output again
+        if not self.show_all and (self.dump or runtime or self.more):
             self.log.append(line.rstrip("\r\n"))
             del self.log[:-400]
+            if runtime:  # a message that goes on below (the tasks it lost, one a line)
+                self.more = line.rstrip().endswith(":")
             return
         if line.startswith(f"{self.prog}: "):
             self.said = True
