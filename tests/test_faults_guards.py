@@ -102,6 +102,7 @@ def test_the_bootstrap_is_counted_before_any_agent_runs(tmp_path, capsys, monkey
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow  # a study in a subprocess
 @pytest.mark.parametrize("value", ["abc", "-1"])
 def test_a_bad_device_switch_is_one_line(tmp_path, value):
     env = {**os.environ, "JAXIM_CPU_DEVICES": value, "PYTHONPATH": ROOT}
@@ -152,6 +153,7 @@ def test_a_control_character_in_a_layout_name_is_refused(layout, tmp_path, capsy
         jaxim.make_from_layout(LAYOUT.split("\n", 1)[1], name="a\x1bb")
 
 
+@pytest.mark.slow  # a study in a subprocess
 def test_a_stray_child_variable_runs_the_study(tmp_path):
     env = {**os.environ, "JAXIM_STUDY_CHILD": "1", "PYTHONPATH": ROOT}
     done = subprocess.run([sys.executable, "-m", "jaxim.study", *QUICK, "--quiet",
@@ -161,6 +163,7 @@ def test_a_stray_child_variable_runs_the_study(tmp_path):
     assert (tmp_path / "o" / "summary.json").exists()
 
 
+@pytest.mark.slow  # a study in a subprocess
 def test_a_full_stdout_is_not_a_failed_write_of_the_results(tmp_path):
     env = {**os.environ, "PYTHONPATH": ROOT}
     with open("/dev/full", "w") as full:

@@ -39,6 +39,7 @@ def _env():
     return {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
 
 
+@pytest.mark.slow  # 40 networks' initialisation in a subprocess
 def test_the_networks_are_initialised_without_a_batched_qr_and_the_same_numbers(tmp_path):
     """Five agents x eight seeds, as the documented run: a hang is a timeout, not a stuck
     suite."""
