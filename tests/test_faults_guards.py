@@ -188,3 +188,10 @@ def test_an_action_out_of_range_is_an_error_and_relocate_every_an_int32():
                                      jax.random.key(1))
     with pytest.raises(ValueError, match="up to 2\\*\\*31 - 1"):
         jaxim.make("relocating", relocate_every=2**40)
+
+
+def test_the_api_refuses_a_world_reward_that_flushes_to_zero():
+    with pytest.raises(ValueError, match="flush to zero"):
+        jaxim.make_from_layout(LAYOUT.split("\n", 1)[1], target_rewards={"T": 1e-50})
+    with pytest.raises(ValueError, match="flush to zero"):
+        jaxim.make("gridworld", wall_reward=-1e-45)

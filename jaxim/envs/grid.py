@@ -101,6 +101,9 @@ class GridWorld:
             if not ok:  # the engine computes in float32: a larger number would become inf
                 raise ValueError(f"{what} must be a finite number, got {v!r} (at most 3.4e38 "
                                  "in size: the engine computes in float32)")
+            if float(v) != 0 and abs(float(v)) < float(np.finfo(np.float32).tiny):
+                raise ValueError(f"{what} {v!r} would flush to zero in float32: give 0 or at "
+                                 "least 1.2e-38 in size")
         if relocate_every is not None:
             if isinstance(relocate_every, bool) or not isinstance(relocate_every, (int, np.integer)) \
                     or not 1 <= relocate_every <= 2**31 - 1:  # an int32 counter
