@@ -167,7 +167,13 @@ def check_resume(args) -> None:
         if os.path.islink(path) or not os.path.isfile(path):
             raise StudyError(f"{path!r} is not a study's summary ({e.reason}); move it away or "
                              "choose another --out") from None
-        moved = io.set_aside(path)
+        if args.process_id:  # process 0 alone moves files (the others see the same folder)
+            return
+        try:
+            moved = io.set_aside(path)
+        except OSError as err:
+            raise StudyError(f"{e}; it cannot be set aside ({err.strerror}): move it away") \
+                from None
         print(f"warning: {e}; set aside as {os.path.basename(moved)!r}, the study resumes from "
               "its chunks", file=sys.stderr)
         return
