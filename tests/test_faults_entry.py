@@ -11,7 +11,6 @@ import os
 import shutil
 import signal
 import tracemalloc
-import warnings
 import zipfile
 
 import numpy as np
