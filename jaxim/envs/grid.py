@@ -83,6 +83,8 @@ class GridWorld:
         if not isinstance(layout, Layout):
             layout = parse_layout(layout)
         self.layout = layout
+        if not isinstance(name, str) or not name.isprintable():  # printed in every progress line
+            raise ValueError(f"name must be printable text, got {name!r}")
         self.name = name
         self.height, self.width = layout.shape
         target_rewards = {"T": 10.0, "t": 10.0, **(target_rewards or {})}
@@ -104,10 +106,14 @@ class GridWorld:
             if not ok:  # the engine computes in float32: a larger number would become inf
                 raise ValueError(f"{what} must be a finite number, got {v!r} (at most 3.4e38 "
                                  "in size: the engine computes in float32)")
+            if float(v) != 0 and abs(float(v)) < float(np.finfo(np.float32).tiny):
+                raise ValueError(f"{what} {v!r} would flush to zero in float32: give 0 or at "
+                                 "least 1.2e-38 in size")
         if relocate_every is not None:
             if isinstance(relocate_every, bool) or not isinstance(relocate_every, (int, np.integer)) \
-                    or relocate_every < 1:
-                raise ValueError(f"relocate_every must be a positive integer, got {relocate_every!r}")
+                    or not 1 <= relocate_every <= 2**31 - 1:  # an int32 counter
+                raise ValueError(f"relocate_every must be a positive integer up to 2**31 - 1, "
+                                 f"got {relocate_every!r}")
             if list(layout.targets) != ["T"] or layout.is_market:
                 raise ValueError("a relocating world needs exactly one target 'T' and no other "
                                  "terminal (no 't', no fruits or merchants)")
@@ -190,6 +196,10 @@ class GridWorld:
 
         ``key`` (a ``jax.random`` key) is used only for the relocation draw.
         """
+        if not isinstance(action, jax.core.Tracer) and np.any(
+                (np.asarray(action) < 0) | (np.asarray(action) >= self.num_actions)):
+            raise ValueError(f"action must be in [0, {self.num_actions}) in {self.name!r}, got "
+                             f"{action!r}")
         action = jnp.asarray(action, jnp.int32)
         moves = jnp.asarray(MOVES)
         move = moves[jnp.clip(action, 0, 8)] * (action != PICK)

@@ -40,16 +40,65 @@ def check_args(args) -> None:
 
         try:
             load_layout_world(args.layout, args.rewards)
+            check_reward_range(args)
         except WorldFileError as e:
             raise StudyError(str(e))
     elif args.rewards is not None:
         raise StudyError("--rewards applies only to a --layout world")
     if args.relocate_every is not None and args.scenario != "relocating":
         raise StudyError("--relocate-every applies only to --scenario relocating")
+    if args.params == "thesis" and args.grid is not None:
+        raise StudyError("--grid sets the parameter study's grid, which --params thesis does not "
+                         "run (it compares the thesis's published settings): drop one of them")
+    from ..devices import requested
+
+    try:
+        requested()
+    except ValueError as e:
+        raise StudyError(str(e)) from None
     check_processes(args)
     if args.resume and args.force:
         raise StudyError("--resume and --force exclude each other")
+    check_evaluation(args)
     check_out(args)
+
+
+def check_evaluation(args) -> None:
+    """The comparison's statistics must fit in memory (:func:`jaxim.budget.check_evaluation`),
+    checked before any agent runs."""
+    from .. import budget
+    from .pipeline import _stages
+    from .spec import StudySpec
+
+    spec = StudySpec.from_args(args)[0]
+    kept = sum(budget.need(spec.world, cfg, n, None)[0] for cfg, n in _stages(spec))
+    try:  # the results are all held while the statistics are computed
+        budget.check_evaluation(spec.sizes.eval_seeds, held=kept)
+    except MemoryError as e:
+        raise StudyError(str(e)) from None
+
+
+def check_reward_range(args) -> None:
+    """A ``--layout`` world's rewards (its header's, then ``--rewards``) in the range float32
+    holds over a whole episode: none that would flush to zero, and none whose sum over the
+    horizon's steps would overflow (returns and Q values are float32 sums of rewards)."""
+    from ..engine.spec import FLOAT32_MAX, float32_finite
+    from .spec import Sizes
+    from .world import parse_rewards, read_layout_file
+
+    header, _ = read_layout_file(args.layout)
+    given = {**parse_rewards(header.get("rewards", ""), "the layout's rewards"),
+             **parse_rewards(args.rewards or "", "--rewards")}
+    horizon = args.horizon or (Sizes.quick().horizon if args.quick else thesis.HORIZON)
+    for key, v in given.items():
+        try:
+            float32_finite(f"reward {key}", v)
+        except ValueError as e:
+            raise StudyError(str(e)) from None
+        if abs(v) * (horizon + 1) > FLOAT32_MAX:
+            raise StudyError(f"reward {key}={v:g} over an episode of {horizon} steps could sum "
+                             f"past float32's 3.4e38 (returns and Q values are float32 sums): "
+                             f"give |{key}| <= {FLOAT32_MAX / (horizon + 1):.3g}")
 
 
 #: Integer arguments and their least value; all are held in int32 by the engine.
@@ -182,6 +231,10 @@ def check_out(args) -> None:
                          f"{io.describe_holder(holder)}; wait for it, or choose another --out")
     if args.force:
         check_force_target(out)
+    if args.resume and os.path.isdir(out):
+        from .replay import check_resume
+
+        check_resume(args)
     if os.path.isdir(out) and not (args.resume or args.force) and has_results(out):
         raise StudyError(f"--out {out!r} already holds results; pass --resume to continue "
                          "them or --force to overwrite them")
@@ -282,11 +335,22 @@ def _start(parser, args) -> None:
     child.announce_joined()
 
 
+def _finished_since(out: str, started: float) -> bool:
+    """Whether ``out`` holds a summary.json written after ``started`` (this run finished)."""
+    try:
+        return os.lstat(os.path.join(out, "summary.json")).st_mtime >= started - 1
+    except OSError:
+        return False
+
+
 def _run(parser, args) -> None:
     from ..sweep import ChunkRejected
     from .layouts import run_from_args
     from .pipeline import run
 
+    import time
+
+    started = time.time()
     try:
         (run_from_args if getattr(args, "layouts", None) else run)(args)
     except StudyError as e:
@@ -298,6 +362,10 @@ def _run(parser, args) -> None:
     except (io.FolderLocked, io.FileCheckError, FloatingPointError, MemoryError) as e:
         parser.exit(1, f"{parser.prog}: error: {e}\n")
     except OSError as e:  # a disk that filled up, a folder made read-only during the run
+        if e.filename is None and _finished_since(args.out, started):  # stdout, not --out
+            parser.exit(1, f"{parser.prog}: error: cannot print the results table "
+                           f"({e.strerror or e}); the study's results in {args.out!r} are "
+                           "complete\n")
         where = getattr(e, "filename2", None) or e.filename or args.out
         parser.exit(1, f"{parser.prog}: error: cannot write {where!r}: "
                        f"{e.strerror or e}; finished chunks are kept: fix it and run again "
