@@ -23,12 +23,13 @@ __all__ = ["GridWorld", "make", "make_from_layout", "__version__"]
 
 
 def __getattr__(name: str):
-    if name in _NAMES:
-        value = getattr(importlib.import_module(f".{_NAMES[name]}", __name__), name)
-    elif name in SUBMODULES:
-        value = importlib.import_module(f".{name}", __name__)
-    else:
+    if name not in _NAMES and name not in SUBMODULES:
         raise AttributeError(f"module 'jaxim' has no attribute {name!r}")
+    # lazy: the package's front door (PEP 562): import jaxim imports no JAX and leaves its
+    # configuration to the user (tests/test_devices.py checks)
+    value = importlib.import_module(f".{_NAMES.get(name, name)}", __name__)
+    if name in _NAMES:
+        value = getattr(value, name)
     globals()[name] = value  # later lookups skip this function
     return value
 

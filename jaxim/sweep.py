@@ -14,11 +14,14 @@ with the grid flattened into the engine's agent axis).
 from __future__ import annotations
 
 import os
+import warnings
 from typing import Callable
 
+import jax
 import numpy as np
+from jax.experimental import multihost_utils
 
-from . import engine, io
+from . import budget, engine, io
 from .envs.grid import GridWorld
 from .io import chunks
 # the chunk store's names, importable from here too
@@ -93,8 +96,6 @@ def run_grid(env: GridWorld, method: str = "sarsa", *, epsilon=(0.1,), alpha=(0.
     saved there and reused when the same call is asked for again (resume). Agents that cannot
     learn (``alpha = 0``) are identical for every gamma: they run once and are copied (exact).
     """
-    from . import budget
-
     if not isinstance(env, GridWorld):
         raise TypeError(f"run_grid needs a world (jaxim.make('gridworld'), say), got {env!r}")
     m = engine.resolve_method(method, td)
@@ -144,8 +145,6 @@ def run_agents(env: GridWorld, cfg: engine.Config, params: engine.Params, *,
     with a :class:`ChunkRejected` warning naming it, set aside as ``*.rejected`` and recomputed;
     to stop instead, make the warning an error (``warnings.simplefilter("error",
     ChunkRejected)``, as the study's ``--strict`` does): the file is then left as it is."""
-    from . import budget
-
     devices = tuple(devices or engine.default_devices())
     budget.check_fits(env, cfg, len(params.seed), max_batch, what="this run",
                       state=engine.spec.state_bytes(env, cfg))
@@ -197,10 +196,6 @@ def _cached(path: str, load: Callable):
     collective, so every process must take the same decision: use it, compute it, or stop
     because a rejected chunk's warning is an error) and its answer is broadcast; the folder
     must then be one every process can read (one machine, or a shared disk)."""
-    import warnings
-
-    import jax
-
     res, refused, decision = None, None, _COMPUTE
     if os.path.exists(path) and io.is_main_process():
         try:
@@ -213,8 +208,6 @@ def _cached(path: str, load: Callable):
             else:
                 os.replace(path, path + ".rejected")
     if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
-
         decision = int(multihost_utils.broadcast_one_to_all(np.array(decision, np.int32)))
     if decision == _STOP:
         raise refused or ChunkRejected(path, "process 0 refused it")

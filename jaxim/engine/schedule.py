@@ -8,6 +8,7 @@ import time
 
 import jax
 import numpy as np
+from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from .. import budget
@@ -186,7 +187,5 @@ def _call(fn, mesh, config: Config, local_params: Params, queue) -> dict:
     if not config.return_q:  # computed (one compile serves both), not brought to the host
         out = {k: v for k, v in out.items() if k != "q"}
     if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
-
         out = multihost_utils.process_allgather(out, tiled=True)
     return jax.device_get(out)

@@ -23,6 +23,8 @@ __all__ = sorted(_MODULE_OF)
 def __getattr__(name: str):
     if name not in _MODULE_OF:
         raise AttributeError(f"module 'jaxim.envs' has no attribute {name!r}")
+    # lazy: the front door of the worlds (PEP 562): reading a layout imports no JAX, the step
+    # and the registry do (tests/test_worlds.py checks)
     value = getattr(importlib.import_module(f".{_MODULE_OF[name]}", __name__), name)
     globals()[name] = value
     return value

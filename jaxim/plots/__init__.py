@@ -25,6 +25,7 @@ import numpy as np  # noqa: E402
 from matplotlib import ticker  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
+from ..io import atomic_write  # noqa: E402
 from ..stats import mean_ci  # noqa: E402
 from ..setting import setting_text  # noqa: E402
 from .parallel import batch, deferrable  # noqa: E402,F401  (plots.batch(): figures on every core)
@@ -86,8 +87,6 @@ def save_figure(fig, path, fits=None):
     drawing pass), unless ``fits`` lists the artists that could reach past a page laid out
     for them and every one of them lies on it."""
     if path is not None:
-        from ..io import atomic_write
-
         tight = fits is None or not on_page(fig, fits)
         kw = {"bbox_inches": "tight"} if tight else {}
         atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png", **kw))

@@ -26,11 +26,17 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import functools
+import importlib
+import inspect
 import os
 import pickle
 import subprocess
 import sys
 import tempfile
+import threading
+import time
+
+import matplotlib
 
 _QUEUE: contextvars.ContextVar = contextvars.ContextVar("jaxim_figure_queue", default=None)
 
@@ -51,8 +57,6 @@ def deferrable(fn):
 
 
 def _path_of(fn, args, kwargs):
-    import inspect
-
     bound = inspect.signature(fn).bind_partial(*args, **kwargs)
     return bound.arguments.get("path")
 
@@ -68,16 +72,16 @@ def _portable(job) -> bytes | None:
 
 
 def _run(job) -> None:
-    import importlib
-
     module, qualname, args, kwargs = job
-    fn = importlib.import_module(module)
+    fn = importlib.import_module(module)  # lazy: a job names its function's module (a worker's too)
     for part in qualname.split("."):
         fn = getattr(fn, part)
     fn(*args, **kwargs)
 
 
 def _default_workers() -> int:
+    # lazy: a figure worker runs this file as a script (runpy.run_path, see _WORKER), where a
+    # relative import at the top has no package to resolve against
     from ..devices import usable_cores
 
     return usable_cores()
@@ -113,8 +117,6 @@ def draw_all(jobs: list, workers: int) -> None:
     remove_stale_folders()
     folder = _make_folder()
     try:
-        import matplotlib
-
         rc = {k: v for k, v in matplotlib.rcParams.items() if k != "backend"}
         with open(os.path.join(folder, "jobs.pkl"), "wb") as f:
             pickle.dump((rc, sys.path, [p for p in payloads if p is not None]), f)
@@ -247,9 +249,6 @@ def _die_with(parent: int, folder: str, interval: float = 0.1) -> None:
     """End this process (at once, mid-figure) as soon as ``parent`` is no longer its parent:
     a study killed by a signal leaves no worker writing into its folder. The jobs ``folder``
     the parent can no longer remove goes too (only the names :func:`draw_all` writes there)."""
-    import threading
-    import time
-
     def orphaned():
         try:
             _remove_folder(folder)
@@ -272,8 +271,6 @@ def _worker(folder: str, parent: int | None = None) -> None:
     and import path, then jobs until none is left."""
     if parent is not None:
         _die_with(parent, folder)
-    import matplotlib
-
     matplotlib.use("Agg")
     with open(os.path.join(folder, "jobs.pkl"), "rb") as f:
         rc, path, payloads = pickle.load(f)  # each job pickled once, by _portable

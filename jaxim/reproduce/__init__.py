@@ -18,7 +18,7 @@ written atomically.
 
 Modules by role: :mod:`.rules` and :mod:`.claims` (the verdict rules, pure), :mod:`.verdicts`
 (what a rule returns, shared curve measures), :mod:`.findings` (the findings as data, and judging
-them), :mod:`.evidence` (the arrays they read), :mod:`.runner`
+them), :mod:`.evidence` (the arrays they read, and the runner's view a check reads), :mod:`.runner`
 (running and memoising the experiments, the compared settings), :mod:`.figures` and
 :mod:`.sections` (figures, sensitivity and future work), :mod:`.picks` (chosen against
 published settings, the aggregate across worlds), :mod:`.robustness` (the checks behind the

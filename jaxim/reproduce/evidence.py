@@ -1,14 +1,18 @@
 """The arrays the findings read: :class:`Evidence`, a view of a runner that fetches each
 finding's runs by world, settings source and method (memoised in the runner), the c sweep of
-Fig 4.7, each episode's BFS optimum and the parameter study's per-cell convergence."""
+Fig 4.7, each episode's BFS optimum and the parameter study's per-cell convergence; and
+:class:`CheckRunner`, the view of a runner that a robustness check (other layouts, seeds or
+precision) reads its runs from."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from .. import thesis
+from ..study.select import converged_runs, episode_optimum
 from ..study.spec import scheduled_epsilon
 from .figures import FIG47
+from .runner import COMPARISON_SEED, _study_run
 from .verdicts import final_mean
 
 #: The constants of the report's c sweep (§5.3): Fig 4.7's two and their neighbours.
@@ -75,8 +79,6 @@ class Evidence:
 
     def optimum(self, scen, res):
         """``[runs, E]``: each episode's BFS optimum (jaxim.study.select.episode_optimum)."""
-        from ..study.select import episode_optimum
-
         return episode_optimum(self.env(scen), res.terminal, getattr(res, "target_cell", None))
 
     def study(self, scen, method="sarsa"):
@@ -86,14 +88,10 @@ class Evidence:
         res = self.runner.studies.get(scen)
         if res is not None and method in res.grids:
             return res.grids[method]
-        from .runner import _study_run
-
         return _study_run(self.runner, self.sizes, scen, [method]).grids[method]
 
     def converged(self, scen, method="sarsa"):
         """``(converged [epsilon, alpha, gamma, seed] bool, axes)`` of the study on ``scen``."""
-        from ..study.select import converged_runs, episode_optimum
-
         g = self.study(scen, method)
         axes = {k: list(v) for k, v in g.axes.items() if k != "seed"}
         steps, term = np.asarray(g.steps), np.asarray(g.terminal)
@@ -105,3 +103,57 @@ class Evidence:
             p = episode_optimum(self.env(scen), t, None if tc is None else np.asarray(tc)[idx])
             out[idx] = converged_runs(steps[idx], t, p)
         return out, axes
+
+
+class CheckRunner:
+    """A view of a :class:`~jaxim.reproduce.runner.Runner` whose worlds are the variants in
+    ``layouts`` (world -> variant name; others the default) or the layout texts in ``texts``
+    (world -> text, e.g. sampled from the thesis's sentences; ``tag`` names them in the progress
+    lines) and whose comparisons run on
+    ``seeds`` (world -> seeds; others the runner's), from ``base_seed`` (None: the runner's
+    comparison seed) and in ``precision`` (world -> "float32" or "float64"; others the
+    runner's). Runs are memoised in the runner; ``studies`` are the runner's."""
+
+    def __init__(self, runner, layouts=None, seeds=None, precision=None, base_seed=None,
+                 texts=None, tag=""):
+        self.runner, self.layouts, self.seeds = runner, dict(layouts or {}), dict(seeds or {})
+        self.texts, self.tag = dict(texts or {}), tag
+        self.precision = dict(precision or {})
+        self.base_seed = base_seed
+        self.sizes = runner.sizes
+        self.studies = runner.studies
+
+    def _kw(self, scen, env_kw):
+        kw = dict(env_kw or {})
+        if scen in self.layouts:
+            kw["variant"] = self.layouts[scen]
+        if scen in self.texts:
+            kw["layout"] = self.texts[scen]
+        return kw
+
+    def env(self, scen, **kw):
+        return self.runner.env(scen, **self._kw(scen, kw))
+
+    def seeds_for(self, scen):
+        return self.seeds.get(scen, self.runner.seeds_for(scen))
+
+    def grid(self, scen, method, epsilon, alpha, gamma, seeds, *, env_kw=None, **kw):
+        if scen in self.precision:
+            kw["precision"] = self.precision[scen]
+        if self.base_seed is not None and kw.get("seed", COMPARISON_SEED) == COMPARISON_SEED:
+            kw["seed"] = self.base_seed
+        return self.runner.grid(scen, method, epsilon, alpha, gamma, seeds,
+                                env_kw=self._kw(scen, env_kw), **kw)
+
+    def one(self, scen, method, setting, seeds=None, *, env_kw=None, **kw):
+        seeds = self.seeds_for(scen) if seeds is None else seeds
+        if scen in self.layouts:  # the progress line names the layout
+            kw["label"] = f"{kw.get('label', '')} [{self.layouts[scen]} layout]"
+        if scen in self.texts:
+            kw["label"] = f"{kw.get('label', '')} [{self.tag or 'sampled layout'}]"
+        if scen in self.precision:
+            kw["label"] = f"{kw.get('label', '')} [{self.precision[scen]}]"
+            kw["precision"] = self.precision[scen]
+        if self.base_seed is not None and kw.get("seed", COMPARISON_SEED) == COMPARISON_SEED:
+            kw["seed"] = self.base_seed
+        return self.runner.one(scen, method, setting, seeds, env_kw=self._kw(scen, env_kw), **kw)

@@ -21,7 +21,8 @@ import numpy as np
 from .. import thesis
 from . import figures as F
 from . import rules
-from .evidence import C_SWEEP, EXPLORE_EPSILON, EXTRA_SETTINGS, Evidence  # noqa: F401
+from .evidence import (C_SWEEP, EXPLORE_EPSILON, EXTRA_SETTINGS, CheckRunner,  # noqa: F401
+                       Evidence)
 from .figures import FIG47, FIG47_C  # noqa: F401 (FIG47, C_SWEEP: read through findings)
 from .verdicts import (INCONCLUSIVE, exploited_relocations, final_mean, return_bounds,
                        with_larger_n)
@@ -347,8 +348,6 @@ def extend_inconclusive(results, runner, settings, traps_study, sizes):
     a second look at a larger n, not an independent replication) and given both verdicts, each
     condition with the smallest difference its n detects. Rows read from the parameter study's
     arrays (F3c, F4b, F5d) keep their n."""
-    from .robustness import CheckRunner
-
     seeds = {w: sizes.seed_cap(w) for w in thesis.SCENARIOS}
     by_key = {f.key: f for f in FINDINGS}
     ev = Evidence(CheckRunner(runner, seeds=seeds), settings, traps_study, sizes)

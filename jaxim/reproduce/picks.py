@@ -14,10 +14,12 @@ from __future__ import annotations
 import numpy as np
 
 from .. import stats, thesis
+from ..plots import report as report_plots
 from ..stats import fraction_interval
 from ..study.spec import scheduled_epsilon
 from ..study.select import converged_runs, criterion, episode_optimum, rank_settings, run_scores
 from .figures import WORLD
+from .robustness import run_robustness
 from .runner import COMPARISON_SEED, STUDY_SEED
 from .verdicts import (exploited_relocations, final_mean, interval, itext, return_bounds,
                        steps_interval)
@@ -280,8 +282,6 @@ def aggregate_section(runner, settings, sizes, fig) -> list:
         runs = sum(len(v) for v in scores[methods[0]].values())
         panels.append((f"{src} settings ({runs} runs per method)", PROFILE_TAUS,
                        {m: stats.performance_profile(scores[m], PROFILE_TAUS) for m in methods}))
-    from ..plots import report as report_plots
-
     report_plots.performance_profiles(
         panels, "performance profiles over " + ", ".join(AGGREGATE_WORLDS) + " (each world "
         "weighted equally)", fig("aggregate_profiles.png"), estimates=estimates)
@@ -291,8 +291,6 @@ def aggregate_section(runner, settings, sizes, fig) -> list:
 def run_evidence(runner, settings, traps_study, sizes, findings, fig) -> dict:
     """The report's sections beyond the findings: the chosen settings against the thesis's,
     the aggregate across worlds and the robustness checks (jaxim.reproduce.robustness)."""
-    from .robustness import run_robustness
-
     return {"picks": picks_section(runner, settings, sizes),
             "aggregate": aggregate_section(runner, settings, sizes, fig),
             "robustness": run_robustness(runner, settings, traps_study, sizes, findings, fig)}

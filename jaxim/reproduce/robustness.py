@@ -21,8 +21,9 @@ import numpy as np
 
 from .. import stats, thesis
 from ..study import layouts as sampled
+from ..plots import layouts as layout_plots
+from .evidence import CheckRunner  # noqa: F401 (the checks' view of the runner)
 from .findings import FINDINGS, Evidence, judge
-from .runner import COMPARISON_SEED
 from .verdicts import CONTRADICTED, INCONCLUSIVE, final_mean
 
 #: Base seed of the seeds check: fresh streams, disjoint from the comparisons' (base seed
@@ -30,60 +31,6 @@ from .verdicts import CONTRADICTED, INCONCLUSIVE, final_mean
 #: seeds each
 #: (jaxim.sweep.agent_seeds: seed i of base b is b * 1,000,003 + i).
 FRESH_SEED = 2
-
-
-class CheckRunner:
-    """A view of a :class:`~jaxim.reproduce.runner.Runner` whose worlds are the variants in
-    ``layouts`` (world -> variant name; others the default) or the layout texts in ``texts``
-    (world -> text, e.g. sampled from the thesis's sentences; ``tag`` names them in the progress
-    lines) and whose comparisons run on
-    ``seeds`` (world -> seeds; others the runner's), from ``base_seed`` (None: the runner's
-    comparison seed) and in ``precision`` (world -> "float32" or "float64"; others the
-    runner's). Runs are memoised in the runner; ``studies`` are the runner's."""
-
-    def __init__(self, runner, layouts=None, seeds=None, precision=None, base_seed=None,
-                 texts=None, tag=""):
-        self.runner, self.layouts, self.seeds = runner, dict(layouts or {}), dict(seeds or {})
-        self.texts, self.tag = dict(texts or {}), tag
-        self.precision = dict(precision or {})
-        self.base_seed = base_seed
-        self.sizes = runner.sizes
-        self.studies = runner.studies
-
-    def _kw(self, scen, env_kw):
-        kw = dict(env_kw or {})
-        if scen in self.layouts:
-            kw["variant"] = self.layouts[scen]
-        if scen in self.texts:
-            kw["layout"] = self.texts[scen]
-        return kw
-
-    def env(self, scen, **kw):
-        return self.runner.env(scen, **self._kw(scen, kw))
-
-    def seeds_for(self, scen):
-        return self.seeds.get(scen, self.runner.seeds_for(scen))
-
-    def grid(self, scen, method, epsilon, alpha, gamma, seeds, *, env_kw=None, **kw):
-        if scen in self.precision:
-            kw["precision"] = self.precision[scen]
-        if self.base_seed is not None and kw.get("seed", COMPARISON_SEED) == COMPARISON_SEED:
-            kw["seed"] = self.base_seed
-        return self.runner.grid(scen, method, epsilon, alpha, gamma, seeds,
-                                env_kw=self._kw(scen, env_kw), **kw)
-
-    def one(self, scen, method, setting, seeds=None, *, env_kw=None, **kw):
-        seeds = self.seeds_for(scen) if seeds is None else seeds
-        if scen in self.layouts:  # the progress line names the layout
-            kw["label"] = f"{kw.get('label', '')} [{self.layouts[scen]} layout]"
-        if scen in self.texts:
-            kw["label"] = f"{kw.get('label', '')} [{self.tag or 'sampled layout'}]"
-        if scen in self.precision:
-            kw["label"] = f"{kw.get('label', '')} [{self.precision[scen]}]"
-            kw["precision"] = self.precision[scen]
-        if self.base_seed is not None and kw.get("seed", COMPARISON_SEED) == COMPARISON_SEED:
-            kw["seed"] = self.base_seed
-        return self.runner.one(scen, method, setting, seeds, env_kw=self._kw(scen, env_kw), **kw)
 
 
 def checked_worlds(sizes) -> tuple:
@@ -271,8 +218,6 @@ def run_robustness(runner, settings, traps_study, sizes, results, fig=None) -> R
     shares, lays = run_layouts(runner, settings, traps_study, sizes, results)
     rob = Robustness(out, described, _seeds_note(runner, settings, sizes), prim, shares, lays)
     if fig is not None:
-        from ..plots import layouts as layout_plots
-
         layout_plots.measures_across_layouts(layout_panels(results, rob), fig(LAYOUTS_FIGURE))
     return rob
 

@@ -19,6 +19,8 @@ class _ScipyStats:
     same)."""
 
     def __getattr__(self, name):
+        # lazy: scipy.stats adds ~0.45 s to ``import jaxim.stats`` (contended machine; python -X
+        # importtime -c "import jaxim.stats; import scipy.stats"); tests/test_stats.py checks
         from scipy import stats
 
         return getattr(stats, name)

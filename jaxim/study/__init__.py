@@ -17,20 +17,42 @@ file atomically, while holding a lock on the folder. Finished chunks are kept un
 used (``--strict``: stop on one that does not).
 """
 
-from ..budget import default_max_batch
-from ..setting import Setting
-from .cli import SCENARIOS, StudyError, build_parser, check_args, main
-from .experiment import StageTiming, StudyResult, run_study
-from .pipeline import run, study_folder, write_study
-from .progress import Progress
-from .select import best_setting, final_performance
-from .spec import Sizes, StudySpec
-from .summary import format_table
+from __future__ import annotations
+
+import importlib
+
+from .spec import Sizes
 
 #: The quick sizes as a dict (:meth:`Sizes.quick`).
 QUICK = Sizes.quick().as_dict()
+
+#: Names re-exported from a submodule, imported on first use (PEP 562): ``python -m
+#: jaxim.reproduce`` reads only this package's specs, selection and sampled layouts, and its start
+#: stays free of JAX, which the running modules (experiment, pipeline, progress, summary) import
+#: at their top.
+_NAMES = {"default_max_batch": "..budget", "Setting": "..setting",
+          "SCENARIOS": ".cli", "StudyError": ".cli", "build_parser": ".cli",
+          "check_args": ".cli", "main": ".cli",
+          "StageTiming": ".experiment", "StudyResult": ".experiment", "run_study": ".experiment",
+          "run": ".pipeline", "study_folder": ".pipeline", "write_study": ".pipeline",
+          "Progress": ".progress", "best_setting": ".select", "final_performance": ".select",
+          "StudySpec": ".spec", "format_table": ".summary"}
 
 __all__ = ["QUICK", "SCENARIOS", "Progress", "Setting", "Sizes", "StageTiming", "StudyError",
            "StudyResult", "StudySpec", "best_setting", "build_parser", "check_args",
            "default_max_batch", "final_performance", "format_table", "main", "run", "run_study",
            "study_folder", "write_study"]
+
+
+def __getattr__(name: str):
+    if name not in _NAMES:
+        raise AttributeError(f"module 'jaxim.study' has no attribute {name!r}")
+    # lazy: the package's front door (PEP 562); python -m jaxim.reproduce --help stays free of
+    # JAX (it reads .spec, .select and .layouts; importing jax costs ~0.8 s, -X importtime)
+    value = getattr(importlib.import_module(_NAMES[name], __name__), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_NAMES))

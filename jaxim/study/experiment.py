@@ -12,10 +12,11 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, dataclass, field
 
+from .. import budget, distributed, sweep
 from ..setting import Setting, setting_text
 from .progress import Progress
 from .select import criterion, rank_settings
-from .spec import StudySpec
+from .spec import StudySpec, method_grid
 
 
 @dataclass(frozen=True)
@@ -92,8 +93,6 @@ def run_study(spec: StudySpec, *, progress: Progress | None = None, cache_dir: s
     ``after_chunk(n)`` is called after the n-th finished chunk (a test uses it to simulate a
     kill). ``run_grid``: what runs one grid, with :func:`jaxim.sweep.run_grid`'s signature
     (the default; the report passes its memoising runner's)."""
-    from .. import budget, distributed
-
     t_start = time.perf_counter()
     progress = progress or Progress()
     sizes = spec.sizes
@@ -124,8 +123,6 @@ class _Runner:
         self.kw = spec.run_kwargs(result.max_batch)
 
     def grid(self, stage, method, agents, **kw):
-        from .. import sweep
-
         run_grid = self.run_grid or sweep.run_grid
         meter = self.progress.meter(f"{stage} {method}", agents, self.cache_dir,
                                     copied=copies(kw), max_batch=self.kw["max_batch"])
@@ -196,8 +193,6 @@ def one_setting(method: str, setting) -> tuple:
     """``(epsilon, alpha, gamma)`` a comparison of ``method`` at ``setting`` runs with: the
     setting's, with the epsilon axis collapsed as the study collapses it
     (:func:`jaxim.study.spec.method_grid`)."""
-    from .spec import method_grid
-
     s = Setting.of(setting)
     g = method_grid({"epsilon": [s.epsilon], "alpha": [s.alpha], "gamma": [s.gamma]}, method)
     return g["epsilon"][0], s.alpha, s.gamma

@@ -10,8 +10,15 @@ per layout, as ``--params study`` runs it) or the thesis's (``--params thesis``)
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import os
+
+from .. import envs, io
+from ..envs import worlds
+from .folder import StudyError
+from .spec import StudySpec
+
 
 #: The sampler's seed when none is given: the same N layouts for the report and the study.
 LAYOUT_SEED = 0
@@ -19,9 +26,17 @@ LAYOUT_SEED = 0
 SYNTAX = "sampled:N"
 
 
-def _module(world: str):
-    from ..envs import worlds
+def _running() -> tuple:
+    """The study's running modules: experiment, pipeline, progress."""
+    # lazy: python -m jaxim.reproduce --help and the study's parser (--layouts) import this
+    # module's sampler and stay free of JAX, which these modules import (jax: ~0.8 s, python -X
+    # importtime -c "import jax")
+    from . import experiment, pipeline, progress
 
+    return experiment, pipeline, progress
+
+
+def _module(world: str):
     by_name = {m.NAME: m for m in worlds.modules()}
     if world not in by_name:
         raise ValueError(f"no layout sampler for world {world!r}; worlds with one: "
@@ -58,11 +73,9 @@ def features(world: str, text: str) -> dict:
 def make_layout(world: str, text: str, index: int | None = None, **overrides):
     """The thesis's world ``world`` (its rewards and options, keyword overrides as
     :func:`jaxim.make`) on the layout ``text`` (the ``index``-th sampled: named so)."""
-    from ..envs.grid import GridWorld
-
     m = _module(world)
     name = f"{world}[sampled{'' if index is None else f' {index}'}]"
-    return GridWorld(text, name=name, **{**m.KWARGS, **overrides})
+    return envs.GridWorld(text, name=name, **{**m.KWARGS, **overrides})
 
 
 def parse(text: str) -> int:
@@ -89,8 +102,7 @@ def run_layouts(spec, n: int, *, world: str | None = None, seed: int = LAYOUT_SE
     methods, sizes and settings source on each layout's world; ``overrides`` go to
     :func:`make_layout` (e.g. ``relocate_every``). ``cache_dir``: chunks kept per layout under
     ``cache_dir/layout-<i>``. Returns one :class:`LayoutRun` per layout, in order."""
-    from .experiment import run_study
-
+    run_study = _running()[0].run_study
     world = spec.name if world is None else world
     every = getattr(spec.world, "relocate_every", None)
     if every:  # the study's own period (--relocate-every) on every layout
@@ -109,8 +121,6 @@ def run_layouts(spec, n: int, *, world: str | None = None, seed: int = LAYOUT_SE
 def argument(text: str) -> str:
     """The ``--layouts`` argument type: ``sampled:N`` checked where it is parsed (a clear
     one-line error otherwise), kept as written so that ``--config`` replays it."""
-    import argparse
-
     try:
         return f"sampled:{parse(text)}"
     except ValueError as e:
@@ -122,12 +132,7 @@ def run_from_args(args, progress=None) -> list:
     each of N sampled layouts, each written as a study of its own into ``--out/layout-<i>/``
     (its layout text in its summary), and ``--out/layouts.json`` listing each layout's text and
     features. Returns the summaries."""
-    from .. import io
-    from .experiment import run_study
-    from .folder import StudyError
-    from .pipeline import study_folder, write_study
-    from .progress import Progress
-    from .spec import StudySpec
+    experiment, pipeline, meter = _running()
 
     n = parse(args.layouts)
     if args.scenario is None:
@@ -135,7 +140,7 @@ def run_from_args(args, progress=None) -> list:
                          "--scenario, not --layout")
     if args.coordinator or args.num_processes:
         raise StudyError("--layouts runs in one process; drop --coordinator/--num-processes")
-    progress = progress or Progress(quiet=getattr(args, "quiet", False))
+    progress = progress or meter.Progress(quiet=getattr(args, "quiet", False))
     spec, notes = StudySpec.from_args(args)
     for note in notes:
         progress.stage(note)
@@ -149,10 +154,11 @@ def run_from_args(args, progress=None) -> list:
         one = dataclasses.replace(spec, world=make_layout(args.scenario, lay.text, lay.index,
                                                           **over))
         progress.stage(f"sampled layout {lay.index + 1} of {n} -> {out}")
-        with study_folder(out, force=args.force, strict=args.strict) as chunks:
-            result = run_study(one, progress=progress, cache_dir=chunks)
-            summaries.append(write_study(result, out, lock=False, figures=not args.no_figures,
-                                         arguments=arguments, argv=getattr(args, "argv", None)))
+        with pipeline.study_folder(out, force=args.force, strict=args.strict) as chunks:
+            result = experiment.run_study(one, progress=progress, cache_dir=chunks)
+            summaries.append(pipeline.write_study(
+                result, out, lock=False, figures=not args.no_figures, arguments=arguments,
+                argv=getattr(args, "argv", None)))
         listed.append({"index": lay.index, "folder": f"layout-{lay.index}", "text": lay.text,
                        "features": lay.features})
     io.atomic_text(os.path.join(args.out, "layouts.json"),

@@ -3,24 +3,37 @@
 from __future__ import annotations
 
 import csv
+import datetime
 import io
+import json
 import os
 import platform
+import subprocess
 
+import jax
+import jaxlib
 import numpy as np
 
+from .. import __version__
 from .. import io as jio
+from ..results import TIMEOUT
 from ..setting import Setting, setting_text
+from ..stats import mean_ci
+from .folder import write_manifest
+from .select import cell_scores, criterion
+
+
+def _plots():
+    """jaxim.plots, imported when the first figure is drawn."""
+    # lazy: a --no-figures study never imports matplotlib (jaxim.plots takes ~0.3 s to import,
+    # python -X importtime -c "import jaxim.plots"; test_study checks)
+    from .. import plots
+
+    return plots
 
 
 def versions() -> dict:
     """The versions behind a result: jaxim, jax, numpy, Python, the platform."""
-    import jax
-
-    from .. import __version__
-
-    import jaxlib
-
     return {"jaxim": __version__, "jax": jax.__version__, "jaxlib": jaxlib.__version__,
             "numpy": np.__version__, "python": platform.python_version(),
             "platform": platform.platform()}
@@ -29,8 +42,6 @@ def versions() -> dict:
 def git_commit() -> str | None:
     """The commit of the jaxim source checkout (with ``+dirty`` if it has changes), or None
     when jaxim is not run from a git checkout."""
-    import subprocess
-
     here = os.path.dirname(os.path.abspath(__file__))
     try:
         head = subprocess.run(["git", "-C", here, "rev-parse", "HEAD"], capture_output=True,
@@ -46,8 +57,6 @@ def git_commit() -> str | None:
 
 def provenance(argv) -> dict:
     """What produced a result: the command line, the UTC time, versions, the git commit."""
-    import datetime
-
     return {"argv": list(argv) if argv is not None else None,
             "utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "versions": versions(), "git_commit": git_commit()}
@@ -66,8 +75,6 @@ def json_default(o):
 
 def curves_csv(compare) -> str:
     """Per-episode means and Student-t 95% half-widths of every compared method (``runs``: n)."""
-    from ..stats import mean_ci
-
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["method", "episode", "return_mean", "return_ci95", "steps_mean", "steps_ci95",
@@ -83,8 +90,7 @@ def curves_csv(compare) -> str:
 
 
 def _layout_figure(ctx, path):
-    from .. import plots
-
+    plots = _plots()
     env = ctx.env
     opt = ", ".join(f"{k} {v}" for k, v in env.optimal_steps_by_name().items())
     plots.layout(env.layout, f"{ctx.name}: {env.height}x{env.width} grid; terminals "
@@ -94,8 +100,7 @@ def _layout_figure(ctx, path):
 
 
 def _comparison_figure(ctx, path):
-    from .. import plots
-
+    plots = _plots()
     labels = {m: f"{plots.method_label(m)} ({ctx.chosen[m].text()})" for m in ctx.compare}
     plots.comparison({m: (r.returns, r.steps) for m, r in ctx.compare.items()},
                      f"{ctx.name}: method comparison, each at its {chosen_source(ctx.chosen)}",
@@ -103,9 +108,7 @@ def _comparison_figure(ctx, path):
 
 
 def _study_figures(ctx, path):
-    from .. import plots
-    from .select import cell_scores, criterion
-
+    plots = _plots()
     crit = criterion(ctx.spec.criterion)
     for m, g in ctx.grids.items():
         best, top = ctx.chosen[m], ctx.ranked[m]
@@ -121,8 +124,7 @@ def _study_figures(ctx, path):
 
 
 def _visit_figures(ctx, path):
-    from .. import plots
-
+    plots = _plots()
     lay, fs = ctx.env.layout, ctx.env.num_fruit_states
     for m, r in ctx.compare.items():
         cells_last = r.last_visit[0].reshape(-1, fs).max(axis=1)
@@ -135,8 +137,7 @@ def _visit_figures(ctx, path):
 
 
 def _relocation_figure(ctx, path):
-    from .. import plots
-
+    plots = _plots()
     if ctx.env.relocate_every:
         plots.relocations({m: r.relocations.sum(axis=1) for m, r in ctx.compare.items()},
                           f"{ctx.name}: target relocations per run over {ctx.episodes} "
@@ -169,8 +170,7 @@ def write_figures(result, out, intend=None) -> list:
     """Every figure of :data:`FIGURES` of ``result`` into ``out``; returns the file names.
     Titles name the world, the method and its setting; the parameter-study figure rings the
     chosen cell. ``intend(names)`` is called with every name before any is drawn."""
-    from .. import plots
-
+    plots = _plots()
     files = []
 
     def path(name):
@@ -196,8 +196,6 @@ def episodes_csv(compare, chosen, terminal_names) -> str:
     the method ran with, the external return, the intrinsic return, the steps and the name of
     the terminal reached (``time-out`` at the horizon). ``seed`` is the run's index (its RNG
     seed follows ``summary.json``'s ``agent_seed_rule``)."""
-    from ..results import TIMEOUT
-
     names = np.array(list(terminal_names) + [TIMEOUT], dtype=object)
     buf = io.StringIO()
     w = csv.writer(buf)
@@ -234,8 +232,6 @@ def arrays_schema(arrays, env, study_axes, provenance=None) -> str:
     method to its grid's axes (``GridResult.axes``); ``provenance``: per ``"<stage>/<method>"``
     what its run_grid call recorded (:attr:`jaxim.study.experiment.StudyResult.provenance`),
     which :func:`jaxim.results.load_study` gives back."""
-    import json
-
     described = {}
     for key, arr in arrays.items():
         stage, rest = key.split("_", 1)
@@ -295,8 +291,6 @@ def write_files(result, out: str, figures: bool = True) -> tuple[list, list]:
                      meta={"kind": "study arrays"}, compressed=True)
     jio.atomic_text(paths[1], curves_csv(result.compare))
     jio.atomic_text(paths[2], episodes_csv(result.compare, result.chosen, env.terminal_names))
-    from .folder import write_manifest
-
     def intend(names):  # a study killed while drawing leaves figures --force proves its own
         write_manifest(out, [os.path.basename(p) for p in paths], intended=names)
 

@@ -12,9 +12,12 @@ import sys
 import time
 import warnings
 
+import jax
 import numpy as np
+from jax.experimental import multihost_utils
 
-from .. import budget, io
+from .. import budget, engine, io, sweep
+from ..engine.spec import state_bytes, step_cost
 from .experiment import StudyResult, run_study
 from .folder import StudyError, clean_leftovers, remove_own_outputs, write_manifest
 from .outputs import json_default, write_files
@@ -26,8 +29,6 @@ from .summary import format_stages, format_table, summary_of
 # ----------------------------------------------------------------------------- the estimates
 def _stages(spec: StudySpec):
     """``(engine config, agents)`` of every run the study makes, for the estimates."""
-    from .. import engine
-
     common = dict(episodes=spec.sizes.episodes, horizon=spec.sizes.horizon, theta=spec.theta,
                   tau=spec.tau, band=spec.band)
     runs = []
@@ -49,8 +50,6 @@ def _stages(spec: StudySpec):
 def study_clock(spec: StudySpec, runs=None) -> StudyClock:
     """The :class:`~jaxim.study.progress.StudyClock` of ``spec``'s stages (``runs``: its
     :func:`_stages`), reading and keeping the record beside the compile cache."""
-    from .. import engine
-
     runs = _stages(spec) if runs is None else runs
     names = ([("study", m) for m in spec.methods] if spec.settings == "study" else []) \
         + [("compare", m) for m in spec.methods]
@@ -64,8 +63,6 @@ def check_memory(spec: StudySpec, max_batch: int, available: int | None = None) 
     """Raise :class:`StudyError` if the study's results (all stages, kept to the end) and one
     call's working set would not fit in ``available`` memory (default: MemAvailable); returns
     the most agent-steps the study can take."""
-    from ..engine.spec import state_bytes
-
     runs = _stages(spec)
     results = sum(budget.need(spec.world, cfg, n, max_batch)[0] for cfg, n in runs)
     working = max(budget.need(spec.world, cfg, n, max_batch, state_bytes(spec.world, cfg))[1]
@@ -86,8 +83,6 @@ def check_memory(spec: StudySpec, max_batch: int, available: int | None = None) 
 def _locked(out: str, main: bool):
     """Process 0 holds ``out``'s lock while the study runs; with several processes its success
     is broadcast, so all stop together if it fails."""
-    import jax
-
     lock = io.FolderLock(out, command=" ".join(sys.argv))
     err = None
     if main:
@@ -96,8 +91,6 @@ def _locked(out: str, main: bool):
         except io.FolderLocked as e:
             err = e
     if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
-
         ok = bool(multihost_utils.broadcast_one_to_all(np.array(err is None)))
         if not ok and err is None:
             err = io.FolderLocked(f"process 0 could not lock {out!r}; see its message")
@@ -116,8 +109,6 @@ def study_folder(out: str, *, force: bool = False, strict: bool = False):
     holds it), with ``force`` the earlier study's own files removed, and ``out/chunks`` made;
     yields that chunk folder. ``strict``: a chunk that does not verify stops the study, left as
     it is. A study that fails before its first chunk leaves no empty ``chunks/`` behind."""
-    from .. import sweep
-
     main = io.is_main_process()  # only process 0 writes files
     chunks = os.path.join(out, "chunks")
     made = not os.path.isdir(chunks)
@@ -185,8 +176,6 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
     args.scenario = spec.name  # recorded in summary.json's arguments under this label
     for note in notes:
         progress.stage(note)
-    from ..engine.spec import state_bytes, step_cost
-
     runs = _stages(spec)
     max_batch = spec.max_batch or budget.default_max_batch(
         spec.world, spec.sizes.episodes, max(state_bytes(spec.world, cfg) for cfg, _ in runs))

@@ -27,6 +27,12 @@ import sys
 import threading
 import time
 
+import jax
+import jax.monitoring
+
+from .. import io
+from ..engine import loop, schedule
+
 #: JAX's duration events that are compile work (tracing, lowering to MLIR, the XLA compile).
 COMPILE_EVENTS = "/jax/core/compile/"
 #: Loop iterations between the loop's reports (a few hundred microseconds of loop work each).
@@ -49,8 +55,6 @@ def compile_seconds(since: float, until: float | None = None) -> float:
     """Seconds spent compiling in compile work that ended in ``[since, until]`` (perf_counter
     times; ``until`` None: now). Starts listening on the first call."""
     if not _installed[0]:
-        import jax.monitoring
-
         jax.monitoring.register_event_duration_secs_listener(_listen)
         _installed[0] = True
     until = time.perf_counter() if until is None else until
@@ -77,8 +81,6 @@ class StageMeter:
 
     def __init__(self, progress: "Progress", label: str, agents: int, cache_dir: str | None,
                  copied: int = 0, max_batch: int | None = None):
-        from .. import io
-
         compile_seconds(0.0)  # listening from here on
         self.progress, self.label, self.agents, self.cache_dir = progress, label, agents, cache_dir
         self.copied, self.total = copied, agents - copied
@@ -248,8 +250,6 @@ class _Live:
         self.meter, self.stop, self.reports = meter, threading.Event(), reports
 
     def __enter__(self):
-        from ..engine import loop, schedule
-
         self.saved = schedule.REPORT_EVERY[0]
         schedule.REPORT_EVERY[0] = REPORT_EVERY if self.reports else self.saved
         loop.LISTENERS.append(self.meter.listen)
@@ -262,8 +262,6 @@ class _Live:
             self.meter.tick()
 
     def __exit__(self, *exc):
-        from ..engine import loop, schedule
-
         self.stop.set()
         self.thread.join()
         loop.LISTENERS.remove(self.meter.listen)
@@ -275,8 +273,6 @@ class _Live:
 def record_path() -> str | None:
     """Where the stages' seconds are kept: :data:`RECORD` in the compile cache's folder (None
     while the persistent compile cache is off)."""
-    import jax
-
     folder = jax.config.jax_compilation_cache_dir
     if not jax.config.jax_enable_compilation_cache or not folder:
         return None
@@ -363,8 +359,6 @@ class StudyClock:
 
     def save(self) -> None:
         """Keep the finished stages' seconds for the next run's estimate (process 0)."""
-        from .. import io
-
         if self.path is None or not self.done or not io.is_main_process():
             return
         record = read_record(self.path)
@@ -392,8 +386,6 @@ class ReportClock:
     def after_batch(self) -> str:
         """Note a finished batch; returns ``"; batch k of N, about T to go"`` (or ``""``
         where the last run is not on record or had fewer batches)."""
-        from .. import io
-
         now = time.perf_counter() - self.t0
         self.after_each.append(round(now, 3))
         if self.path is not None and io.is_main_process():

@@ -11,16 +11,25 @@ from dataclasses import dataclass, field
 
 from .. import thesis
 from ..setting import Setting
+from .select import criterion
+from .world import resolve_world
 
 #: Where the compared settings come from: the parameter study's best, or the thesis's.
 SETTINGS_SOURCES = ("study", "thesis")
 
 
-def scheduled_epsilon(method: str) -> bool:
-    """Whether ``method``'s epsilon follows TDE's schedule (so a given epsilon means nothing)."""
+def _methods() -> dict:
+    """The engine's methods by name (:data:`jaxim.engine.METHODS`)."""
+    # lazy: python -m jaxim.reproduce --help imports this module and stays free of JAX
+    # (jaxim.engine imports jax: ~0.8 s, python -X importtime -c "import jaxim.engine")
     from ..engine import METHODS
 
-    return METHODS[method].schedule == "tde"
+    return METHODS
+
+
+def scheduled_epsilon(method: str) -> bool:
+    """Whether ``method``'s epsilon follows TDE's schedule (so a given epsilon means nothing)."""
+    return _methods()[method].schedule == "tde"
 
 
 def method_grid(grid: dict, method: str) -> dict:
@@ -135,9 +144,7 @@ class StudySpec:
     max_batch: int | None = None
 
     def __post_init__(self):
-        from ..engine import METHODS
-        from .select import criterion
-
+        METHODS = _methods()
         object.__setattr__(self, "methods", tuple(self.methods))
         unknown = [m for m in self.methods if m not in METHODS]
         if not self.methods or unknown:
@@ -156,8 +163,6 @@ class StudySpec:
     def from_args(cls, args) -> tuple["StudySpec", list[str]]:
         """The spec of parsed study arguments (already checked by the CLI), and the notes on
         sizes to print."""
-        from .world import resolve_world
-
         env, name, episodes = resolve_world(args)
         sizes, notes = sizes_from_args(
             args, episodes=episodes,

@@ -3,6 +3,7 @@ final-performance table printed from it."""
 
 from __future__ import annotations
 
+from .. import distributed, engine
 from ..setting import Setting
 from .outputs import provenance, versions
 from .select import criterion, final_performance
@@ -29,8 +30,6 @@ def summary_of(result, arguments: dict | None = None, argv=None) -> dict:
     sizes and seeds, the criterion, the parameter study, the chosen settings, the final
     performance, where the time went per stage, versions and provenance (``argv``).
     ``seconds`` is filled in by the writer."""
-    from .. import distributed, engine
-
     spec, env, sizes = result.spec, result.env, result.spec.sizes
     crit = criterion(spec.criterion)
     return {

@@ -24,7 +24,8 @@ import os
 
 import numpy as np
 
-from .. import thesis
+from .. import envs, thesis
+from ..io import FileCheckError, read_text
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 HEADER_KEYS = ("name", "rewards", "episodes", "relocate-every", "wall-reward", "trap-reward")
@@ -71,8 +72,6 @@ def parse_rewards(text: str, where: str = "--rewards") -> dict:
 
 def read_layout_file(path: str) -> tuple[dict, str]:
     """The header (``{key: text}``) and the grid text of a layout file."""
-    from ..io import FileCheckError, read_text
-
     try:
         lines = read_text(path, MAX_LAYOUT_BYTES, "--layout").splitlines()
     except FileCheckError as e:
@@ -114,8 +113,6 @@ def _header_number(header, key, path, kind):
 
 def load_layout_world(path: str, rewards: str | None = None):
     """``(world, name, episodes or None)`` from a layout file (see the module docstring)."""
-    from ..envs import make_from_layout
-
     header, grid = read_layout_file(path)
     given = parse_rewards(header.get("rewards", ""), f"--layout {path!r} rewards")
     given.update(parse_rewards(rewards or ""))
@@ -132,7 +129,7 @@ def load_layout_world(path: str, rewards: str | None = None):
             kwargs[arg] = v
     name = header.get("name") or os.path.splitext(os.path.basename(path))[0] or "custom"
     try:
-        world = make_from_layout(grid, name=name, **kwargs)
+        world = envs.make_from_layout(grid, name=name, **kwargs)
     except ValueError as e:
         raise WorldFileError(f"--layout {path!r}: {e}")
     return world, name, _header_number(header, "episodes", path, int)
@@ -140,12 +137,10 @@ def load_layout_world(path: str, rewards: str | None = None):
 
 def resolve_world(args):
     """``(world, label, default episodes)`` for parsed study arguments."""
-    from ..envs import make
-
     if getattr(args, "layout", None):
         world, name, episodes = load_layout_world(args.layout, args.rewards)
         return world, name, episodes or DEFAULT_LAYOUT_EPISODES
     kw = {}
     if args.relocate_every is not None:
         kw["relocate_every"] = args.relocate_every
-    return make(args.scenario, **kw), args.scenario, thesis.scenario(args.scenario).episodes
+    return envs.make(args.scenario, **kw), args.scenario, thesis.scenario(args.scenario).episodes

@@ -17,4 +17,6 @@ MODULES = ("gridworld", "two_goals", "traps", "relocating", "market")
 
 def modules() -> tuple:
     """The five world modules, imported, in the thesis's order."""
+    # lazy: the relocating world's mechanic imports jax (~0.8 s, -X importtime); reading another
+    # world's layout stays free of it (tests/test_worlds.py checks)
     return tuple(importlib.import_module(f".{m}", __name__) for m in MODULES)
