@@ -25,8 +25,8 @@ from .select import cell_scores, criterion
 
 def _plots():
     """jaxim.plots, imported when the first figure is drawn."""
-    # lazy: a --no-figures study never imports matplotlib (jaxim.plots takes ~0.3 s to import,
-    # python -X importtime -c "import jaxim.plots"; test_study checks)
+    # lazy: a --no-figures study never imports matplotlib (jaxim.plots takes ~0.5 s to import:
+    # python -X importtime -c "import jaxim.plots"; tests/test_import_rule.py checks)
     from .. import plots
 
     return plots
