@@ -115,12 +115,18 @@ def _start(argv: list) -> tuple:
 
 
 def test_the_command_lines_start_without_what_they_do_not_need():
-    """The parsers and the value checks: the study's imports JAX (its method names) but starts
-    no backend and draws nothing; the report's imports matplotlib (its figure module) but no
-    JAX; neither pays for scipy.stats."""
+    """The parsers: the study's imports JAX (its method names) but starts no backend and draws
+    nothing; the report's imports matplotlib (its figure module) but no JAX; neither pays for
+    scipy.stats."""
     assert _start(["jaxim.study", "--help"]) == ("0", "False", {"jax"})
-    assert _start(["jaxim.study", "--scenario", "nope"]) == ("2", "False", {"jax"})
     assert _start(["jaxim.reproduce", "--help"]) == ("0", "False", {"matplotlib"})
+
+
+@pytest.mark.slow
+def test_the_value_checks_start_without_what_they_do_not_need():
+    assert _start(["jaxim.study", "--scenario", "nope"]) == ("2", "False", {"jax"})
+    assert _start(["jaxim.study", "--scenario", "market", "--episodes", "0"]) == (
+        "2", "False", {"jax"})
     assert _start(["jaxim.reproduce", "--quick", "--study-seeds", "0"]) == (
         "2", "False", {"matplotlib"})
 
