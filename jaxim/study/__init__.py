@@ -35,12 +35,13 @@ _NAMES = {"default_max_batch": "..budget", "Setting": "..setting",
           "check_args": ".cli", "main": ".cli",
           "StageTiming": ".experiment", "StudyResult": ".experiment", "run_study": ".experiment",
           "run": ".pipeline", "study_folder": ".pipeline", "write_study": ".pipeline",
-          "Progress": ".progress", "best_setting": ".select", "final_performance": ".select",
+          "Progress": ".progress", "run_layouts": ".layouts", "best_setting": ".select", "final_performance": ".select",
           "StudySpec": ".spec", "format_table": ".summary"}
 
 __all__ = ["QUICK", "SCENARIOS", "Progress", "Setting", "Sizes", "StageTiming", "StudyError",
            "StudyResult", "StudySpec", "best_setting", "build_parser", "check_args",
-           "default_max_batch", "final_performance", "format_table", "main", "run", "run_study",
+           "default_max_batch", "final_performance", "format_table", "main", "run", "run_layouts",
+           "run_study",
            "study_folder", "write_study"]
 
 
