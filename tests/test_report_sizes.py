@@ -223,3 +223,15 @@ def test_the_sizes_section_follows_the_flags():
     text = "\n".join(_section(market))
     assert "| horizon | 5000 (market 900) steps" in text
     assert "| comparison seeds | 7 per method (4 on the market" in text
+
+
+def test_the_layouts_flag_sets_the_sampled_layouts_per_world():
+    from jaxim.reproduce import cli
+
+    p = cli.build_parser()
+    assert cli.sizes_from_args(p.parse_args([]))[0].layouts == cli.FULL.layouts
+    assert cli.sizes_from_args(p.parse_args(["--layouts", "5"]))[0].layouts == 5
+    sizes, notes = cli.sizes_from_args(p.parse_args(["--quick", "--layouts", "3"]))
+    assert sizes.layouts == 3 and any("--layouts" in n for n in notes)
+    with pytest.raises(SystemExit):
+        p.parse_args(["--layouts", "0"])

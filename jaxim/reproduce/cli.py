@@ -25,7 +25,8 @@ QUICK = ReportSizes.quick()
 #: ``python -m jaxim.study`` calls ``--seeds``).
 _SIZE_FLAGS = {"study_seeds": "seeds", "eval_seeds": "eval_seeds",
                "market_eval_seeds": "market_eval_seeds", "horizon": "horizon",
-               "study_horizon": "study_horizon", "sens_seeds": "sens_seeds"}
+               "study_horizon": "study_horizon", "sens_seeds": "sens_seeds",
+               "layouts": "layouts"}
 
 
 #: Where the report goes unless --out says otherwise (never docs/: a run in a checkout would
@@ -94,6 +95,10 @@ def _size_flags(p):
     g.add_argument("--sens-seeds", type=_pos_int, default=None, metavar="N",
                    help="seeds of the sensitivity, count-bonus and two-goals c-sweep runs "
                         f"(default {FULL.sens_seeds})")
+    g.add_argument("--layouts", type=_pos_int, default=None, metavar="N",
+                   help="layouts per world, sampled from the thesis's sentences about it, on "
+                        "which the robustness column judges every finding (default "
+                        f"{FULL.layouts}; --quick {QUICK.layouts})")
     g.add_argument("--seeds", action=_Refused,
                    now="the comparisons' seeds per method are --eval-seeds (as python -m "
                        "jaxim.study --eval-seeds), the parameter study's seeds per setting "
