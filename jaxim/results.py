@@ -20,6 +20,7 @@ import platform
 import numpy as np
 
 from . import engine, io
+from .envs import registry
 
 #: The per-episode arrays of every result; a world's mechanic adds its own (``extras``,
 #: integers, read the same way).
@@ -36,12 +37,17 @@ UNITS = {"returns": ("reward", "external reward summed over the episode"),
          "steps": ("steps", "steps in the episode"),
          "terminal": ("index", "index into terminal_names; -1 = time-out (the horizon)"),
          "episode_epsilon": ("probability", "exploration rate epsilon at the episode's start"),
-         "relocations": ("count", "target relocations in the episode"),
-         "target_cell": ("cell index", "the relocating target's cell, x * width + y, at the "
-                                       "episode's end; -1 outside the relocating world"),
          "visits": ("count", "visits of the state over all episodes, starts included"),
          "last_visit": ("episode", "last episode the state was occupied; -1 = never"),
          "q": ("reward", "final action value")}
+
+def _extra_units(world: str, name: str) -> tuple:
+    """A mechanic's statistic's ``(units, description)``: as the registered world ``world``'s
+    mechanic declares it (:attr:`jaxim.envs.Mechanic.units`), else a generic pair."""
+    mech = registry.make(world).mechanic if world in registry.WORLDS else None
+    return (mech.units.get(name) if mech is not None else None) or (
+        "", "a per-episode statistic of the world's mechanic")
+
 
 #: The ``kind`` a GridResult file's record carries (:func:`jaxim.io.write_arrays`).
 KIND = "GridResult/2"
@@ -220,7 +226,8 @@ class GridResult:
                  "versions": json.dumps(self.versions)}
         ds = xr.Dataset(data, coords={k: list(v) for k, v in self.axes.items()}, attrs=attrs)
         for name in ds.data_vars:
-            ds[name].attrs.update(zip(("units", "description"), UNITS[name]))
+            ds[name].attrs.update(zip(("units", "description"),
+                                      UNITS.get(name) or _extra_units(self.world, name)))
         return ds
 
     def save(self, path: str) -> None:

@@ -27,3 +27,18 @@ def test_a_studys_provenance_record_is_checked_before_it_is_used():
     # a study written without the record: the schema's world description and the summary
     old = results._provenance("p", None, {"world": "GridWorld('market', ...)"}, {"seed": 2})
     assert old == {"world": "GridWorld('market', ...)", "config": {"seed": 2}, "seed": 2}
+
+
+def test_a_mechanics_statistics_carry_the_units_its_world_declares():
+    import jaxim
+    from jaxim import results
+    from jaxim.sweep import run_grid
+
+    env = jaxim.make("relocating")
+    r = run_grid(env, "sarsa", epsilon=[0.1], alpha=[0.5], gamma=[0.5], seeds=2, episodes=2,
+                 horizon=50)
+    ds = r.to_xarray()
+    for name in env.mechanic.statistics:
+        assert (ds[name].attrs["units"], ds[name].attrs["description"]) == \
+            env.mechanic.units[name]
+    assert not set(env.mechanic.statistics) & set(results.UNITS)  # the world's own words

@@ -74,6 +74,8 @@ class Mechanic:
     tallies: tuple = ()
     marks: dict = dataclasses.field(default_factory=dict)
     limits: dict = dataclasses.field(default_factory=dict)
+    #: statistic name -> (units, description), for the results' attrs (GridResult.to_xarray)
+    units: dict = dataclasses.field(default_factory=dict, compare=False)
     episode_state: tuple = ()
     num_goals: int | None = None
     optimal_steps: np.ndarray | None = None
@@ -96,6 +98,11 @@ class Mechanic:
             if n not in self.limits:
                 raise ValueError(f"mark {n!r} needs its range in limits (lo, hi): the chunk "
                                  "checker refuses values outside it")
+        odd = [k for k, v in self.units.items() if k not in names or not (
+            isinstance(v, tuple) and len(v) == 2 and all(isinstance(t, str) for t in v))]
+        if odd:
+            raise ValueError(f"units names {odd}: each must be a statistic of the mechanic "
+                             f"({names}) with (units, description) as two strings")
         unknown = [k for k in self.episode_state if k not in self.state]
         if unknown:
             raise ValueError(f"episode_state names {unknown}, not fields of state "

@@ -95,4 +95,7 @@ def mechanic(world) -> Mechanic:
                    tvisits=(np.int32, 0)),
         step=step, key=(NAME, every), tallies=("relocations",),
         marks={"target_cell": lambda state: state["target_r"] * width + state["target_c"]},
+        units={"relocations": ("count", "target relocations in the episode"),
+               "target_cell": ("cell index", "the target's cell, x * width + y, at the "
+                                             "episode's end")},
         limits={"target_cell": (0, world.num_cells)})
