@@ -410,17 +410,22 @@ def test_use_study_results_reads_the_chosen_settings_and_the_traps_study(tmp_pat
 
     ms = thesis.METHODS_BY_SCENARIO["traps"]
     (tmp_path / "traps").mkdir()
-    summary = {"chosen_settings": {m: {"epsilon": 0.5, "alpha": 0.25, "gamma": 1.0,
+    fake = FakeRunner(_sizes())
+    summary = {"scenario": "traps", "arguments": {"scenario": "traps", "params": "study"},
+               "world": repr(fake.env("traps")),
+               "chosen_settings": {m: {"epsilon": 0.5, "alpha": 0.25, "gamma": 1.0,
                                        "source": "parameter study"} for m in ms},
                "sizes": {"seeds": 20, "horizon": 5000},
                "parameter_study": {"sarsa": {"grid": {"epsilon": [0.01, 0.1], "alpha": [0.5],
                                                       "gamma": [1.0]}}}}
     (tmp_path / "traps" / "summary.json").write_text(json.dumps(summary))
     returns = np.random.default_rng(2).normal(size=(2, 1, 1, 3, 40)).astype(np.float32)
-    np.savez(tmp_path / "traps" / "arrays.npz", study_sarsa_returns=returns)
+    from jaxim import io as jio
+
+    jio.write_arrays(str(tmp_path / "traps" / "arrays.npz"), {"study_sarsa_returns": returns},
+                     {"kind": "study"})  # a study writes its arrays in jaxim's verified format
     args = cli.build_parser().parse_args(["--use-study-results", "--results-dir",
                                           str(tmp_path)])
-    fake = FakeRunner(_sizes())
     settings, (r, axes) = rp.choose_settings(fake, args, fake.sizes)
     for m in ms:
         assert settings["traps"]["study"][m][:3] == (0.5, 0.25, 1.0)

@@ -435,7 +435,9 @@ def test_study_writes_self_describing_arrays_and_episodes_csv(tmp_path):
     assert {k: v for k, v in st.axes.items() if k != "seed"} == \
         summary["parameter_study"]["sarsa"]["grid"]
     np.testing.assert_array_equal(st.terminal, arrays["study_sarsa_terminal"])
-    assert st.epsilon is None and "two-goals" in st.world and st.config == summary
+    # the provenance run_grid gave (the world's name, the base seed, its config), not the summary
+    assert st.epsilon is None and st.world == "two-goals" and st.seed == 0
+    assert st.config["episodes"] == e and st.config != summary
     row = st.sel(epsilon=st.axes["epsilon"][0]).isel(seed=0)
     assert row.returns.shape[-1] == e
     pd = pytest.importorskip("pandas")
