@@ -17,9 +17,10 @@ import json
 import os
 import platform
 
+import jax
 import numpy as np
 
-from . import engine, io
+from . import __version__, engine, io
 
 #: The per-episode arrays of every result; a world's mechanic adds its own (``extras``,
 #: integers, read the same way).
@@ -249,6 +250,8 @@ class GridResult:
 
 def _optional(name: str, what: str):
     try:
+        # lazy: an optional extra, imported by its name only where a call asks for it (an
+        # ImportError becomes the one-line install hint)
         return __import__(name)
     except ImportError as err:
         raise ImportError(f"{what} needs {name}, an optional extra: pip install "
@@ -310,9 +313,6 @@ def provenance(env, cfg, *, seed: int, **constants) -> dict:
     """The description :func:`jaxim.sweep.run_grid` attaches to its :class:`GridResult`: the
     world's name and layout text, every ``cfg`` value (the method as its rules) with the
     per-agent ``constants`` that are not grid axes, the base seed and the versions."""
-    import jax
-
-    from . import __version__
     config = dataclasses.asdict(cfg)
     config.update({k: v for k, v in constants.items() if v is not None})
     return {"world": env.name, "layout": env.layout.text, "config": config, "seed": int(seed),

@@ -32,6 +32,7 @@ import numpy as np
 
 from . import thesis
 from .agents import intrinsic
+from .engine.spec import float32_finite
 
 
 class Transition(NamedTuple):
@@ -78,8 +79,6 @@ def init(optimal_steps, *, c=thesis.C, theta: int = thesis.THETA, band=0.0, beta
     if isinstance(num_states, bool) or not isinstance(num_states, (int, np.integer)) \
             or num_states < 0:
         raise ValueError(f"num_states must be an integer >= 0, got {num_states!r}")
-    from .engine.spec import float32_finite  # finite in float32, none flushed to zero
-
     for name, v in (("c", c), ("band", band), ("beta", beta), ("optimal_steps", opt)):
         if v is not None and not isinstance(v, jax.core.Tracer):
             if not np.all(np.isfinite(np.asarray(v, float))):

@@ -17,10 +17,8 @@ MARK = "# lazy:"
 #: is to leave this list once its imports moved up or say why they stay.
 NOT_YET_REVIEWED = frozenset({
     "jaxim/budget.py", "jaxim/compile_cache.py", "jaxim/devices.py", "jaxim/distributed.py",
-    "jaxim/engine/spec.py", "jaxim/envs/grid.py", "jaxim/envs/layouts.py", "jaxim/gymnax.py",
-    "jaxim/io/__init__.py", "jaxim/io/arrays.py", "jaxim/io/chunks.py", "jaxim/io/lock.py",
     "jaxim/reproduce/cli.py", "jaxim/reproduce/runner.py", "jaxim/reproduce/writer.py",
-    "jaxim/results.py", "jaxim/rewards.py", "jaxim/study/args.py", "jaxim/study/child.py",
+    "jaxim/study/args.py", "jaxim/study/child.py",
     "jaxim/study/cli.py", "jaxim/study/folder.py", "jaxim/study/replay.py",
 })
 

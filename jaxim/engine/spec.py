@@ -3,14 +3,16 @@ before anything compiles (every error names the field, the bad value and what is
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 from typing import NamedTuple
 
+import jax
 import numpy as np
 
 from .. import thesis
-from .rules import INTRINSICS, SCHEDULES, TD_RULES
+from .rules import INTRINSIC_RULES, INTRINSICS, SCHEDULES, TD_RULES
 
 CPM_FIRST = ("zero-reward", "zero-mean")
 #: The engine's float precisions (:attr:`Config.precision`).
@@ -83,10 +85,6 @@ def precision_scope(cfg: Config):
     """The JAX mode ``cfg``'s loop is traced and run in: ``jax.enable_x64(True)`` for float64
     (JAX has no float64 without it), scoped to the call so that the caller's own
     ``jax_enable_x64`` setting is never changed; float32 runs in the caller's mode as it is."""
-    import contextlib
-
-    import jax
-
     return jax.enable_x64(True) if cfg.precision == "float64" else contextlib.nullcontext()
 
 
@@ -244,8 +242,6 @@ WINDOW_PER_STEP = 200
 
 
 def _state_shapes(env, cfg: Config) -> dict:
-    from .rules import INTRINSIC_RULES
-
     rule = INTRINSIC_RULES.get(cfg.method.intrinsic)
     return rule.state(env, cfg) if rule is not None and rule.state is not None else {}
 

@@ -125,13 +125,13 @@ def read_text(path: str, limit: int, what: str, within: str | None = None) -> st
     ``"--layout"``), refused up front when it is a device, a FIFO or a folder (a read could
     block or never end), larger than ``limit`` bytes, binary or not UTF-8, or (``within``) a
     link out of that folder: :class:`FileCheckError` says which (:mod:`jaxim.io.safe`)."""
-    from .safe import read_text as read
-
-    return read(path, limit, what, within)
+    return safe.read_text(path, limit, what, within)
 
 
 def is_main_process() -> bool:
     """True in process 0 (the one that writes files), and in a single-process run."""
+    # lazy: jaxim.io is read by the worlds' layout files and the report's start, which import no
+    # JAX (importing jax costs ~0.8 s, -X importtime); only a running study asks this
     import jax
 
     return jax.process_index() == 0
@@ -141,4 +141,5 @@ def is_main_process() -> bool:
 from .arrays import (FORMAT, RECORD, checksum, load_npz, max_read_bytes,  # noqa: E402
                      read_arrays, write_arrays)
 from .lock import (LOCK_NAME, FolderLock, describe_holder, lock_holder)  # noqa: E402,F401
+from . import safe  # noqa: E402
 from .safe import load_json, parse_json, read_bytes, set_aside  # noqa: E402,F401

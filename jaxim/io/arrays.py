@@ -6,11 +6,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import zipfile
 
 import numpy as np
 
 from .. import io as _files  # atomic_write looked up at call time (tests replace it)
 from . import FileCheckError
+from .safe import open_regular, parse_json
 
 #: The record every :func:`write_arrays` file carries (a JSON string array of this name).
 RECORD = "__record__"
@@ -30,8 +32,6 @@ def checksum(arrays: dict) -> str:
 def _why(e: Exception) -> str:
     """What an ``np.load`` failure means for a file jaxim wrote (NumPy's own words suggest
     unpickling, which is never the fix here)."""
-    import zipfile
-
     if isinstance(e, EOFError) or "empty" in str(e):
         return "it is empty"
     if isinstance(e, zipfile.BadZipFile):
@@ -73,10 +73,6 @@ def _open_zip(path: str, max_bytes: int, within: str | None):
     """The file object and :class:`zipfile.ZipFile` of the array file ``path``, opened by
     :func:`jaxim.io.safe.open_regular` (no FIFO, device, or link out of ``within``) and refused
     when empty, no zip, over ``max_bytes``, or with entries that would unpack to more."""
-    import zipfile
-
-    from .safe import open_regular
-
     if not os.path.exists(path):
         raise FileCheckError(path, "does not exist")
     f = os.fdopen(open_regular(path, "the array file", within), "rb")
@@ -145,8 +141,6 @@ _RECORD_MAX = 64 << 20
 
 def _record(path: str, zf) -> dict:
     """The parsed record of an open array file, read before any other entry is inflated."""
-    from .safe import parse_json
-
     name = RECORD + ".npy"
     try:
         info = zf.getinfo(name)

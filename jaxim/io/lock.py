@@ -4,6 +4,7 @@ only as a regular file, written and chmod-ed through its descriptor."""
 from __future__ import annotations
 
 import errno
+import fcntl
 import json
 import os
 import socket
@@ -11,7 +12,8 @@ import stat
 import sys
 import time
 
-from . import FolderLocked, umask
+from . import FileCheckError, FolderLocked, umask
+from .safe import parse_json
 
 LOCK_NAME = ".jaxim.lock"
 
@@ -81,8 +83,6 @@ def lock_holder(folder: str) -> dict | None:
     try:
         text = _read_fd(fd)
         try:
-            import fcntl
-
             try:
                 fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -103,9 +103,6 @@ def lock_holder(folder: str) -> dict | None:
 def _parse_holder(text: str) -> dict:
     """The holder's record in a lock file's ``text``; ``{}`` for anything that is not one (a
     damaged or hostile lock file names no holder, so a stale one is taken over)."""
-    from . import FileCheckError
-    from .safe import parse_json
-
     try:
         d = parse_json(text, LOCK_NAME, "the lock file")
     except FileCheckError:
@@ -131,8 +128,6 @@ class FolderLock:
         self._f = None
 
     def __enter__(self):
-        import fcntl
-
         os.makedirs(self.folder, exist_ok=True)
         for _ in range(10):  # retry if the file was replaced between open and flock
             fd = _open_lock(self.path, create=True)
