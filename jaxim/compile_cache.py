@@ -41,6 +41,15 @@ def default_folder(environ=None) -> str:
     return os.path.join(base, "jaxim", "xla")
 
 
+def _jax_config():
+    """JAX's configuration, where the cache is set."""
+    # lazy: the report's parser reads FLAG and add_flag, and python -m jaxim.reproduce --help
+    # starts without JAX (importing jax costs ~0.8 s, -X importtime)
+    import jax
+
+    return jax.config
+
+
 def resolve(choice: str | None = None, environ=None) -> tuple[str | None, str]:
     """``(folder or None for off, where the choice came from)`` for the flag's value
     ``choice`` (None: not given), by the order of the module docstring."""
@@ -50,10 +59,9 @@ def resolve(choice: str | None = None, environ=None) -> tuple[str | None, str]:
             if value.strip().lower() in OFF:
                 return None, source
             return os.path.abspath(os.path.expanduser(value)), source
-    import jax
-
-    if jax.config.jax_compilation_cache_dir:
-        return jax.config.jax_compilation_cache_dir, "jax"
+    config = _jax_config()
+    if config.jax_compilation_cache_dir:
+        return config.jax_compilation_cache_dir, "jax"
     return default_folder(environ), "default"
 
 
@@ -61,24 +69,23 @@ def enable(choice: str | None = None, environ=None) -> str | None:
     """Turn the persistent cache on (or off) as :func:`resolve` says, before anything compiles;
     returns the folder in use, or None. A folder that cannot be created leaves the cache off
     (a run never fails for want of a cache)."""
-    import jax
-
+    config = _jax_config()
     folder, source = resolve(choice, environ)
     if source == "jax":
         return folder
     if folder is None:
-        jax.config.update("jax_enable_compilation_cache", False)
+        config.update("jax_enable_compilation_cache", False)
         return None
     try:
         os.makedirs(folder, mode=0o700, exist_ok=True)
     except OSError:
-        jax.config.update("jax_enable_compilation_cache", False)
+        config.update("jax_enable_compilation_cache", False)
         return None
     environ = os.environ if environ is None else environ
-    jax.config.update("jax_enable_compilation_cache", True)
-    jax.config.update("jax_compilation_cache_dir", folder)
+    config.update("jax_enable_compilation_cache", True)
+    config.update("jax_compilation_cache_dir", folder)
     if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in environ:
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
+        config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
     return folder
 
 

@@ -79,6 +79,8 @@ def configure_cpu_devices(environ=None, announce: bool = True) -> int | None:
     _decided = True
     if n is None or user_choice(environ) is not None:
         return None
+    # lazy: the report's start and the figure workers read requested() and usable_cores()
+    # without JAX (importing jax costs ~0.8 s, -X importtime); importing it starts no backend
     import jax
 
     if jax.config.jax_num_cpu_devices != -1:  # the user's own jax.config.update

@@ -17,11 +17,17 @@ On a cluster whose scheduler JAX recognises (SLURM, Open MPI, ...) ``--num-proce
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import re
 import socket
 import sys
 import time
+
+import jax
+import numpy as np
+from jax.experimental import multihost_utils
 
 DEFAULT_TIMEOUT_S = 60
 
@@ -205,8 +211,6 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
     With no coordinator, JAX's cluster auto-detection fills in the arguments (SLURM etc.).
     Must run before anything touches ``jax.devices()``.
     """
-    import jax
-
     timeout_s = float(timeout_s or startup_timeout())
     if coordinator is not None:
         if num_processes is None or process_id is None:
@@ -235,14 +239,9 @@ def detected_cluster(environ=None) -> str | None:
 MAX_ARGUMENTS = 128
 
 
-def argument_hashes(arguments: dict) -> "np.ndarray":
+def argument_hashes(arguments: dict) -> np.ndarray:
     """One 64-bit hash per argument name (sorted), as ``uint32`` pairs, padded to
     ``MAX_ARGUMENTS`` rows; row ``MAX_ARGUMENTS`` hashes the list of names itself."""
-    import hashlib
-    import json
-
-    import numpy as np
-
     names = sorted(arguments)
     if len(names) > MAX_ARGUMENTS:
         raise ValueError(f"at most {MAX_ARGUMENTS} arguments can be compared, got {len(names)}")
@@ -262,15 +261,10 @@ def check_same_arguments(arguments: dict, gathered=None) -> None:
     of name -> value; leave out what differs by design, such as the process id). The hashes of
     all processes are gathered (``gathered``: that ``[processes, ...]`` array, for a test);
     raises ``ValueError`` naming the arguments that differ, on every process."""
-    import jax
-    import numpy as np
-
     mine = argument_hashes(arguments)
     if gathered is None:
         if jax.process_count() == 1:
             return
-        from jax.experimental import multihost_utils
-
         gathered = np.asarray(multihost_utils.process_allgather(mine))
     if (gathered == mine).all():
         return
@@ -288,15 +282,11 @@ def check_same_arguments(arguments: dict, gathered=None) -> None:
 
 
 def process_count() -> int:
-    import jax
-
     return jax.process_count()
 
 
 def describe() -> str:
     """Which share of the devices this process runs."""
-    import jax
-
     return (f"process {jax.process_index()} of {jax.process_count()}: "
             f"{len(jax.local_devices())} of {len(jax.devices())} devices")
 
@@ -308,8 +298,6 @@ _LOST_PEER = ("Connection closed by peer", "Connection reset by peer", "Broken p
 
 def peer_in(text: str) -> str | None:
     """``process N`` where the runtime's ``text`` names the task it lost (``/task:N``)."""
-    import re
-
     m = re.search(r"task:(\d+)", text) or re.search(r"stopped sending heartbeats\):\s*(\d+)",
                                                     text)
     return f"process {m.group(1)}" if m else None
@@ -324,8 +312,6 @@ def lost_peer(error: BaseException) -> str | None:
         return None
     peer = peer_in(text)
     try:
-        import jax
-
         me = f"process {jax.process_index()} of {jax.process_count()}"
         if peer is None and jax.process_count() == 2:  # the one other process
             peer = f"process {1 - jax.process_index()}"

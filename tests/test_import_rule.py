@@ -16,10 +16,8 @@ MARK = "# lazy:"
 #: Modules whose function-level imports are not yet reviewed (being hardened elsewhere); each
 #: is to leave this list once its imports moved up or say why they stay.
 NOT_YET_REVIEWED = frozenset({
-    "jaxim/budget.py", "jaxim/compile_cache.py", "jaxim/devices.py", "jaxim/distributed.py",
-    "jaxim/reproduce/cli.py", "jaxim/reproduce/runner.py", "jaxim/reproduce/writer.py",
-    "jaxim/study/args.py", "jaxim/study/child.py",
-    "jaxim/study/cli.py", "jaxim/study/folder.py", "jaxim/study/replay.py",
+    "jaxim/budget.py", "jaxim/reproduce/cli.py", "jaxim/reproduce/runner.py",
+    "jaxim/reproduce/writer.py",
 })
 
 

@@ -12,7 +12,8 @@ import threading
 
 from .. import __version__, compile_cache, thesis
 from .layouts import argument as sampled_layouts
-from .spec import Sizes, quick_text
+from .select import CRITERIA, DEFAULT_CRITERION
+from .spec import Sizes, engine_methods, quick_text
 from .world import FLOAT32_MAX
 
 SCENARIOS = thesis.SCENARIOS
@@ -158,9 +159,6 @@ def _methods(text: str):
 
 # ----------------------------------------------------------------------------- the parser
 def build_parser() -> Parser:
-    from ..engine import METHODS
-    from .select import CRITERIA, DEFAULT_CRITERION
-
     p = Parser(prog=PROG, formatter_class=argparse.RawDescriptionHelpFormatter,
                epilog=EXAMPLES,
                description="Parameter study, best settings and method comparison for one of the\n"
@@ -181,7 +179,7 @@ def build_parser() -> Parser:
     g = p.add_argument_group("what runs")
     g.add_argument("--methods", type=_methods, default=list(thesis.THESIS_METHODS),
                    help="comma-separated methods (default: the thesis's five: "
-                        + ",".join(thesis.THESIS_METHODS) + "); available: " + ",".join(METHODS))
+                        + ",".join(thesis.THESIS_METHODS) + "); available: " + ",".join(engine_methods()))
     g.add_argument("--params", choices=("study", "thesis"), default="study",
                    help="compare with the best settings the study found (default) or with the "
                         "thesis's published ones (then the parameter study is skipped)")

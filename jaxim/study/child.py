@@ -20,6 +20,7 @@ import sys
 import threading
 import time
 
+from ..distributed import peer_in, startup_timeout
 #: Set in the child's environment to the parent's pid: the process that runs the study's work.
 CHILD_ENV = "JAXIM_STUDY_CHILD"
 #: The line the child writes on stderr once it has joined the other processes.
@@ -130,8 +131,6 @@ def explain(args, rc: int, joined: bool, log: list[str], timeout_s: float) -> st
         return (f"{me}: lost the coordinator at {address} (process 0) in the middle of the "
                 f"run{said}; see process 0's own output for why, then start every process "
                 "again with --resume (the finished chunks are kept)")
-    from ..distributed import peer_in
-
     peer = peer_in(" ".join(log))
     if peer is not None:
         return (f"{me}: another process of this study stopped in the middle of the run"
@@ -201,8 +200,6 @@ def supervise(prog: str, args, argv: list[str], timeout_s: float | None = None) 
     """Run the study ``argv`` in a child process and return the exit code for this command:
     the child's own (its error lines pass through), or, for a child the runtime aborted or a
     signal ended, 1 after one line from :func:`explain` (130 for Ctrl-C, 143 for SIGTERM)."""
-    from ..distributed import startup_timeout
-
     if timeout_s is None:
         timeout_s = startup_timeout()  # checked with the arguments
     here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

@@ -7,20 +7,28 @@ import argparse
 import math
 import os
 import sys
+import time
 
-from .. import compile_cache, io, thesis
-from ..devices import configure_cpu_devices
-from . import child
+from .. import budget, compile_cache, io, thesis
+from ..devices import configure_cpu_devices, requested
+from ..distributed import (abandon, check_same_arguments, detected_cluster, initialize,
+                           lost_peer, parse_address, startup_timeout)
+from ..engine import METHODS
+from ..engine.spec import FLOAT32_MAX, float32_finite
+from ..sweep import ChunkRejected
+from . import child, layouts, pipeline
 from .args import (QUICK, QUICK_TEXT, SCENARIOS, SEED_MAX, Parser, build_parser,  # noqa: F401
                    keep_ctrl_c)
 from .folder import StudyError, check_force_target, own_name
+from .replay import check_resume, config_argv
+from .select import CRITERIA
+from .spec import Sizes, StudySpec
 from .spec import resolve_sizes  # noqa: F401 (the sizes of parsed arguments live in spec)
+from .world import WorldFileError, load_layout_world, parse_rewards, read_layout_file
 
 
 def check_args(args) -> None:
     """Checks argparse cannot express; raises StudyError naming the value."""
-    from ..engine import METHODS
-
     check_values(args)
     for m in args.methods:
         if m not in METHODS:
@@ -36,8 +44,6 @@ def check_args(args) -> None:
         if args.relocate_every is not None:
             raise StudyError("--relocate-every applies only to --scenario relocating; a "
                              "--layout world sets it in its file ('relocate-every: 10')")
-        from .world import WorldFileError, load_layout_world
-
         try:
             load_layout_world(args.layout, args.rewards)
             check_reward_range(args)
@@ -50,8 +56,6 @@ def check_args(args) -> None:
     if args.params == "thesis" and args.grid is not None:
         raise StudyError("--grid sets the parameter study's grid, which --params thesis does not "
                          "run (it compares the thesis's published settings): drop one of them")
-    from ..devices import requested
-
     try:
         requested()
     except ValueError as e:
@@ -66,12 +70,8 @@ def check_args(args) -> None:
 def check_evaluation(args) -> None:
     """The comparison's statistics must fit in memory (:func:`jaxim.budget.check_evaluation`),
     checked before any agent runs."""
-    from .. import budget
-    from .pipeline import _stages
-    from .spec import StudySpec
-
     spec = StudySpec.from_args(args)[0]
-    kept = sum(budget.need(spec.world, cfg, n, None)[0] for cfg, n in _stages(spec))
+    kept = sum(budget.need(spec.world, cfg, n, None)[0] for cfg, n in pipeline._stages(spec))
     try:  # the results are all held while the statistics are computed
         budget.check_evaluation(spec.sizes.eval_seeds, held=kept)
     except MemoryError as e:
@@ -82,10 +82,6 @@ def check_reward_range(args) -> None:
     """A ``--layout`` world's rewards (its header's, then ``--rewards``) in the range float32
     holds over a whole episode: none that would flush to zero, and none whose sum over the
     horizon's steps would overflow (returns and Q values are float32 sums of rewards)."""
-    from ..engine.spec import FLOAT32_MAX, float32_finite
-    from .spec import Sizes
-    from .world import parse_rewards, read_layout_file
-
     header, _ = read_layout_file(args.layout)
     given = {**parse_rewards(header.get("rewards", ""), "the layout's rewards"),
              **parse_rewards(args.rewards or "", "--rewards")}
@@ -116,9 +112,6 @@ def check_values(args) -> None:
     """Every value in the range the engine holds, however it was set (argparse's types check
     the command line; a namespace built in Python or replayed is checked here too): numbers
     finite in float32, counts positive int32, the base seed with room for seed + 1."""
-    from ..engine.spec import float32_finite
-    from .select import CRITERIA
-
     for name, low in _INTS.items():
         v = getattr(args, name, None)
         if v is None:
@@ -170,8 +163,6 @@ def _check_grid(grid) -> None:
 def check_processes(args) -> None:
     """The multi-process arguments: all three, or ``--num-processes`` alone on a cluster JAX
     detects by itself."""
-    from ..distributed import detected_cluster, parse_address, startup_timeout
-
     if child.distributed(args):
         try:
             startup_timeout()
@@ -232,8 +223,6 @@ def check_out(args) -> None:
     if args.force:
         check_force_target(out)
     if args.resume and os.path.isdir(out):
-        from .replay import check_resume
-
         check_resume(args)
     if os.path.isdir(out) and not (args.resume or args.force) and has_results(out):
         raise StudyError(f"--out {out!r} already holds results; pass --resume to continue "
@@ -285,8 +274,6 @@ def main(argv=None) -> int:
     1 for a run that had to stop (its folder in use, a chunk that fails --strict, ...), 130 for
     Ctrl-C. Every error is one line, never a traceback (``JAXIM_TRACEBACK=1`` shows one for an
     error jaxim did not foresee)."""
-    from .replay import config_argv
-
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     args = None
@@ -308,9 +295,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         line = f"{parser.prog}: stopped; --resume continues\n"
         if args is not None and child.distributed(args):  # JAX's shutdown would wait for
-            from ..distributed import abandon  # the other processes, then abort
-
-            abandon(line, 130)
+            abandon(line, 130)  # the other processes, then abort
         parser.exit(130, line)
     return 0
 
@@ -322,8 +307,6 @@ def _start(parser, args) -> None:
     compile_cache.enable(args.compile_cache)
     if not (args.coordinator or args.num_processes or os.environ.get("JAXIM_DISTRIBUTED")):
         return
-    from ..distributed import check_same_arguments, initialize
-
     try:
         initialize(args.coordinator, args.num_processes, args.process_id)
         check_same_arguments({k: v for k, v in vars(args).items()
@@ -344,15 +327,9 @@ def _finished_since(out: str, started: float) -> bool:
 
 
 def _run(parser, args) -> None:
-    from ..sweep import ChunkRejected
-    from .layouts import run_from_args
-    from .pipeline import run
-
-    import time
-
     started = time.time()
     try:
-        (run_from_args if getattr(args, "layouts", None) else run)(args)
+        (layouts.run_from_args if getattr(args, "layouts", None) else pipeline.run)(args)
     except StudyError as e:
         parser.error(str(e))
     except ChunkRejected as e:
@@ -371,8 +348,6 @@ def _run(parser, args) -> None:
                        f"{e.strerror or e}; finished chunks are kept: fix it and run again "
                        "with --resume\n")
     except Exception as e:  # not foreseen: still one line, the traceback on request
-        from ..distributed import abandon, lost_peer
-
         joined = args.coordinator or args.num_processes or os.environ.get("JAXIM_DISTRIBUTED")
         line = lost_peer(e) if joined else None
         if line is not None:  # the runtime's shutdown would abort this process (exit 134)

@@ -25,6 +25,7 @@ import stat
 import sys
 
 from .. import io
+from ..io.chunks import check_chunk_mac, chunk_key
 
 
 class StudyError(Exception):
@@ -155,8 +156,6 @@ def is_jaxim_chunk(path: str) -> bool:
     m = _CHUNK.fullmatch(os.path.basename(path))
     if not m or not _regular(path):
         return False
-    from ..sweep import check_chunk_mac, chunk_key
-
     def bad(reason):
         raise io.FileCheckError(path, reason)
 

@@ -13,11 +13,13 @@ compilation cache's folder (a setting of the machine, not of the study).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 
 from .. import io
 from .folder import StudyError
+from .spec import StudySpec
 
 #: Recorded arguments never replayed (see the module docstring).
 NOT_REPLAYED = ("config", "out", "resume", "force", "coordinator", "num_processes", "process_id",
@@ -140,10 +142,6 @@ def _identity(summary: dict) -> dict:
 
 def requested_identity(args) -> dict:
     """What a summary of the study ``args`` ask for would record under :data:`IDENTITY`."""
-    import json
-
-    from .spec import StudySpec
-
     spec, _ = StudySpec.from_args(args)
     wanted = {"scenario": spec.name, "world": repr(spec.world),
               "arguments": {"methods": list(spec.methods), "params": spec.settings,

@@ -18,7 +18,7 @@ from .world import resolve_world
 SETTINGS_SOURCES = ("study", "thesis")
 
 
-def _methods() -> dict:
+def engine_methods() -> dict:
     """The engine's methods by name (:data:`jaxim.engine.METHODS`)."""
     # lazy: python -m jaxim.reproduce --help imports this module and stays free of JAX
     # (jaxim.engine imports jax: ~0.8 s, python -X importtime -c "import jaxim.engine")
@@ -29,7 +29,7 @@ def _methods() -> dict:
 
 def scheduled_epsilon(method: str) -> bool:
     """Whether ``method``'s epsilon follows TDE's schedule (so a given epsilon means nothing)."""
-    return _methods()[method].schedule == "tde"
+    return engine_methods()[method].schedule == "tde"
 
 
 def method_grid(grid: dict, method: str) -> dict:
@@ -144,7 +144,7 @@ class StudySpec:
     max_batch: int | None = None
 
     def __post_init__(self):
-        METHODS = _methods()
+        METHODS = engine_methods()
         object.__setattr__(self, "methods", tuple(self.methods))
         unknown = [m for m in self.methods if m not in METHODS]
         if not self.methods or unknown:
