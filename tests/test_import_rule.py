@@ -15,10 +15,7 @@ MARK = "# lazy:"
 
 #: Modules whose function-level imports are not yet reviewed (being hardened elsewhere); each
 #: is to leave this list once its imports moved up or say why they stay.
-NOT_YET_REVIEWED = frozenset({
-    "jaxim/budget.py", "jaxim/reproduce/cli.py", "jaxim/reproduce/runner.py",
-    "jaxim/reproduce/writer.py",
-})
+NOT_YET_REVIEWED = frozenset({"jaxim/budget.py"})
 
 
 def function_level_imports(source: str) -> list[tuple[int, str]]:

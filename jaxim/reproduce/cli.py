@@ -7,13 +7,15 @@ import os
 import sys
 import time
 
-from .. import compile_cache, thesis
+from .. import compile_cache, io, plots, thesis
+from ..devices import configure_cpu_devices, requested
+from ..study.args import INT32_MAX, Parser, keep_ctrl_c
 from .findings import run_findings
 from .picks import run_evidence
-from .runner import Runner, choose_settings
+from .runner import Runner, choose_settings, read_study_summary
 from .sections import run_future, run_sensitivity
 from .sizes import ReportSizes
-from .writer import write_report
+from .writer import ReportFolder, write_report
 
 #: The full report's sizes: the thesis's in every world (:meth:`ReportSizes.thesis`).
 FULL = ReportSizes.thesis()
@@ -58,8 +60,6 @@ class _Refused(argparse.Action):
 def _pos_int(text: str) -> int:
     """A count on the command line, with the study's bounds and wording (the engine counts in
     int32)."""
-    from ..study.args import INT32_MAX
-
     try:
         v = int(text)
     except ValueError:
@@ -103,8 +103,6 @@ def _size_flags(p):
 
 
 def build_parser():
-    from ..study.args import Parser
-
     p = Parser(prog="python -m jaxim.reproduce", epilog=EXAMPLES,
                formatter_class=argparse.RawDescriptionHelpFormatter,
                description="Run every experiment behind the thesis's findings and write\n"
@@ -171,10 +169,6 @@ def identity(args, sizes) -> dict:
 def check_args(args, sizes, argv=()):
     """Every input of the report checked before anything compiles (ValueError, one line);
     returns its :class:`~jaxim.reproduce.writer.ReportFolder`."""
-    from .writer import ReportFolder
-
-    from ..devices import requested
-
     requested()  # JAXIM_CPU_DEVICES readable, before anything starts
     if args.force and args.resume:
         raise ValueError("--resume and --force exclude each other")
@@ -185,8 +179,6 @@ def check_args(args, sizes, argv=()):
             and not os.path.isdir(args.results_dir):
         raise ValueError(f"--results-dir {args.results_dir!r} is not a folder")
     if args.use_study_results:
-        from .runner import read_study_summary
-
         for scen in thesis.SCENARIOS:
             read_study_summary(args, scen)
     folder = ReportFolder(args.out, identity(args, sizes), force=args.force,
@@ -200,8 +192,6 @@ def main(argv=None) -> int:
     """Parse, check, run, write; a bad input is one line (exit 2) before anything runs, a run
     that had to stop one line (exit 1); Ctrl-C ends in one line (exit 130), a --cache-dir keeps
     what was done."""
-    from .. import io
-
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -213,8 +203,6 @@ def main(argv=None) -> int:
     if not args.quiet:
         for note in notes:
             print(f"== {note}", file=sys.stderr)
-    from ..study.args import keep_ctrl_c
-
     keep_ctrl_c()
     try:
         return _run(args, argv, sizes, folder)
@@ -235,8 +223,6 @@ def _experiments(args, sizes, fig, runner):
     """Every experiment of the report, its figures drawn through ``fig(name)``: ``(settings,
     findings, sens, future, extra)``."""
     settings, traps_study = choose_settings(runner, args, sizes)
-    from .. import plots
-
     with plots.batch():  # the figures are drawn at the block's end, on every core
         findings = run_findings(runner, settings, traps_study, sizes, fig)
         extra = run_evidence(runner, settings, traps_study, sizes, findings, fig)
@@ -246,8 +232,6 @@ def _experiments(args, sizes, fig, runner):
 
 
 def _run(args, argv, sizes, folder) -> int:
-    from ..devices import configure_cpu_devices
-
     configure_cpu_devices(announce=not args.quiet)
     compile_cache.enable(args.compile_cache)
     t0 = time.perf_counter()

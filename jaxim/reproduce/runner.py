@@ -11,10 +11,30 @@ from __future__ import annotations
 import os
 import sys
 import time
+import types
 
 import numpy as np
 
-from .. import thesis
+from .. import envs, io, thesis
+from ..budget import default_max_batch
+from ..study.layouts import make_layout
+from ..study.select import criterion
+from ..study.spec import StudySpec
+
+
+def _running() -> types.SimpleNamespace:
+    """The modules that run the report's grids: ``variants`` (the worlds' other layouts),
+    ``sweep``, the study's ``experiment`` and ``progress``."""
+    # lazy: python -m jaxim.reproduce's start and value checks import this module and stay free
+    # of JAX, which these import at their top (importing jax costs ~0.8 s, -X importtime; the
+    # relocating world's mechanic, read by envs.variants, imports it too)
+    from .. import sweep
+    from ..envs import variants  # lazy: as above
+    from ..study import experiment, progress  # lazy: as above
+
+    return types.SimpleNamespace(variants=variants, sweep=sweep, experiment=experiment,
+                                 progress=progress)
+
 
 #: Base seed of every comparison run (paired across methods and settings).
 COMPARISON_SEED = 1
@@ -46,9 +66,7 @@ class Runner:
         self.batches = 0
         self.reused = 0  # batches whose every chunk came from --cache-dir
         self.studies = {}  # scenario -> the StudyResult of the parameter study run here
-        from ..study.progress import ReportClock
-
-        self.clock = ReportClock(f"report/{sizes.text()}")  # the whole report's ETA
+        self.clock = _running().progress.ReportClock(f"report/{sizes.text()}")  # the whole report's ETA
 
     def log(self, text):
         if not self.quiet:
@@ -58,16 +76,12 @@ class Runner:
         """The world ``scenario`` with keyword overrides; ``variant``: another reconstruction of
         its layout (jaxim.envs.variants); ``layout``: a layout text sampled from the thesis's
         sentences (jaxim.study.layouts)."""
-        from ..envs import make
-        from ..envs.variants import make_variant
-        from ..study.layouts import make_layout
-
         key = (scenario, tuple(sorted(kw.items())))
         if key not in self.envs:
             variant, layout = kw.pop("variant", None), kw.pop("layout", None)
             self.envs[key] = (make_layout(scenario, layout, **kw) if layout is not None
-                              else make(scenario, **kw) if variant is None
-                              else make_variant(scenario, variant, **kw))
+                              else envs.make(scenario, **kw) if variant is None
+                              else _running().variants.make_variant(scenario, variant, **kw))
         return self.envs[key]
 
     def grid(self, scenario, method, epsilon, alpha, gamma, seeds, *, c=None,
@@ -75,9 +89,6 @@ class Runner:
              **cfg):
         """:func:`jaxim.sweep.run_grid` of one world and method, memoised on every argument
         (``precision``, the engine's float type, the runner's when not given)."""
-        from .. import sweep
-        from ..budget import default_max_batch
-
         env_kw = env_kw or {}
         episodes = self.sizes.of(scenario).episodes
         horizon = horizon or self.sizes.of(scenario).horizon
@@ -94,6 +105,7 @@ class Runner:
             cache = os.path.join(self.cache_dir, scenario)
             os.makedirs(cache, exist_ok=True)
             before = len(os.listdir(cache))
+        sweep = _running().sweep
         g = sweep.run_grid(env, method, epsilon=list(epsilon), alpha=list(alpha),
                            gamma=list(gamma), c=None if c is None else list(c), seeds=seeds,
                            episodes=episodes, horizon=horizon, seed=seed, beta=beta, td=td,
@@ -116,10 +128,8 @@ class Runner:
     def one(self, scenario, method, setting, seeds=None, *, c=thesis.C, **kw):
         """Results of one setting ``(epsilon, alpha, gamma, ...)`` over ``seeds`` comparison
         seeds (TDE's epsilon is its schedule's start, jaxim.thesis.TDE_EPSILON0)."""
-        from ..study.experiment import one_setting
-
         seeds = self.seeds_for(scenario) if seeds is None else seeds
-        e, a, g = one_setting(method, setting)
+        e, a, g = _running().experiment.one_setting(method, setting)
         return self.grid(scenario, method, [e], [a], [g], seeds, c=[c], **kw).results
 
 
@@ -138,8 +148,6 @@ def read_study_summary(args, scen):
     (``(None, path)`` without the flag or the file), read through the one safe reader and
     checked to be a parameter study of the world ``scen`` whose chosen settings are numbers in
     [0, 1]; ValueError (one line, naming the file) for anything else."""
-    from .. import io
-
     folder = os.path.join(args.results_dir, scen)
     path = os.path.join(folder, "summary.json")
     if not (args.use_study_results and os.path.lexists(path)):
@@ -178,10 +186,6 @@ def _load_summary(args, scen):
 def _study_run(runner, sizes, scen, methods):
     """Stages (a) and (b) of :func:`jaxim.study.run_study` for ``methods`` on ``scen`` at the
     report's study sizes, each grid run (and memoised, and accounted) by ``runner.grid``."""
-    from ..study.experiment import run_study
-    from ..study.progress import Progress
-    from ..study.spec import StudySpec
-
     def run_grid(env, method, *, epsilon, alpha, gamma, seeds, seed, c, horizon, beta, theta,
                  tau, band, random_ties, **_):
         return runner.grid(scen, method, epsilon, alpha, gamma, seeds, c=c, seed=seed,
@@ -190,15 +194,15 @@ def _study_run(runner, sizes, scen, methods):
 
     spec = StudySpec(world=runner.env(scen), name=scen, methods=tuple(methods),
                      sizes=sizes.study(scen), seed=STUDY_SEED)
-    return run_study(spec, progress=Progress(quiet=True), compare=False, run_grid=run_grid)
+    running = _running()
+    return running.experiment.run_study(spec, progress=running.progress.Progress(quiet=True),
+                                        compare=False, run_grid=run_grid)
 
 
 def _traps_study_from_results(args, loaded):
     """The traps SARSA parameter study's ``(returns, axes)`` from the study's arrays.npz
     (verified by :func:`jaxim.io.read_arrays`, its shape checked against the grid the summary
     records), or None where there is none."""
-    from .. import io
-
     folder = os.path.join(args.results_dir, "traps")
     arrays = os.path.join(folder, "arrays.npz")
     if not (loaded and os.path.lexists(arrays)):
@@ -226,8 +230,6 @@ def choose_settings(runner, args, sizes):
     :data:`SOURCES`, and the traps SARSA study's ``(returns, axes)`` (for F3c). The
     "study" settings are :func:`jaxim.study.run_study`'s chosen settings at the report's
     ``sizes.study(scenario)`` (a :class:`~jaxim.reproduce.sizes.ReportSizes`)."""
-    from ..study.select import criterion
-
     settings, traps_study = {}, None
     for scen in thesis.SCENARIOS:
         methods = thesis.METHODS_BY_SCENARIO[scen]

@@ -9,8 +9,9 @@ import os
 import re
 import sys
 
-from .. import thesis
+from .. import io, thesis
 from ..io import atomic_text
+from ..study.folder import clean_leftovers, regular_file, sha256_file
 from .findings import TITLES
 from .picks import table_setting
 from .robustness import differing, layouts_section
@@ -23,9 +24,11 @@ SECTIONS = ("Sizes and seeds", "Settings compared", "Chosen settings against the
 
 
 def _environment_text():
+    # lazy: the report's start imports this module and stays free of JAX, which both import
+    # at their top (importing jax costs ~0.8 s, -X importtime); only a finished report asks
     import jax
 
-    from ..study.outputs import versions
+    from ..study.outputs import versions  # lazy: as above
 
     v = versions()
     devs = jax.devices()
@@ -242,8 +245,6 @@ class ReportFolder:
 
     # -- what is there
     def _manifest(self, damaged: str) -> dict | None:
-        from .. import io
-
         path = os.path.join(self.out, MANIFEST)
         if not os.path.lexists(path):
             return None
@@ -263,8 +264,6 @@ class ReportFolder:
         return rec
 
     def _matches(self, rel: str, digest: str) -> bool:
-        from ..study.folder import regular_file, sha256_file
-
         path = os.path.join(self.out, *rel.split("/"))
         try:
             return regular_file(path) and sha256_file(path) == digest
@@ -272,8 +271,6 @@ class ReportFolder:
             return False
 
     def _is_report(self, listed: dict) -> bool:
-        from .. import io
-
         if REPORT in listed:
             return self._matches(REPORT, listed[REPORT])
         try:
@@ -284,8 +281,6 @@ class ReportFolder:
     def check(self, damaged: str = "ignore", locked: bool = False) -> list[str]:
         """Refuse (ValueError, one line) what the report must not write into; returns the
         relative paths ``--force`` would remove. ``locked``: the lock is this process's."""
-        from .. import io
-
         out = self.out
         if os.path.lexists(out) and not os.path.isdir(out):
             raise ValueError(f"--out {out!r} is not a folder")
@@ -345,9 +340,6 @@ class ReportFolder:
 
     # -- holding it
     def __enter__(self):
-        from .. import io
-        from ..study.folder import clean_leftovers, regular_file
-
         os.makedirs(self.out, exist_ok=True)
         self._lock = io.FolderLock(self.out, command=self.command).__enter__()
         try:
@@ -367,9 +359,6 @@ class ReportFolder:
 
     def finish(self, figures) -> None:
         """List the report and the ``figures`` it drew (file names) in :data:`MANIFEST`."""
-        from .. import io
-        from ..study.folder import regular_file, sha256_file
-
         files = {}
         for rel in [REPORT] + [f"figures/{n}" for n in sorted(set(figures))]:
             path = os.path.join(self.out, *rel.split("/"))
