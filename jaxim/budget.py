@@ -112,6 +112,26 @@ def describe_steps(steps: int, cost: float = 1.0) -> str:
             f"~{STEPS_PER_CORE_S / 1e6:g} M agent-steps/s a core")
 
 
+def predicted_steps(pilot_steps, episodes: int, tail: float = 0.2):
+    """Each pilot agent's agent-steps over ``episodes`` episodes from its ``[agents, e]`` pilot
+    steps (its first ``e`` episodes): the pilot's own steps, and every later episode at the mean
+    of the pilot's last ``tail`` of its episodes. Agents that learn take fewer steps per
+    episode as they go, so this errs long, never by more than the pilot's last episodes do."""
+    import numpy as np
+
+    steps = np.asarray(pilot_steps, np.float64)
+    e = steps.shape[1]
+    k = max(1, int(np.ceil(tail * e)))
+    return steps.sum(axis=1) + max(int(episodes) - e, 0) * steps[:, -k:].mean(axis=1)
+
+
+def stage_seconds(steps: float, longest: float, per_step: float, per_iteration: float) -> float:
+    """A call's seconds from its predicted agent-``steps`` and its ``longest`` agent's: the busy
+    pool's ``per_step`` seconds an agent-step, or, where the longest agent alone takes longer
+    (its steps are loop iterations one after another), ``per_iteration`` seconds each."""
+    return max(steps * per_step, longest * per_iteration)
+
+
 def announce(env, cfg, n_agents: int, stream=None, cost: float = 1.0) -> None:
     """Say how long a large run may take (``ANNOUNCE_STEPS`` plain agent-steps' work or more,
     at ``cost`` plain steps a step)."""

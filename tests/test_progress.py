@@ -174,3 +174,53 @@ def test_the_loops_report_only_where_the_stage_has_no_earlier_run_on_record(monk
         assert schedule.REPORT_EVERY[0] == progress_mod.REPORT_EVERY
     with jaxim.study.Progress(stream=_Lines()).running(meter, expected=None):  # a log: never
         assert schedule.REPORT_EVERY[0] == 0
+
+
+def test_the_pilots_arithmetic_matches_a_hand_computation():
+    from jaxim import budget
+
+    # 5 pilot episodes of 50: each agent's own 5, then 45 more at its last fifth's mean (1 ep)
+    steps = np.array([[10, 8, 6, 4, 2], [5, 5, 5, 5, 5]])
+    assert budget.predicted_steps(steps, 50).tolist() == [30 + 45 * 2, 25 + 45 * 5]
+    # a tail of 0.4: the last 2 episodes' mean, (4 + 2) / 2 = 3
+    assert budget.predicted_steps(steps, 50, tail=0.4)[0] == 30 + 45 * 3
+    assert budget.predicted_steps(steps, 5).tolist() == [30, 25]  # the pilot was all of it
+    # a busy pool's 1e6 steps at 100 ns: 0.1 s; its longest agent alone, 5e4 iterations at
+    # 10 us: 0.5 s, so the call takes 0.5 s; with a 1e4-step longest agent, 0.1 s
+    assert budget.stage_seconds(1e6, 5e4, 1e-7, 1e-5) == pytest.approx(0.5)
+    assert budget.stage_seconds(1e6, 1e4, 1e-7, 1e-5) == pytest.approx(0.1)
+    # the clock: a stage on record by its record (scaled), one without by its pilot
+    clock = progress_mod.StudyClock([("a", "study sarsa", 100), ("b", "study im", 50)], None)
+    clock.record = {"a": {"seconds": 20.0, "agents": 200}}
+    assert clock.estimate() is None
+    clock.pilot["b"] = 7.5
+    assert clock.estimate() == pytest.approx(10.0 + 7.5)
+    assert (clock.basis("a"), clock.basis("b")) == ("the last run", "the pilot")
+
+
+def test_a_first_run_prints_the_estimate_of_its_pilot_then_the_record(tmp_path, monkeypatch):
+    from jaxim import study
+    from jaxim.study import pipeline
+
+    path = tmp_path / progress_mod.RECORD
+    monkeypatch.setattr(pipeline, "record_path", lambda: str(path))
+    argv = ["--scenario", "two-goals", "--quick", "--methods", "sarsa", "--no-figures",
+            "--out", str(tmp_path / "res")]
+
+    def estimate_lines():
+        out = _Lines()
+        p = jaxim.study.Progress(stream=out)
+        study.run(study.build_parser().parse_args(argv + ["--force"]), progress=p)
+        return [t for t in out.lines if t.startswith("== estimate")], p.clock
+
+    first, clock = estimate_lines()
+    # the quick grid: 2 epsilon x 2 alpha x 2 gamma settings, 2 seeds each; the pilot is one
+    # agent of each of the 8 settings, then the stage's 16 agents for one episode
+    assert first[0].startswith("== estimate: timing a pilot")
+    assert first[1].startswith("== estimate: from a pilot of 24 agents: about ")
+    assert "at most" in first[1] and "agent-steps" in first[1]  # the bound beside it
+    assert set(clock.pilot) == {k for k, _, _ in clock.stages}  # the comparison's by its method
+    said = first[1].split("about ")[1].split(" to go")[0]
+    assert said == progress_mod.seconds_text(sum(clock.pilot.values()))
+    again, _ = estimate_lines()  # now on record: by the last run, no pilot
+    assert len(again) == 1 and "by the last run of these stages" in again[0]

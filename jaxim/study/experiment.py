@@ -134,9 +134,11 @@ class _Runner:
                 self.after_chunk(self.chunks_done)
 
         clock = self.progress.clock
-        expected = None if clock is None else clock.stage_seconds(
-            clock.key(self.spec, stage, method), agents)
-        with self.progress.running(meter, expected):
+        key = None if clock is None else clock.key(self.spec, stage, method)
+        expected = None if clock is None else clock.stage_seconds(key, agents)
+        with self.progress.running(meter, expected, on_record=(
+                clock is not None and key in clock.record),
+                basis="the last run" if clock is None else clock.basis(key)):
             g = run_grid(self.spec.world, method, progress=on_chunk, cache_dir=self.cache_dir,
                          **self.kw, **kw)
         timing = StageTiming(

@@ -7,6 +7,8 @@ whole study: parsed arguments -> :class:`~jaxim.study.spec.StudySpec` ->
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import math
 import os
 import sys
 import time
@@ -21,7 +23,7 @@ from ..engine.spec import state_bytes, step_cost
 from .experiment import StudyResult, run_study
 from .folder import StudyError, clean_leftovers, remove_own_outputs, write_manifest
 from .outputs import json_default, write_files
-from .progress import Progress, StudyClock, record_path, seconds_text
+from .progress import Progress, StudyClock, compile_seconds, record_path, seconds_text
 from .spec import StudySpec
 from .summary import format_stages, format_table, summary_of
 
@@ -57,6 +59,109 @@ def study_clock(spec: StudySpec, runs=None) -> StudyClock:
     clock.stages = [(clock.key(spec, st, m), f"{st} {m}", n)
                     for (st, m), (_, n) in zip(names, runs)]
     return clock
+
+
+#: The pilot's share of a stage's episodes (the queue order's pilot, docs/design.md §4.2).
+PILOT_FRACTION = 0.1
+
+
+def _known_calls(spec: StudySpec, max_batch: int):
+    """``(stage, method, cfg, unique params)`` of every stage whose agents are known before the
+    study runs: each parameter study, and with the thesis's settings each comparison; built
+    as :func:`jaxim.sweep.run_grid` builds them (its alpha = 0 copies left out)."""
+    kw = spec.run_kwargs(max_batch)
+    common = {k: kw[k] for k in ("episodes", "horizon", "theta", "tau", "band", "random_ties")}
+    calls = []
+    for m in spec.methods:
+        if spec.settings == "study":
+            g, seeds, seed, c, stage = spec.grid(m), spec.sizes.seeds, spec.seed, None, "study"
+        else:
+            s = spec.published(m)
+            g = dict(epsilon=[s.epsilon], alpha=[s.alpha], gamma=[s.gamma])
+            seeds, seed, c, stage = spec.sizes.eval_seeds, spec.seed + 1, [spec.c], "compare"
+        cfg = engine.Config(method=engine.resolve_method(m), return_q=False, **common)
+        params, _ = sweep.grid_params(g["epsilon"], g["alpha"], g["gamma"], seeds, seed, c,
+                                      spec.beta, cfg.precision)
+        calls.append((stage, m, cfg, sweep._dedupe(params)[0]))
+    return calls
+
+
+def _pilot_call(world, cfg, unique, devices, max_batch: int) -> dict:
+    """Time one stage's pilot in the stage's own loop (so its compile is the stage's): one
+    agent of every setting for :data:`PILOT_FRACTION` of the episodes (each agent's predicted
+    steps, :func:`jaxim.budget.predicted_steps`, and the seconds of a loop iteration while
+    few lanes are busy), then the stage's first call's agents for one episode (the seconds
+    of an agent-step in a busy pool)."""
+    n, d = len(unique.seed), len(devices)
+    shape = sweep._loop_shape(n, cfg, d, max_batch)
+    first, inverse = engine.settings_of(unique)
+    first = first[:shape[0] * d]  # the settings a loop of this shape holds at once
+    pilot = engine.Params(*(np.asarray(p)[first] for p in unique))
+    pcfg = dataclasses.replace(cfg, episodes=max(1, math.ceil(PILOT_FRACTION * cfg.episodes)))
+    t0 = time.perf_counter()
+    res = engine.run_chunk(world, pcfg, pilot, np.arange(len(first)), devices, *shape)
+    t1 = time.perf_counter()
+    busy = min(n, max_batch)
+    one = engine.run_chunk(world, dataclasses.replace(cfg, episodes=1), unique,
+                           np.arange(busy), devices, *shape)
+    t2 = time.perf_counter()
+    compiled = compile_seconds(t0, t2)
+    pred = budget.predicted_steps(res.steps, cfg.episodes)  # per piloted setting
+    each = np.where(inverse < len(pred), pred[np.minimum(inverse, len(pred) - 1)], pred.mean())
+    pilot_s = max(t1 - t0 - compile_seconds(t0, t1), 1e-9)
+    per_iteration = pilot_s / max(int(res.steps.sum(axis=1).max()), 1)
+    per_step = max(t2 - t1 - compile_seconds(t1, t2), 1e-9) / max(int(one.steps.sum()), 1)
+    return dict(agents=len(first) + busy, seconds=t2 - t0, compile=compiled,
+                steps=float(each.sum()), longest=float(each.max()), per_agent=float(each.mean()),
+                per_step=per_step, per_iteration=per_iteration)
+
+
+def pilot_study(spec: StudySpec, clock: StudyClock, max_batch: int, progress: Progress) -> dict:
+    """Predict the seconds of every stage of ``spec`` not on record in ``clock`` from a pilot
+    (:func:`_pilot_call`) of each stage whose agents are known up front, into ``clock.pilot``;
+    a comparison that follows a parameter study takes its method's pilot (its setting is chosen
+    later). Returns ``{"agents", "seconds", "compile"}`` of the pilots (zeros where none ran)."""
+    devices = engine.default_devices()
+    compile_seconds(0.0)  # listening from here on
+    done = dict(agents=0, seconds=0.0, compile=0.0)
+    want = {k for k, _, _ in clock.stages if k not in clock.record}
+    by_method = {}
+    calls = [c for c in _known_calls(spec, max_batch)
+             if {clock.key(spec, c[0], c[1]), clock.key(spec, "compare", c[1])} & want]
+    with progress.loops_as_stages():  # the loops compiled as the stages' own
+        for i, (stage, m, cfg, unique) in enumerate(calls, 1):
+            p = by_method[m] = _pilot_call(spec.world, cfg, unique, devices, max_batch)
+            for k in ("agents", "seconds", "compile"):
+                done[k] += p[k]
+            if progress.tty and i < len(calls):  # the pilots' own ETA, at their pace so far
+                progress.line(f"   pilot: {i} of {len(calls)} stages timed, "
+                              f"{seconds_text(done['seconds'])}, ETA "
+                              f"{seconds_text(done['seconds'] / i * (len(calls) - i))}",
+                              final=False)
+    for key, label, agents in clock.stages:
+        stage, m = label.split(" ", 1)
+        p = by_method.get(m)
+        if key not in want or p is None:
+            continue
+        steps, longest = (p["steps"], p["longest"]) if stage == "study" \
+            or spec.settings != "study" else (p["per_agent"] * agents, p["per_agent"])
+        clock.pilot[key] = budget.stage_seconds(steps, longest, p["per_step"],
+                                                p["per_iteration"])
+    return done
+
+
+def estimate_text(expected: float | None, piloted: dict | None, recorded: bool,
+                  bound: str) -> str:
+    """The study's estimate line: what it is based on, then the upper bound ``bound``."""
+    if expected is None:
+        return f"estimate: {bound}; no earlier run of these stages on record"
+    if not piloted or not piloted["agents"]:
+        return (f"estimate: about {seconds_text(expected)} by the last run of these stages on "
+                f"this machine (their seconds, scaled to their agents); {bound}")
+    return (f"estimate: from a pilot of {piloted['agents']:,} agents: about "
+            f"{seconds_text(expected)} to go (the pilot took {seconds_text(piloted['seconds'])}, "
+            f"{seconds_text(piloted['compile'])} of it compiling the stages' loops"
+            + ("; stages on record by their last run" if recorded else "") + f"); {bound}")
 
 
 def check_memory(spec: StudySpec, max_batch: int, available: int | None = None) -> int:
@@ -182,11 +287,15 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
     steps = check_memory(spec, max_batch)
     cost = max(step_cost(spec.world, cfg) for cfg, _ in runs)
     clock = progress.clock = study_clock(spec, runs)
-    expected = clock.estimate()
-    progress.stage(f"estimate: {budget.describe_steps(steps, cost)}; " + (
-        f"about {seconds_text(expected)} by the last run of these stages on this machine "
-        "(their seconds, scaled to their agents)" if expected is not None
-        else "no earlier run of these stages on record"))
+    bound = budget.describe_steps(steps, cost)
+    if clock.estimate() is None and not quiet:
+        progress.stage("estimate: timing a pilot of each stage not on record (one agent of "
+                       "every setting for a tenth of the episodes, then one episode of its "
+                       "first call; it compiles the loops the stages run)")
+        piloted = pilot_study(spec, clock, max_batch, progress)
+    else:
+        piloted = None
+    progress.stage(estimate_text(clock.estimate(), piloted, bool(clock.record), bound))
     with study_folder(args.out, force=args.force, strict=args.strict) as chunks:
         result = run_study(spec, progress=progress, cache_dir=chunks, after_chunk=after_chunk)
         clock.save()

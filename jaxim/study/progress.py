@@ -20,6 +20,7 @@ on record reports (docs/design.md §4.11); a stage on record takes its ETA from 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -94,7 +95,8 @@ class StageMeter:
         self.last_done, self.last_time, self.compiled = 0, self.t0, 0.0
         self.live: dict = {}  # device -> (finished, agents) of the call running now
         self.closed = False
-        self.expected: float | None = None  # the stage's seconds by the last run, if known
+        self.expected: float | None = None  # the stage's seconds by the record or the pilot
+        self.basis = "the last run"
 
     def listen(self, device: int, finished: int, agents: int) -> None:
         """A report from inside the running loop: ``finished`` of ``agents`` on ``device``."""
@@ -161,7 +163,7 @@ class StageMeter:
             text += f", ETA {seconds_text((self.total - done) * ran_seconds / ran_agents)}"
         elif done < self.total and self.expected is not None:
             left = max(self.expected - (now - self.t0), 0.0)
-            text += f", ETA about {seconds_text(left)} (by the last run)"
+            text += f", ETA about {seconds_text(left)} (by {self.basis})"
         elif done < self.total:
             text += ", ETA after the first agents finish"
         if self.ran_seconds > 0:
@@ -224,14 +226,34 @@ class Progress:
         are kept in ``cache_dir``."""
         return StageMeter(self, label, agents, cache_dir, copied, max_batch)
 
-    def running(self, meter: StageMeter, expected: float | None = None):
+    def reports(self, on_record: bool) -> bool:
+        """Whether a stage's loops report from inside: ``live``, else where it is not on record
+        (never in a log or quiet)."""
+        if self.quiet or not self.tty:
+            return False
+        return self.live if self.live is not None else not on_record
+
+    def running(self, meter: StageMeter, expected: float | None = None,
+                on_record: bool | None = None, basis: str = "the last run"):
         """A context in which ``meter``'s line ticks on a terminal and, where the loops report
-        (``live``, or no ``expected`` seconds of the stage on record), they report to it."""
-        meter.expected = expected
+        (:meth:`reports`; ``on_record`` default: whether ``expected`` is given), they report
+        to it; the ETA before the first agents finish is ``expected`` (by ``basis``)."""
+        meter.expected, meter.basis = expected, basis
         if self.quiet or not self.tty:
             return _Nothing()
-        reports = self.live if self.live is not None else expected is None
-        return _Live(meter, reports)
+        return _Live(meter, self.reports(expected is not None if on_record is None
+                                         else on_record))
+
+    @contextlib.contextmanager
+    def loops_as_stages(self):
+        """A context in which a loop compiles as a stage with no record runs it (reporting or
+        not, :meth:`reports`), so that a pilot's compile is the stage's own."""
+        saved = schedule.REPORT_EVERY[0]
+        schedule.REPORT_EVERY[0] = REPORT_EVERY if self.reports(False) else saved
+        try:
+            yield
+        finally:
+            schedule.REPORT_EVERY[0] = saved
 
 
 class _Nothing:
@@ -308,6 +330,7 @@ class StudyClock:
     def __init__(self, stages: list, path: str | None, devices: int = 1):
         self.stages, self.path, self.devices = stages, path, devices  # [(key, label, agents)]
         self.record = read_record(path)
+        self.pilot: dict = {}  # key -> seconds a pilot predicts, where the record has none
         self.done: dict = {}  # key -> (seconds, agents)
         self.t0 = time.perf_counter()
 
@@ -317,8 +340,12 @@ class StudyClock:
                          self.devices)
 
     def expected(self, key: str, agents: int) -> float | None:
+        """Stage ``key``'s seconds: its record scaled to ``agents``, else its pilot's."""
         r = self.record.get(key)
-        return None if r is None else r["seconds"] * agents / r["agents"]
+        return self.pilot.get(key) if r is None else r["seconds"] * agents / r["agents"]
+
+    def basis(self, key: str) -> str:
+        return "the last run" if key in self.record else "the pilot"
 
     def stage_seconds(self, key: str, agents: int) -> float | None:
         """The seconds stage ``key`` should take: its record, at this run's pace so far."""
@@ -330,7 +357,7 @@ class StudyClock:
         return e * sum(s for s, _ in pairs) / sum(x for _, x in pairs)
 
     def estimate(self) -> float | None:
-        """The recorded seconds of every stage (None unless every stage has a record)."""
+        """The seconds of every stage, recorded or piloted (None unless every stage has one)."""
         each = [self.expected(k, n) for k, _, n in self.stages]
         return None if any(e is None for e in each) else sum(each)
 
