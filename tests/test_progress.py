@@ -196,6 +196,9 @@ def test_the_pilots_arithmetic_matches_a_hand_computation():
     clock.pilot["b"] = 7.5
     assert clock.estimate() == pytest.approx(10.0 + 7.5)
     assert (clock.basis("a"), clock.basis("b")) == ("the last run", "the pilot")
+    clock.finished("a", 40.0, 100)  # 4x the record's 10 s: the pace of stages on record only
+    assert clock.pace() == pytest.approx(4.0)
+    assert clock.eta() == pytest.approx(7.5)  # a pilot predicts this run already: not paced
 
 
 def test_a_first_run_prints_the_estimate_of_its_pilot_then_the_record(tmp_path, monkeypatch):

@@ -347,14 +347,18 @@ class StudyClock:
     def basis(self, key: str) -> str:
         return "the last run" if key in self.record else "the pilot"
 
-    def stage_seconds(self, key: str, agents: int) -> float | None:
-        """The seconds stage ``key`` should take: its record, at this run's pace so far."""
-        e = self.expected(key, agents)
-        pairs = [(s, self.expected(k, n)) for k, (s, n) in self.done.items()]
+    def pace(self) -> float:
+        """This run's seconds over the record's, on the finished stages on record (1 if none):
+        a pilot's prediction is of this run already, so it is not paced."""
+        pairs = [(s, self.expected(k, n)) for k, (s, n) in self.done.items() if k in self.record]
         pairs = [(s, x) for s, x in pairs if x]
-        if e is None or not pairs:
-            return e
-        return e * sum(s for s, _ in pairs) / sum(x for _, x in pairs)
+        return sum(s for s, _ in pairs) / sum(x for _, x in pairs) if pairs else 1.0
+
+    def stage_seconds(self, key: str, agents: int) -> float | None:
+        """The seconds stage ``key`` should take: its record at this run's pace so far, or its
+        pilot's."""
+        e = self.expected(key, agents)
+        return e if e is None or key not in self.record else e * self.pace()
 
     def estimate(self) -> float | None:
         """The seconds of every stage, recorded or piloted (None unless every stage has one)."""
@@ -369,11 +373,9 @@ class StudyClock:
         rest = [(k, n) for k, _, n in self.stages if k not in self.done]
         if not self.done or not rest:
             return None if rest else 0.0
-        pairs = [(s, self.expected(k, n)) for k, (s, n) in self.done.items()]
-        if all(e is not None for _, e in pairs) and all(self.expected(k, n) is not None
-                                                        for k, n in rest):
-            scale = sum(s for s, _ in pairs) / max(sum(e for _, e in pairs), 1e-9)
-            return scale * sum(self.expected(k, n) for k, n in rest)
+        each = [self.stage_seconds(k, n) for k, n in rest]
+        if all(e is not None for e in each):
+            return sum(each)
         per_agent = sum(s for s, _ in self.done.values()) / sum(n for _, n in self.done.values())
         return per_agent * sum(n for _, n in rest)
 
