@@ -213,10 +213,21 @@ def test_a_first_run_prints_the_estimate_of_its_pilot_then_the_record(tmp_path, 
     def estimate_lines():
         out = _Lines()
         p = jaxim.study.Progress(stream=out)
-        study.run(study.build_parser().parse_args(argv + ["--force"]), progress=p)
-        return [t for t in out.lines if t.startswith("== estimate")], p.clock
+        summary = study.run(study.build_parser().parse_args(argv + ["--force"]), progress=p)
+        return [t for t in out.lines if t.startswith("== estimate")], p.clock, summary
 
-    first, clock = estimate_lines()
+    seen, real = {}, pipeline.pilot_study
+
+    def pilot_study(spec, clock, *args):  # note the pilot's compile before its stage takes it
+        done = real(spec, clock, *args)
+        seen.update(clock.compiled)
+        return done
+
+    monkeypatch.setattr(pipeline, "pilot_study", pilot_study)
+    first, clock, summary = estimate_lines()
+    stage = next(t for t in summary["stages"] if t["stage"] == "study")
+    assert list(seen) == [clock.stages[0][0]] and clock.compiled == {}
+    assert stage["compile_seconds"] >= seen[clock.stages[0][0]] > 0  # in its stage's timing
     # the quick grid: 2 epsilon x 2 alpha x 2 gamma settings, 2 seeds each; the pilot is one
     # agent of each of the 8 settings, then the stage's 16 agents for one episode
     assert first[0].startswith("== estimate: timing a pilot")
@@ -225,5 +236,6 @@ def test_a_first_run_prints_the_estimate_of_its_pilot_then_the_record(tmp_path, 
     assert set(clock.pilot) == {k for k, _, _ in clock.stages}  # the comparison's by its method
     said = first[1].split("about ")[1].split(" to go")[0]
     assert said == progress_mod.seconds_text(sum(clock.pilot.values()))
-    again, _ = estimate_lines()  # now on record: by the last run, no pilot
+    again, _, _ = estimate_lines()  # now on record: by the last run, no pilot
     assert len(again) == 1 and "by the last run of these stages" in again[0]
+

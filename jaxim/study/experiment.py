@@ -141,8 +141,13 @@ class _Runner:
                 basis="the last run" if clock is None else clock.basis(key)):
             g = run_grid(self.spec.world, method, progress=on_chunk, cache_dir=self.cache_dir,
                          **self.kw, **kw)
+        totals = meter.totals()
+        if clock is not None and key in clock.compiled:  # its loop compiled in its pilot
+            compiled = clock.compiled.pop(key)
+            totals["seconds"] += compiled
+            totals["compile_seconds"] += compiled
         timing = StageTiming(
-            stage=stage, method=method, agents=agents, **meter.totals(),
+            stage=stage, method=method, agents=agents, **totals,
             agent_steps=int(g.results.useful_steps), lane_steps=int(g.results.lane_steps),
             useful_fraction=float(g.results.useful_fraction))
         self.result.timings.append(timing)

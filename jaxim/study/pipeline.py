@@ -131,6 +131,7 @@ def pilot_study(spec: StudySpec, clock: StudyClock, max_batch: int, progress: Pr
     with progress.loops_as_stages():  # the loops compiled as the stages' own
         for i, (stage, m, cfg, unique) in enumerate(calls, 1):
             p = by_method[m] = _pilot_call(spec.world, cfg, unique, devices, max_batch)
+            clock.compiled[clock.key(spec, stage, m)] = p["compile"]  # the stage's compile
             for k in ("agents", "seconds", "compile"):
                 done[k] += p[k]
             if progress.tty and i < len(calls):  # the pilots' own ETA, at their pace so far

@@ -331,6 +331,7 @@ class StudyClock:
         self.stages, self.path, self.devices = stages, path, devices  # [(key, label, agents)]
         self.record = read_record(path)
         self.pilot: dict = {}  # key -> seconds a pilot predicts, where the record has none
+        self.compiled: dict = {}  # key -> seconds its pilot spent compiling the stage's loop
         self.done: dict = {}  # key -> (seconds, agents)
         self.t0 = time.perf_counter()
 
