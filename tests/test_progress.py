@@ -229,7 +229,7 @@ def test_a_first_run_prints_the_estimate_of_its_pilot_then_the_record(tmp_path, 
     assert list(seen) == [clock.stages[0][0]] and clock.compiled == {}
     assert stage["compile_seconds"] >= seen[clock.stages[0][0]] > 0  # in its stage's timing
     # the quick grid: 2 epsilon x 2 alpha x 2 gamma settings, 2 seeds each; the pilot is one
-    # agent of each of the 8 settings, then the stage's 16 agents for one episode
+    # agent of each of the 8 settings, then the stage's 16 agents (for one episode and two)
     assert first[0].startswith("== estimate: timing a pilot")
     assert first[1].startswith("== estimate: from a pilot of 24 agents: about ")
     assert "at most" in first[1] and "agent-steps" in first[1]  # the bound beside it

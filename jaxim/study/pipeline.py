@@ -90,8 +90,9 @@ def _pilot_call(world, cfg, unique, devices, max_batch: int) -> dict:
     """Time one stage's pilot in the stage's own loop (so its compile is the stage's): one
     agent of every setting for :data:`PILOT_FRACTION` of the episodes (each agent's predicted
     steps, :func:`jaxim.budget.predicted_steps`, and the seconds of a loop iteration while
-    few lanes are busy), then the stage's first call's agents for one episode (the seconds
-    of an agent-step in a busy pool)."""
+    few lanes are busy), then the stage's first call's agents for one episode and for two
+    (the seconds of an agent-step in a busy pool, apart from what a call costs beside its
+    steps: the difference of the two over the difference of their steps)."""
     n, d = len(unique.seed), len(devices)
     shape = sweep._loop_shape(n, cfg, d, max_batch)
     first, inverse = engine.settings_of(unique)
@@ -101,19 +102,25 @@ def _pilot_call(world, cfg, unique, devices, max_batch: int) -> dict:
     t0 = time.perf_counter()
     res = engine.run_chunk(world, pcfg, pilot, np.arange(len(first)), devices, *shape)
     t1 = time.perf_counter()
-    busy = min(n, max_batch)
-    one = engine.run_chunk(world, dataclasses.replace(cfg, episodes=1), unique,
-                           np.arange(busy), devices, *shape)
-    t2 = time.perf_counter()
+    busy, timed = min(n, max_batch), []
+    for episodes in (1, 2):  # two points: a call's fixed cost apart from its steps' cost
+        t = time.perf_counter()
+        one = engine.run_chunk(world, dataclasses.replace(cfg, episodes=episodes), unique,
+                               np.arange(busy), devices, *shape)
+        t2 = time.perf_counter()
+        timed.append((t2 - t - compile_seconds(t, t2), int(one.steps.sum())))
     compiled = compile_seconds(t0, t2)
     pred = budget.predicted_steps(res.steps, cfg.episodes)  # per piloted setting
     each = np.where(inverse < len(pred), pred[np.minimum(inverse, len(pred) - 1)], pred.mean())
     pilot_s = max(t1 - t0 - compile_seconds(t0, t1), 1e-9)
     per_iteration = pilot_s / max(int(res.steps.sum(axis=1).max()), 1)
-    per_step = max(t2 - t1 - compile_seconds(t1, t2), 1e-9) / max(int(one.steps.sum()), 1)
+    (s1, n1), (s2, n2) = timed
+    per_step = max(s2 - s1, 0.0) / (n2 - n1) if n2 > n1 and s2 > s1 else max(s2, 1e-9) / max(n2, 1)
+    fixed = max(s1 - n1 * per_step, 0.0)  # what a call costs beside its steps
     return dict(agents=len(first) + busy, seconds=t2 - t0, compile=compiled,
                 steps=float(each.sum()), longest=float(each.max()), per_agent=float(each.mean()),
-                per_step=per_step, per_iteration=per_iteration)
+                per_step=per_step, per_iteration=per_iteration, fixed=fixed,
+                calls=-(-n // max_batch))
 
 
 def pilot_study(spec: StudySpec, clock: StudyClock, max_batch: int, progress: Progress) -> dict:
@@ -146,8 +153,9 @@ def pilot_study(spec: StudySpec, clock: StudyClock, max_batch: int, progress: Pr
             continue
         steps, longest = (p["steps"], p["longest"]) if stage == "study" \
             or spec.settings != "study" else (p["per_agent"] * agents, p["per_agent"])
-        clock.pilot[key] = budget.stage_seconds(steps, longest, p["per_step"],
-                                                p["per_iteration"])
+        calls = p["calls"] if stage == "study" or spec.settings != "study" else 1
+        clock.pilot[key] = calls * p["fixed"] + budget.stage_seconds(
+            steps, longest, p["per_step"], p["per_iteration"])
     return done
 
 
@@ -291,8 +299,8 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
     bound = budget.describe_steps(steps, cost)
     if clock.estimate() is None and not quiet:
         progress.stage("estimate: timing a pilot of each stage not on record (one agent of "
-                       "every setting for a tenth of the episodes, then one episode of its "
-                       "first call; it compiles the loops the stages run)")
+                       "every setting for a tenth of the episodes, then its first call for one "
+                       "episode and for two; it compiles the loops the stages run)")
         piloted = pilot_study(spec, clock, max_batch, progress)
     else:
         piloted = None
