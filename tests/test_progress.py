@@ -230,12 +230,38 @@ def test_a_first_run_prints_the_estimate_of_its_pilot_then_the_record(tmp_path, 
     assert stage["compile_seconds"] >= seen[clock.stages[0][0]] > 0  # in its stage's timing
     # the quick grid: 2 epsilon x 2 alpha x 2 gamma settings, 2 seeds each; the pilot is one
     # agent of each of the 8 settings, then the stage's 16 agents (for one episode and two)
-    assert first[0].startswith("== estimate: timing a pilot")
-    assert first[1].startswith("== estimate: from a pilot of 24 agents: about ")
-    assert "at most" in first[1] and "agent-steps" in first[1]  # the bound beside it
+    # the bound before --out is locked, then the pilot (with --out locked), then its estimate
+    assert first[0].startswith("== estimate: at most") and first[0].endswith("times it next")
+    assert first[1].startswith("== estimate: timing a pilot")
+    assert first[2].startswith("== estimate: from a pilot of 24 agents: about ")
+    assert "at most" in first[2] and "agent-steps" in first[2]  # the bound beside it
     assert set(clock.pilot) == {k for k, _, _ in clock.stages}  # the comparison's by its method
-    said = first[1].split("about ")[1].split(" to go")[0]
+    said = first[2].split("about ")[1].split(" to go")[0]
     assert said == progress_mod.seconds_text(sum(clock.pilot.values()))
     again, _, _ = estimate_lines()  # now on record: by the last run, no pilot
     assert len(again) == 1 and "by the last run of these stages" in again[0]
 
+
+
+def test_a_folder_that_refuses_the_study_stops_it_before_the_pilot(tmp_path, monkeypatch):
+    """The pilot compiles every stage's loop: a locked or refused --out stops the study before
+    it (the bound is printed first, the lock taken, then the pilot runs)."""
+    from jaxim import io as jio
+    from jaxim import study
+    from jaxim.study import pipeline
+
+    monkeypatch.setattr(pipeline, "record_path", lambda: str(tmp_path / progress_mod.RECORD))
+    piloted = []
+    monkeypatch.setattr(pipeline, "pilot_study", lambda *a, **k: piloted.append(1) or {})
+
+    def locked(*a, **k):
+        raise jio.FolderLocked("held by another study")
+
+    monkeypatch.setattr(pipeline, "study_folder", locked)
+    args = study.build_parser().parse_args(["--scenario", "two-goals", "--quick", "--methods",
+                                            "sarsa", "--no-figures", "--out",
+                                            str(tmp_path / "res")])
+    out = _Lines()
+    with pytest.raises(jio.FolderLocked):
+        pipeline.run(args, progress=jaxim.study.Progress(stream=out))
+    assert piloted == []

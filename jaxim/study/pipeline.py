@@ -297,15 +297,19 @@ def run(args, progress: Progress | None = None, after_chunk=None) -> dict:
     cost = max(step_cost(spec.world, cfg) for cfg, _ in runs)
     clock = progress.clock = study_clock(spec, runs)
     bound = budget.describe_steps(steps, cost)
-    if clock.estimate() is None and not quiet:
-        progress.stage("estimate: timing a pilot of each stage not on record (one agent of "
-                       "every setting for a tenth of the episodes, then its first call for one "
-                       "episode and for two; it compiles the loops the stages run)")
-        piloted = pilot_study(spec, clock, max_batch, progress)
-    else:
-        piloted = None
-    progress.stage(estimate_text(clock.estimate(), piloted, bool(clock.record), bound))
+    # A first run's pilot runs with --out locked and checked (a second study into it, a forged
+    # manifest or another study's --resume stops before any compile), and in one process only:
+    # each process's record can differ, and the pilot's calls are no collective.
+    pilot = clock.estimate() is None and not quiet and jax.process_count() == 1
+    progress.stage(f"estimate: {bound}; a pilot of each stage not on record times it next"
+                   if pilot else estimate_text(clock.estimate(), None, bool(clock.record), bound))
     with study_folder(args.out, force=args.force, strict=args.strict) as chunks:
+        if pilot:
+            progress.stage("estimate: timing a pilot of each stage not on record (one agent "
+                           "of every setting for a tenth of the episodes, then its first call "
+                           "for one episode and for two; it compiles the loops the stages run)")
+            piloted = pilot_study(spec, clock, max_batch, progress)
+            progress.stage(estimate_text(clock.estimate(), piloted, bool(clock.record), bound))
         result = run_study(spec, progress=progress, cache_dir=chunks, after_chunk=after_chunk)
         clock.save()
         summary = write_study(result, args.out, lock=False, figures=not args.no_figures,
