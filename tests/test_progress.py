@@ -216,6 +216,9 @@ def test_a_first_run_prints_the_estimate_of_its_pilot_then_the_record(tmp_path, 
         summary = study.run(study.build_parser().parse_args(argv + ["--force"]), progress=p)
         return [t for t in out.lines if t.startswith("== estimate")], p.clock, summary
 
+    # the pilot compiles the stage's loop unless an earlier test in this process already did:
+    # drop the engine's compiled loops so that this test's pilot compiles (or loads) its own
+    importlib.import_module("jaxim.engine.schedule")._compiled_for.cache_clear()
     seen, real = {}, pipeline.pilot_study
 
     def pilot_study(spec, clock, *args):  # note the pilot's compile before its stage takes it
