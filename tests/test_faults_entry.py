@@ -18,6 +18,7 @@ import pytest
 
 from jaxim import io, results, study, sweep
 from jaxim.study import folder
+from cli_run import run_main
 from test_faults import QUICK, _chunks, _grid, _same, reference  # noqa: F401
 from test_faults_links import repo_unchanged, snapshot  # noqa: F401  (fixtures)
 
@@ -28,13 +29,7 @@ FIG = ["--scenario", "gridworld", "--quick", "--methods", "sarsa", "--max-batch"
 
 
 def _main(argv, capsys):
-    try:
-        code = study.main(argv)
-    except SystemExit as e:
-        code = e.code
-    err = capsys.readouterr().err
-    assert "Traceback" not in err, err
-    return code, err
+    return run_main(study.main, argv, capsys)
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,7 @@ import pytest
 
 import jaxim
 from jaxim import budget, rewards, study
+from cli_run import run_main
 from test_faults import QUICK
 from test_faults_links import repo_unchanged  # noqa: F401  (a fixture)
 
@@ -24,13 +25,7 @@ LAYOUT = "name: tiny\n#####\n#S.T#\n#####\n"
 
 
 def _main(argv, capsys):
-    try:
-        code = study.main(argv)
-    except SystemExit as e:
-        code = e.code
-    err = capsys.readouterr().err
-    assert "Traceback" not in err, err
-    return code, err
+    return run_main(study.main, argv, capsys)
 
 
 @pytest.fixture

@@ -13,6 +13,7 @@ import pytest
 
 from jaxim import io
 from jaxim.reproduce import cli, runner, writer
+from cli_run import run_main
 from test_faults_links import repo_unchanged, snapshot  # noqa: F401  (a fixture)
 
 pytestmark = pytest.mark.usefixtures("repo_unchanged")
@@ -21,13 +22,7 @@ PNG = b"\x89PNG\r\n\x1a\n" + b"\0" * 32
 
 
 def _main(argv, capsys):
-    try:
-        code = cli.main(argv)
-    except SystemExit as e:
-        code = e.code
-    err = capsys.readouterr().err
-    assert "Traceback" not in err, err
-    return code, err
+    return run_main(cli.main, argv, capsys)
 
 
 @pytest.fixture
