@@ -192,7 +192,9 @@ def test_quick_with_explicit_sizes_keeps_them_and_says_so(tmp_path, capsys, full
     assert study.main(ARGS + ["--seeds", "3", "--eval-seeds", "4", "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert "--quick with explicit --seeds, --eval-seeds: the explicit values win" in err
-    assert "estimate: at most 3.36e+04 agent-steps" in err  # (3 x 8 + 4) agents x 8 x 150
+    # the bound, (3 x 8 + 4) agents x 8 x 150, beside the record's estimate where one exists
+    assert any(ln.startswith("== estimate: ") and "at most 3.36e+04 agent-steps" in ln
+               for ln in err.splitlines()), err
     s = json.loads((out / "summary.json").read_text())
     assert (s["sizes"]["seeds"], s["sizes"]["eval_seeds"]) == (3, 4)
     assert s["sizes"]["episodes"] == study.QUICK["episodes"]

@@ -62,6 +62,18 @@ def _create_temporary(folder: str, suffix: str) -> tuple[int, str]:
     raise FileExistsError(f"{folder}: no free name for a temporary file after 100 tries")
 
 
+def unwritable(path: str) -> str | None:
+    """Why a folder cannot be made or written at ``path`` (its nearest existing ancestor is
+    not a folder, or is read-only for this user), as ``"(X is read-only)"``; None if it can."""
+    probe = path
+    while probe and not os.path.exists(probe):
+        probe = os.path.dirname(os.path.abspath(probe))
+    if probe and (not os.path.isdir(probe) or not os.access(probe, os.W_OK)):
+        return f"({probe!r} is " + ("not a folder" if not os.path.isdir(probe)
+                                    else "read-only") + ")"
+    return None
+
+
 def atomic_write(path: str, write: Callable[[BinaryIO], None]) -> None:
     """Write through a temporary file in the same folder, then rename: a reader never sees a
     half-written file, and an interrupted write leaves nothing behind under ``path``.

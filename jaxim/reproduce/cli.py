@@ -156,12 +156,9 @@ def _folder_arg(path, flag: str) -> None:
         raise ValueError(f"{flag} is empty; name a folder")
     if os.path.lexists(path) and not os.path.isdir(path):
         raise ValueError(f"{flag} {path!r} is not a folder")
-    probe = path
-    while probe and not os.path.exists(probe):
-        probe = os.path.dirname(os.path.abspath(probe))
-    if probe and (not os.path.isdir(probe) or not os.access(probe, os.W_OK)):
-        raise ValueError(f"{flag} {path!r} is not writable ({probe!r} is "
-                         + ("not a folder" if not os.path.isdir(probe) else "read-only") + ")")
+    why = io.unwritable(path)
+    if why:
+        raise ValueError(f"{flag} {path!r} is not writable {why}")
 
 
 def identity(args, sizes) -> dict:

@@ -197,13 +197,10 @@ def check_out(args) -> None:
     out = args.out
     if not out or not out.strip():
         raise StudyError("--out is empty; name a results folder, e.g. --out results/mine")
-    probe = out
-    while probe and not os.path.exists(probe):
-        probe = os.path.dirname(os.path.abspath(probe))
-    if probe and (not os.path.isdir(probe) or not os.access(probe, os.W_OK)):
-        raise StudyError(f"--out {out!r} is not writable ({probe!r} is "
-                         + ("not a folder" if not os.path.isdir(probe) else "read-only") + ")")
-    _check_path_length(out, probe)
+    why = io.unwritable(out)
+    if why:
+        raise StudyError(f"--out {out!r} is not writable {why}")
+    _check_path_length(out)
     chunks = os.path.join(out, "chunks")
     if os.path.islink(chunks):
         raise StudyError(f"{chunks!r} is a symlink; a study never follows a link with its "
@@ -239,7 +236,10 @@ def check_out(args) -> None:
 LONGEST_INNER = len(os.path.join("chunks", ".tmp-chunk-" + "0" * 20 + ".npz.rejected")) + 16
 
 
-def _check_path_length(out: str, probe: str) -> None:
+def _check_path_length(out: str) -> None:
+    probe = out  # the nearest folder that exists: its filesystem's limits
+    while probe and not os.path.exists(probe):
+        probe = os.path.dirname(os.path.abspath(probe))
     try:
         name_max = os.pathconf(probe or ".", "PC_NAME_MAX")
         path_max = os.pathconf(probe or ".", "PC_PATH_MAX")
