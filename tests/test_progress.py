@@ -268,3 +268,25 @@ def test_a_folder_that_refuses_the_study_stops_it_before_the_pilot(tmp_path, mon
     with pytest.raises(jio.FolderLocked):
         pipeline.run(args, progress=jaxim.study.Progress(stream=out))
     assert piloted == []
+
+
+def test_the_stage_record_is_read_through_the_safe_reader(tmp_path):
+    """A FIFO, a deep nesting or a link out of its folder as the record gives no estimate (an
+    empty record), never a hang or a RecursionError."""
+    import os
+
+    path = tmp_path / "cache" / progress_mod.RECORD
+    path.parent.mkdir()
+    os.mkfifo(path)
+    assert progress_mod.read_record(str(path)) == {}  # would block on open() otherwise
+    path.unlink()
+    path.write_text("[" * 100000)
+    assert progress_mod.read_record(str(path)) == {}
+    outside = tmp_path / "elsewhere.json"
+    outside.write_text(json.dumps({"k": {"seconds": 1.0, "agents": 2}}))
+    path.unlink()
+    path.symlink_to(outside)
+    assert progress_mod.read_record(str(path)) == {}
+    path.unlink()
+    path.write_text(outside.read_text())
+    assert progress_mod.read_record(str(path)) == {"k": {"seconds": 1.0, "agents": 2}}

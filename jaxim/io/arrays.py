@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import zipfile
 
 import numpy as np
@@ -168,8 +169,7 @@ def _record(path: str, zf) -> dict:
     if not isinstance(meta, dict):
         raise FileCheckError(path, "its record's meta is not a mapping")
     if "hmac" in meta and not (isinstance(meta["hmac"], str)
-                               and len(meta["hmac"]) == 64
-                               and all(c in "0123456789abcdef" for c in meta["hmac"])):
+                               and re.fullmatch(r"[0-9a-f]{64}", meta["hmac"])):
         raise FileCheckError(path, "its record's hmac is not a SHA-256 hex digest")
     return record
 

@@ -156,7 +156,10 @@ OWNER_TAG = "jaxim figure jobs of process"
 
 
 def _make_folder() -> str:
-    folder = tempfile.mkdtemp(prefix=FOLDER_PREFIX)  # 0700, a name no one had
+    # 0700, a name no one had: the owner file is created in it exclusively (O_EXCL, no link
+    # followed), so nothing of a user's can be there to overwrite; jaxim.io's atomic writes and
+    # lock are for the folders a user names
+    folder = tempfile.mkdtemp(prefix=FOLDER_PREFIX)
     fd = os.open(os.path.join(folder, OWNER), os.O_WRONLY | os.O_CREAT | os.O_EXCL
                  | getattr(os, "O_NOFOLLOW", 0), 0o600)
     with open(fd, "w") as f:

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import json
 import os
 import sys
 import threading
@@ -40,6 +39,8 @@ COMPILE_EVENTS = "/jax/core/compile/"
 REPORT_EVERY = 512
 #: The file, in the compile cache's folder, that keeps each stage's seconds of the last run.
 RECORD = "jaxim-stage-seconds.json"
+#: The most bytes the record is read to (a stage's entry is under 200 bytes).
+RECORD_LIMIT = 4 << 20
 #: Seconds between a terminal line's refreshes.
 TICK = 1.0
 
@@ -310,12 +311,11 @@ def stage_key(world, stage: str, method: str, episodes: int, horizon: int, devic
 
 def read_record(path: str | None) -> dict:
     """The record at ``path`` (``{}`` where there is none or it does not read as one)."""
-    if path is None or not os.path.isfile(path):
+    if path is None or not os.path.lexists(path):
         return {}
-    try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
-    except (OSError, ValueError):
+    try:  # the one safe reader: size and nesting caps, no FIFO, device or link out of its folder
+        data = io.load_json(path, RECORD_LIMIT, "the stage record", within=os.path.dirname(path))
+    except (OSError, ValueError):  # io.FileCheckError is a ValueError: no record, no estimate
         return {}
     return {k: v for k, v in data.items() if isinstance(v, dict)
             and isinstance(v.get("seconds"), (int, float)) and isinstance(v.get("agents"), int)
