@@ -3,7 +3,7 @@
 import pytest
 
 import jaxim
-from jaxim import io, results
+from jaxim import io, results, study_arrays
 
 
 def test_to_xarray_gives_every_variable_its_units():
@@ -20,12 +20,12 @@ def test_to_xarray_gives_every_variable_its_units():
 def test_a_studys_provenance_record_is_checked_before_it_is_used():
     good = {"world": "market", "layout": "S.T", "config": {"episodes": 3}, "seed": 4,
             "versions": {"jaxim": "x"}}
-    assert results._provenance("p", good, {}, {}) == good
+    assert study_arrays._provenance("p", good, {}, {}) == good
     for k, v in (("seed", "4"), ("seed", True), ("config", []), ("world", None)):
         with pytest.raises(io.FileCheckError, match=f"provenance field '{k}'"):
-            results._provenance("p", {**good, k: v}, {}, {})
+            study_arrays._provenance("p", {**good, k: v}, {}, {})
     # a study written without the record: the schema's world description and the summary
-    old = results._provenance("p", None, {"world": "GridWorld('market', ...)"}, {"seed": 2})
+    old = study_arrays._provenance("p", None, {"world": "GridWorld('market', ...)"}, {"seed": 2})
     assert old == {"world": "GridWorld('market', ...)", "config": {"seed": 2}, "seed": 2}
 
 
