@@ -34,16 +34,22 @@ def kill_in_stage_a(procs, victim, lines, timeout):
             p.wait()
 
 
-@pytest.mark.slow
-def test_a_peer_killed_mid_run_ends_the_others_in_one_line(tmp_path):
+def two_process_study(tmp_path) -> list:
+    """Processes 0 and 1 of one two-process quick gridworld study (SARSA and IM, 300 episodes:
+    long enough to act on mid-run), their output merged into stdout as text."""
     addr = f"127.0.0.1:{_free_port()}"
     args = ["--scenario", "gridworld", "--quick", "--methods", "sarsa,im", "--episodes", "300",
             "--no-figures", "--out", str(tmp_path / "o"), "--coordinator", addr,
             "--num-processes", "2"]
-    procs = [subprocess.Popen([sys.executable, "-u", "-m", "jaxim.study", *args,
-                               "--process-id", str(i)], env=_env(), cwd=ROOT,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-             for i in range(2)]
+    return [subprocess.Popen([sys.executable, "-u", "-m", "jaxim.study", *args,
+                              "--process-id", str(i)], env=_env(), cwd=ROOT,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            for i in range(2)]
+
+
+@pytest.mark.slow
+def test_a_peer_killed_mid_run_ends_the_others_in_one_line(tmp_path):
+    procs = two_process_study(tmp_path)
     (out, _), elapsed = kill_in_stage_a(procs, victim=1, lines=procs[1].stdout, timeout=60)
     assert procs[0].returncode == 1, out[-3000:]
     assert elapsed < 30, elapsed

@@ -5,13 +5,12 @@ and the survivor's one line names the process it lost, with none of the runtime'
 import os
 import signal
 import subprocess
-import sys
 import time
 
 import pytest
 
-from test_distributed import ROOT, _env, _free_port
 from test_distributed_child import PROG, _args, _relay
+from test_distributed_peer import two_process_study
 
 pytestmark = pytest.mark.early(10)
 
@@ -74,14 +73,7 @@ def test_a_peer_that_stops_answering_is_named_within_seconds(tmp_path):
     """Process 1 (its supervisor and the child doing the work) stopped with SIGSTOP in stage
     (a): no connection is reset, so only the heartbeat tells process 0; it ends in one line
     naming process 1 well before JAX's default of 100 s."""
-    addr = f"127.0.0.1:{_free_port()}"
-    args = ["--scenario", "gridworld", "--quick", "--methods", "sarsa,im", "--episodes", "300",
-            "--no-figures", "--out", str(tmp_path / "o"), "--coordinator", addr,
-            "--num-processes", "2"]
-    procs = [subprocess.Popen([sys.executable, "-u", "-m", "jaxim.study", *args,
-                               "--process-id", str(i)], env=_env(), cwd=ROOT,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-             for i in range(2)]
+    procs = two_process_study(tmp_path)
     stopped = []
     try:
         for line in procs[1].stdout:
