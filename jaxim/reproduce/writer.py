@@ -11,11 +11,13 @@ import sys
 
 from .. import io, thesis
 from ..io import atomic_text
+from ..study import layouts as sampled
 from ..study.folder import clean_leftovers, regular_file, sha256_file
 from .findings import TITLES
 from .picks import table_setting
-from .robustness import differing, layouts_section
+from .robustness import checked_worlds, differing, layouts_section
 from .runner import COMPARISON_SEED, SOURCE_LABEL, SOURCES, STUDY_SEED
+from .summary import summary_lines
 
 #: Section headings of the report, in order (the tests check each is present).
 SECTIONS = ("Sizes and seeds", "Settings compared", "Chosen settings against the thesis's",
@@ -81,6 +83,16 @@ def _sizes(sizes, args):
          + (" — chosen settings read from results/ where present (--use-study-results)"
             if args.use_study_results else "") + " |",
          "| best setting | jaxim.study.best_setting's default criterion (docs/design.md §3.9) |",
+         f"| inconclusive verdicts | judged again on up to {sizes.more_seeds}x the comparison "
+         "seeds (the same base seed: the first runs are the report's own), both n printed |"
+         if sizes.more_seeds > 1 else
+         "| inconclusive verdicts | not judged again on more seeds |",
+         f"| sampled layouts | {sizes.layouts} per world ({', '.join(checked_worlds(sizes))}), "
+         f"drawn from the thesis's sentences (seed {sampled.LAYOUT_SEED}), every finding but "
+         "those read from the study's arrays judged on each at the compared settings and the "
+         "comparison seeds |",
+         "| precision | float64 for every run (the precision of record); float32 as a "
+         "robustness check |",
          "| intervals | 95%: Student-t over runs for means, bootstrap (BCa) for steps, Wilson "
          "for fractions of runs (and for per-run fractions that are all 0 or all 1), paired "
          "Student-t over common seeds for every comparison; runs that are all equal say \"no "
@@ -178,6 +190,7 @@ def write_report(path, args, argv, sizes, settings, findings, sens, future, runn
          f"{seconds / 60:.1f} min ({runner.agent_steps / 1e6:.0f} M agent-steps; "
          f"{runner.reused} of {runner.batches} batches reused from --cache-dir).",
          f"> Versions and machine: {_environment_text()}.", ""]
+    L += summary_lines(findings, extra.get("robustness"), _comparison_seeds(sizes))
     if args.quick:
         L += ["> **QUICK MODE**: tiny sizes (few seeds, few episodes, short horizon, a tiny "
               "parameter grid). The numbers and verdicts are meaningless; this run only checks "
