@@ -12,6 +12,10 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
+
+from .devices import usable_cores
+
 #: Copies of the results alive at once while chunks are merged (see the module docstring).
 RESULT_COPIES = 3
 #: A rough single-core engine speed for time estimates (benchmarks/RESULTS.md: 10-25 M on
@@ -102,8 +106,6 @@ def max_agent_steps(cfg, n_agents: int) -> int:
 def describe_steps(steps: int, cost: float = 1.0) -> str:
     """``steps`` agent-steps in words, with the time they may take at ``cost`` plain steps'
     work each (:func:`jaxim.engine.spec.step_cost`)."""
-    from .devices import usable_cores
-
     cores = usable_cores()
     secs = steps * cost / (STEPS_PER_CORE_S * cores)
     when = f"{secs / 3600:.1f} h" if secs >= 3600 else f"{secs / 60:.1f} min"
@@ -117,8 +119,6 @@ def predicted_steps(pilot_steps, episodes: int, tail: float = 0.2):
     steps (its first ``e`` episodes): the pilot's own steps, and every later episode at the mean
     of the pilot's last ``tail`` of its episodes. Agents that learn take fewer steps per
     episode as they go, so this errs long, never by more than the pilot's last episodes do."""
-    import numpy as np
-
     steps = np.asarray(pilot_steps, np.float64)
     e = steps.shape[1]
     k = max(1, int(np.ceil(tail * e)))
@@ -142,17 +142,13 @@ def announce(env, cfg, n_agents: int, stream=None, cost: float = 1.0) -> None:
 
 
 def bootstrap_bytes(n: int) -> int:
-    """What :func:`jaxim.stats.bootstrap_interval` allocates for ``n`` values at its default
-    repetitions: ``jaxim.stats.bootstrap_bytes(n)`` where the statistics say so, else the model
-    of SciPy's vectorised BCa bootstrap, the resamples (``reps x n`` float64 values and their
-    int64 indices) and the jackknife (``n x (n - 1)`` float64 values)."""
-    from . import stats
+    """What :func:`jaxim.stats.bootstrap_interval` holds at once for ``n`` values at its default
+    repetitions (:func:`jaxim.stats.bootstrap_bytes`: linear in n, its batches bounded)."""
+    # lazy: jaxim.stats imports scipy.special (~0.5 s, -X importtime), and the study's command
+    # line imports this module for its value checks, before any run
+    from .stats import bootstrap_bytes as stats_bootstrap_bytes
 
-    own = getattr(stats, "bootstrap_bytes", None)
-    if own is not None:
-        return int(own(n))
-    reps = int(stats.BOOTSTRAP_REPS)
-    return 16 * reps * int(n) + 8 * int(n) * max(int(n) - 1, 0)
+    return int(stats_bootstrap_bytes(n))
 
 
 def check_evaluation(eval_seeds: int, held: int = 0, available: int | None = None) -> None:

@@ -87,11 +87,13 @@ def test_the_engine_refuses_c_that_flushes_to_zero():
 
 
 def test_the_bootstrap_is_counted_before_any_agent_runs(tmp_path, capsys, monkeypatch):
-    assert budget.bootstrap_bytes(50_000) > 8 * 50_000 ** 2  # the jackknife alone is n^2
+    need = budget.bootstrap_bytes(50_000)
+    assert need < 1 << 30  # linear in n: the batched bootstrap, not the n^2 jackknife
     with pytest.raises(MemoryError, match="bootstrap interval over 50,000 runs"):
-        budget.check_evaluation(50_000, available=16 << 30)
-    budget.check_evaluation(50, available=16 << 30)
+        budget.check_evaluation(50_000, available=need - 1)
+    budget.check_evaluation(50_000, available=need + 1)
     monkeypatch.setattr(budget, "available_memory", lambda: 16 << 30)
+    monkeypatch.setattr(budget, "bootstrap_bytes", lambda n: 17 << 30 if n == 50_000 else 0)
     code, err = _main(QUICK + ["--eval-seeds", "50000", "--out", str(tmp_path / "o")], capsys)
     assert code == 2 and "run fewer --eval-seeds" in err, err
     assert not (tmp_path / "o").exists()

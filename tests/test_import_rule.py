@@ -15,7 +15,7 @@ MARK = "# lazy:"
 
 #: Modules whose function-level imports are not yet reviewed (being hardened elsewhere); each
 #: is to leave this list once its imports moved up or say why they stay.
-NOT_YET_REVIEWED = frozenset({"jaxim/budget.py"})
+NOT_YET_REVIEWED = frozenset()
 
 
 def function_level_imports(source: str) -> list[tuple[int, str]]:

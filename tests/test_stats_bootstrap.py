@@ -60,6 +60,7 @@ def test_memory_does_not_grow_with_n_squared(monkeypatch):
     BOOTSTRAP_BATCH_BYTES (here 4 MiB, so that the unbatched 640 MB would show)."""
     monkeypatch.setattr(bootstrap, "BOOTSTRAP_BATCH_BYTES", 1 << 22)
     x = np.random.default_rng(7).exponential(size=20000)
+    stats.bootstrap_interval(x[:50])  # what it imports on first use is not its memory
     tracemalloc.start()
     try:
         iv = stats.bootstrap_interval(x)
@@ -68,6 +69,28 @@ def test_memory_does_not_grow_with_n_squared(monkeypatch):
         tracemalloc.stop()
     assert iv.low < x.mean() < iv.high
     assert peak < 4 * (1 << 22), f"peak {peak / 2**20:.0f} MiB"
+
+
+@pytest.mark.parametrize("n, statistic, rows", [(20000, np.mean, 1), (3000, np.mean, 1),
+                                                (3000, np.median, 1), (400, None, 30)])
+def test_the_budget_model_bounds_the_measured_peak(monkeypatch, n, statistic, rows):
+    """bootstrap_bytes, which the study's budget counts before a run, is at least the peak
+    tracemalloc sees, for the mean (closed-form and leave-one-out jackknife), a statistic that
+    copies its input (the median) and whole rows; and it grows linearly in n."""
+    monkeypatch.setattr(bootstrap, "BOOTSTRAP_BATCH_BYTES", 1 << 21)
+    x = np.random.default_rng(9).exponential(size=(n, rows) if rows > 1 else n)
+    kw = (dict(statistic=statistic) if statistic is not None else
+          dict(statistic=lambda r: float(r.mean()), vectorized=False, reps=200))
+    stats.bootstrap_interval(x[:50], **kw)  # what it imports on first use is not its memory
+    tracemalloc.start()
+    try:
+        stats.bootstrap_interval(x, **kw)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    model = bootstrap.bootstrap_bytes(n, kw.get("reps", bootstrap.BOOTSTRAP_REPS), rows)
+    assert peak <= model, f"peak {peak / 2**20:.1f} MiB above the model's {model / 2**20:.1f}"
+    assert bootstrap.bootstrap_bytes(10 * n, row_values=rows) < 10 * model
 
 
 def test_runs_are_resampled_whole():

@@ -35,12 +35,13 @@ per method and world::
 from .aggregate import (MIN_EFFECT, aggregate_iqm, as_scores, final_scores, holm,
                         improvement_table, iqm, performance_profile, probability_of_improvement,
                         weighted_iqm)
-from .bootstrap import BOOTSTRAP_REPS, BOOTSTRAP_SEED, bootstrap_interval
+from .bootstrap import BOOTSTRAP_REPS, BOOTSTRAP_SEED, bootstrap_bytes, bootstrap_interval
 from .intervals import (LEVEL, Interval, detectable_difference, fraction_interval, mean_ci,
                         mean_interval, paired_difference, t_cdf, t_quantile, wilson)
 
 __all__ = ["BOOTSTRAP_REPS", "BOOTSTRAP_SEED", "LEVEL", "MIN_EFFECT", "Interval", "aggregate_iqm",
-           "as_scores", "bootstrap_interval", "detectable_difference", "final_scores",
+           "as_scores", "bootstrap_bytes", "bootstrap_interval", "detectable_difference",
+           "final_scores",
            "fraction_interval", "holm", "improvement_table", "iqm", "mean_ci", "mean_interval",
            "paired_difference", "performance_profile", "probability_of_improvement", "t_cdf",
            "t_quantile", "weighted_iqm", "wilson"]

@@ -28,6 +28,18 @@ def _batches(total: int, row_values: int):
     return [(k, min(total, k + step)) for k in range(0, total, step)]
 
 
+def bootstrap_bytes(n: int, reps: int = BOOTSTRAP_REPS, row_values: int = 1) -> int:
+    """The most bytes :func:`bootstrap_interval` holds at once for ``n`` runs of ``row_values``
+    values each: the sample as float64, one batch of resamples or of leave-one-out rows (with
+    their int64 indices: :func:`_batches`, at least one row) and the ``reps`` resampled
+    statistics with their sort; twice the batch, for a statistic that copies its input
+    (``np.median`` partitions a copy: 1.43 batches measured under tracemalloc). Linear in n:
+    what a run's budget counts before it starts."""
+    n, per_row = int(n), int(n) * max(1, int(row_values))
+    batch = max(BOOTSTRAP_BATCH_BYTES, 16 * per_row)
+    return 8 * per_row + 2 * batch + 16 * int(reps)
+
+
 def _apply(x, idx, statistic, vectorized):
     """``statistic`` of each resample ``x[idx[i]]`` (rows of ``idx``) -> ``[len(idx)]``."""
     if vectorized:
