@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import jaxim
+from jaxim.study import clock as clock_mod
 from jaxim.study import progress as progress_mod
 from jaxim.study.experiment import copies
 
@@ -123,9 +124,9 @@ def test_copies_counts_the_alpha_zero_agents_the_sweep_runs_once():
 
 
 def test_the_estimate_and_the_eta_come_from_the_record_of_the_last_run(tmp_path):
-    path = str(tmp_path / progress_mod.RECORD)
+    path = str(tmp_path / clock_mod.RECORD)
     stages = [("a", "study sarsa", 100), ("b", "study im", 200), ("c", "compare im", 10)]
-    clock = progress_mod.StudyClock(stages, path)
+    clock = clock_mod.StudyClock(stages, path)
     assert clock.estimate() is None and clock.eta() is None
     clock.finished("a", 10.0, 100)
     assert clock.eta() == pytest.approx(0.1 * 210)  # no record: this run's seconds per agent
@@ -133,28 +134,28 @@ def test_the_estimate_and_the_eta_come_from_the_record_of_the_last_run(tmp_path)
     clock.finished("c", 1.0, 10)
     clock.save()
     assert json.load(open(path))["b"] == {"seconds": 40.0, "agents": 200}
-    again = progress_mod.StudyClock([("a", "", 50), ("b", "", 400), ("c", "", 10)], path)
+    again = clock_mod.StudyClock([("a", "", 50), ("b", "", 400), ("c", "", 10)], path)
     assert again.estimate() == pytest.approx(5.0 + 80.0 + 1.0)  # scaled to the agents
     again.finished("a", 10.0, 50)  # twice as slow as the record: the rest too
     assert again.eta() == pytest.approx(2 * 81.0)
-    (tmp_path / progress_mod.RECORD).write_text("not json")
-    assert progress_mod.read_record(path) == {}
+    (tmp_path / clock_mod.RECORD).write_text("not json")
+    assert clock_mod.read_record(path) == {}
 
 
 def test_a_long_runs_eta_follows_the_last_runs_batch_times(tmp_path, monkeypatch):
-    path = str(tmp_path / progress_mod.RECORD)
+    path = str(tmp_path / clock_mod.RECORD)
     now = [0.0]
     monkeypatch.setattr(progress_mod.time, "perf_counter", lambda: now[0])
-    first = progress_mod.ReportClock("report/x", path)
+    first = clock_mod.ReportClock("report/x", path)
     for t in (1.0, 3.0, 10.0):
         now[0] = t
         assert first.after_batch() == ""  # nothing on record yet
     now[0] = 100.0
-    again = progress_mod.ReportClock("report/x", path)
+    again = clock_mod.ReportClock("report/x", path)
     now[0] = 102.0  # batch 1 took 2 s where it took 1: twice as slow, 9 s of the last run left
     assert again.after_batch() == ("; batch 1 of 3, about 18.0 s to go (the last run's times "
                                    "at this run's pace)")
-    assert progress_mod.ReportClock("report/other", path).last == []
+    assert clock_mod.ReportClock("report/other", path).last == []
 
 
 def test_the_loops_report_only_where_the_stage_has_no_earlier_run_on_record(monkeypatch):
@@ -190,7 +191,7 @@ def test_the_pilots_arithmetic_matches_a_hand_computation():
     assert budget.stage_seconds(1e6, 5e4, 1e-7, 1e-5) == pytest.approx(0.5)
     assert budget.stage_seconds(1e6, 1e4, 1e-7, 1e-5) == pytest.approx(0.1)
     # the clock: a stage on record by its record (scaled), one without by its pilot
-    clock = progress_mod.StudyClock([("a", "study sarsa", 100), ("b", "study im", 50)], None)
+    clock = clock_mod.StudyClock([("a", "study sarsa", 100), ("b", "study im", 50)], None)
     clock.record = {"a": {"seconds": 20.0, "agents": 200}}
     assert clock.estimate() is None
     clock.pilot["b"] = 7.5
@@ -205,7 +206,7 @@ def test_a_first_run_prints_the_estimate_of_its_pilot_then_the_record(tmp_path, 
     from jaxim import study
     from jaxim.study import pipeline
 
-    path = tmp_path / progress_mod.RECORD
+    path = tmp_path / clock_mod.RECORD
     monkeypatch.setattr(pipeline, "record_path", lambda: str(path))
     argv = ["--scenario", "two-goals", "--quick", "--methods", "sarsa", "--no-figures",
             "--out", str(tmp_path / "res")]
@@ -253,7 +254,7 @@ def test_a_folder_that_refuses_the_study_stops_it_before_the_pilot(tmp_path, mon
     from jaxim import study
     from jaxim.study import pipeline
 
-    monkeypatch.setattr(pipeline, "record_path", lambda: str(tmp_path / progress_mod.RECORD))
+    monkeypatch.setattr(pipeline, "record_path", lambda: str(tmp_path / clock_mod.RECORD))
     piloted = []
     monkeypatch.setattr(pipeline, "pilot_study", lambda *a, **k: piloted.append(1) or {})
 
@@ -275,18 +276,18 @@ def test_the_stage_record_is_read_through_the_safe_reader(tmp_path):
     empty record), never a hang or a RecursionError."""
     import os
 
-    path = tmp_path / "cache" / progress_mod.RECORD
+    path = tmp_path / "cache" / clock_mod.RECORD
     path.parent.mkdir()
     os.mkfifo(path)
-    assert progress_mod.read_record(str(path)) == {}  # would block on open() otherwise
+    assert clock_mod.read_record(str(path)) == {}  # would block on open() otherwise
     path.unlink()
     path.write_text("[" * 100000)
-    assert progress_mod.read_record(str(path)) == {}
+    assert clock_mod.read_record(str(path)) == {}
     outside = tmp_path / "elsewhere.json"
     outside.write_text(json.dumps({"k": {"seconds": 1.0, "agents": 2}}))
     path.unlink()
     path.symlink_to(outside)
-    assert progress_mod.read_record(str(path)) == {}
+    assert clock_mod.read_record(str(path)) == {}
     path.unlink()
     path.write_text(outside.read_text())
-    assert progress_mod.read_record(str(path)) == {"k": {"seconds": 1.0, "agents": 2}}
+    assert clock_mod.read_record(str(path)) == {"k": {"seconds": 1.0, "agents": 2}}

@@ -30,10 +30,10 @@ def _running() -> types.SimpleNamespace:
     # relocating world's mechanic, read by envs.variants, imports it too)
     from .. import sweep
     from ..envs import variants  # lazy: as above
-    from ..study import experiment, progress  # lazy: as above
+    from ..study import clock, experiment, progress  # lazy: as above
 
     return types.SimpleNamespace(variants=variants, sweep=sweep, experiment=experiment,
-                                 progress=progress)
+                                 progress=progress, clock=clock)
 
 
 #: Base seed of every comparison run (paired across methods and settings).
@@ -66,7 +66,7 @@ class Runner:
         self.batches = 0
         self.reused = 0  # batches whose every chunk came from --cache-dir
         self.studies = {}  # scenario -> the StudyResult of the parameter study run here
-        self.clock = _running().progress.ReportClock(f"report/{sizes.text()}")  # the whole report's ETA
+        self.clock = _running().clock.ReportClock(f"report/{sizes.text()}")  # the whole report's ETA
 
     def log(self, text):
         if not self.quiet:

@@ -23,7 +23,8 @@ from ..engine.spec import state_bytes, step_cost
 from .experiment import StudyResult, run_study
 from .folder import StudyError, clean_leftovers, remove_own_outputs, write_manifest
 from .outputs import json_default, write_files
-from .progress import Progress, StudyClock, compile_seconds, record_path, seconds_text
+from .clock import StudyClock, record_path
+from .progress import Progress, compile_seconds, seconds_text
 from .spec import StudySpec
 from .summary import format_stages, format_table, summary_of
 
@@ -50,7 +51,7 @@ def _stages(spec: StudySpec):
 
 
 def study_clock(spec: StudySpec, runs=None) -> StudyClock:
-    """The :class:`~jaxim.study.progress.StudyClock` of ``spec``'s stages (``runs``: its
+    """The :class:`~jaxim.study.clock.StudyClock` of ``spec``'s stages (``runs``: its
     :func:`_stages`), reading and keeping the record beside the compile cache."""
     runs = _stages(spec) if runs is None else runs
     names = ([("study", m) for m in spec.methods] if spec.settings == "study" else []) \
