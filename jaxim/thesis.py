@@ -8,6 +8,7 @@ jaxim, so every layer may use it; nothing else in jaxim restates these values.
 from __future__ import annotations
 
 import dataclasses
+import types
 
 #: Steps before a time-out (§3.2: "we limit the horizon to 5000 possible steps per episode").
 HORIZON = 5000
@@ -111,10 +112,10 @@ def scenario(name: str) -> Scenario:
 
 
 # Views of the records by scenario name, for readers that look one fact up.
-EPISODES = {r.name: r.episodes for r in RECORDS}
-EVAL_SEEDS = {r.name: r.eval_seeds for r in RECORDS}
-METHODS_BY_SCENARIO = {r.name: r.methods for r in RECORDS}
-PUBLISHED = {r.name: r.published for r in RECORDS}
+EPISODES = types.MappingProxyType({r.name: r.episodes for r in RECORDS})
+EVAL_SEEDS = types.MappingProxyType({r.name: r.eval_seeds for r in RECORDS})
+METHODS_BY_SCENARIO = types.MappingProxyType({r.name: r.methods for r in RECORDS})
+PUBLISHED = types.MappingProxyType({r.name: r.published for r in RECORDS})
 
 #: CPM's second published setting on scenario 1 (Fig 3.17 and A.26: "With a set of
 #: epsilon = 0.001, alpha = 0.75, gamma = 0.5 ... a much stronger state-action-function pushing
