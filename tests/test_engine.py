@@ -316,6 +316,24 @@ def test_run_values_share_one_compile(method, others):
         assert results[2].epsilon[:, 0].tolist() == [np.float32(0.3)] * N
 
 
+@pytest.mark.parametrize("method", ["sarsa", "cpm"])
+def test_worlds_of_one_shape_share_one_compile(method):
+    """A world of TWO's shape (states, actions, goals) with other walls, another start and
+    other rewards runs in TWO's compiled loop (its table, optimal steps and start come as
+    values: GridWorld.loop_key), and its numbers are its own: the NumPy reference's on it, not
+    TWO's. A world with a mechanic keeps a loop of its own content."""
+    other = jaxim.make_from_layout(".t.S\n..#.\n.T..", target_rewards={"T": 4.0, "t": 2.0})
+    assert other.loop_key == TWO.loop_key and other.content_key != TWO.content_key
+    cfg = cfg_for(method)
+    mine = run(TWO, cfg)  # compiled here, or shared with an earlier test
+    compiled, res = _loop_compiles(lambda: learn(other, cfg, PARAMS))
+    assert compiled == []
+    assert_matches_reference(res, reference(other, cfg, PARAMS))
+    assert not np.array_equal(res.returns, mine.returns)
+    moved = jaxim.make_from_layout("S..T\n.#..\n....", relocate_every=2)
+    assert moved.loop_key != RELOC.loop_key and moved.loop_key[0] == "content"
+
+
 def test_a_rule_that_reads_a_run_value_from_the_config_fails_when_traced():
     """The compiled loop's config holds ``spec.RUN_VALUES`` as None: a rule reading the episode
     count from it fails loudly instead of using a stale number."""

@@ -82,8 +82,10 @@ def _loops_compiled(thunk):
     return schedule._compiled_for.cache_info().misses - before, result
 
 
-# A world no other test uses, so that which loops exist is up to these tests alone.
-_SHARED = jaxim.make_from_layout("S..#\n...T\n.t..", target_rewards={"T": 5.0, "t": 1.0})
+# A world of a shape no other test uses (loops are shared by shape: GridWorld.loop_key), so
+# that which loops exist is up to these tests alone.
+_SHARED = jaxim.make_from_layout("S..#..#\n...T...\n.t.....",
+                                 target_rewards={"T": 5.0, "t": 1.0})
 
 
 def test_the_pilot_and_a_small_call_run_in_the_runs_loop():
@@ -120,7 +122,8 @@ def test_a_loop_far_larger_than_the_call_is_not_reused(monkeypatch):
     devices = engine.default_devices()
     per = jaxim.budget.per_agent_bytes(_SHARED, engine.episode_capacity(4), True)
     far = schedule.REUSE_BYTES // per + 64
-    key = (_SHARED.content_key, engine.spec.compile_key(cfg)[0], tuple(devices))
+    static = engine.spec.compile_key(cfg)[0]
+    key = (schedule.loop_key(_SHARED, static), static, tuple(devices))
     monkeypatch.setitem(schedule._SHAPES, key, {(far, 16)})  # as if compiled (it is not)
     assert schedule.loop_shape(_SHARED, cfg, 8, devices) == (8, 16)
     assert schedule.loop_shape(_SHARED, cfg, 64, devices) == (far, 16)

@@ -80,6 +80,24 @@ class Carry(NamedTuple):
     iters: jax.Array
 
 
+class WorldValues(NamedTuple):
+    """The world's numbers that the compiled loop takes as values, not compiled in, so that
+    worlds of one shape (the same states, actions and goals, and no mechanic of their own: the
+    sampled layouts of a world, or two of the thesis's worlds) share one compile
+    (:attr:`GridWorld.loop_key`, docs/design.md §4.8): the world table, the optimal steps p*_g
+    of each goal and the start cell."""
+
+    table: jax.Array  # int32 [S * A, 3]: world_table
+    pstar: jax.Array  # float32 [G]: GridWorld.optimal_steps
+    start: jax.Array  # int32 []: GridWorld.start_index
+
+
+def world_values(env: GridWorld) -> WorldValues:
+    """The host values of :class:`WorldValues` for ``env``."""
+    return WorldValues(world_table(env), np.asarray(env.optimal_steps, np.float32),
+                       np.int32(env.start_index))
+
+
 def world_table(env: GridWorld) -> np.ndarray:
     """One ``[S * A, 3]`` int32 table (next state, reward bits, terminal) from
     :meth:`GridWorld.tables`: one gather per step instead of three."""
@@ -110,11 +128,11 @@ def world_step(env: GridWorld, envtab, L, real, key):
     return out.s_next, r + out.extra_reward, out.terminal, out.goal, out.state, out.events
 
 
-def _initial_lanes(env, w0: int) -> dict:
-    """The lane fields of a lane about to choose its agent's first action at S: the engine's,
-    then the mechanic's tallies (zero) and state (its initial values)."""
+def _initial_lanes(env, w0: int, start) -> dict:
+    """The lane fields of a lane about to choose its agent's first action at S (``start``):
+    the engine's, then the mechanic's tallies (zero) and state (its initial values)."""
     zi = jnp.zeros((w0,), jnp.int32)
-    lanes = dict(s=zi + env.start_index, a=zi, qsa=zi, e=zi, t=zi - 1, ret=zi, ctr=zi, iret=zi)
+    lanes = dict(s=zi + start, a=zi, qsa=zi, e=zi, t=zi - 1, ret=zi, ctr=zi, iret=zi)
     mech = env.mechanic
     if mech is not None:
         lanes.update({k: zi for k in mech.tallies})
@@ -122,11 +140,12 @@ def _initial_lanes(env, w0: int) -> dict:
     return lanes
 
 
-def _initial_carry(env, capacity: int, n: int, w0: int, lane_types, ishapes, ptab, queue, ft):
+def _initial_carry(env, capacity: int, n: int, w0: int, lane_types, ishapes, ptab, queue, ft,
+                   start):
     """Every lane holds the next agent of the queue, about to choose its first action at S."""
     n_states, n_actions = env.num_states, env.num_actions
     return Carry(
-        lanes=ln.pack(_initial_lanes(env, w0), lane_types),
+        lanes=ln.pack(_initial_lanes(env, w0, start), lane_types),
         agents=ln.load(ptab, queue[:w0].astype(jnp.int32)),
         ptr=jnp.int32(w0), q=jnp.zeros(((n + 1) * n_states, n_actions), ft),
         stats=jnp.zeros((n + 1, capacity + 1, NSTAT + len(statistics(env.mechanic))), ft),
@@ -136,10 +155,10 @@ def _initial_carry(env, capacity: int, n: int, w0: int, lane_types, ishapes, pta
         iters=jnp.zeros((), jnp.int32))
 
 
-def _outputs(env, n: int, E, capacity: int, out) -> dict:
+def _outputs(env, n: int, E, capacity: int, out, start) -> dict:
     """The host-bound arrays of the finished loop (the scratch rows dropped; the statistics
     keep their ``capacity`` columns, of which the host keeps the first E)."""
-    n_states, start = env.num_states, env.start_index
+    n_states = env.num_states
     # Every episode starts on S: count those occupations too.
     visits = out.visits.reshape(n + 1, n_states)[:n].at[:, start].add(E)
     last = out.last.reshape(n + 1, n_states)[:n].at[:, start].set(E - 1)
@@ -148,7 +167,7 @@ def _outputs(env, n: int, E, capacity: int, out) -> dict:
                 q=out.q.reshape(n + 1, n_states, env.num_actions)[:n])
 
 
-def _next_lanes(v: dict, finished, ended, truncated, real, start: int, mech) -> dict:
+def _next_lanes(v: dict, finished, ended, truncated, real, start, mech) -> dict:
     """The lane fields after a step (``v``: the step's new values): an ended episode resets
     its sums (the mechanic's tallies and episode state among them); a lane whose agent
     ``finished`` starts the next agent at S (the mechanic's state at its initial values).
@@ -216,35 +235,34 @@ def _report(device, finished, agents):
 
 def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = True,
                report_every: int = 0):
-    """The per-device learning loop over ``n`` agent slots: ``(params, queue, values) ->
-    outputs``, for any episode count up to ``capacity`` (``cfg``'s ``spec.RUN_VALUES`` are not
-    read: they come as :class:`RunValues`). ``cpu``: apply the XLA:CPU workarounds of
+    """The per-device learning loop over ``n`` agent slots: ``(params, queue, values, world)
+    -> outputs``, for any episode count up to ``capacity`` (``cfg``'s ``spec.RUN_VALUES`` are
+    not read: they come as :class:`RunValues`) and any world of ``env``'s shape (its table,
+    goals' optimal steps and start come as :class:`WorldValues`; ``env`` gives only its shape
+    and mechanic). ``cpu``: apply the XLA:CPU workarounds of
     :mod:`jaxim.engine.lanes`. ``report_every``: every that many iterations a host callback
     tells :data:`LISTENERS` how many of this device's agents finished (0: none, the default;
     the numbers are the same either way)."""
     n_states, n_actions = env.num_states, env.num_actions
     C = capacity
     W0 = min(cfg.lanes, n)
-    start = env.start_index
     mech = env.mechanic
     rule = INTRINSIC_RULES[cfg.method.intrinsic]
     td_target = TD_TARGETS[cfg.method.td]
     schedule = SCHEDULE_RULES[cfg.method.schedule]
     ishapes = state_shapes(rule, env, cfg)
-    env_np = world_table(env)
     ft = float_dtype(cfg)
     lane_types = ln.lane_types(rule.reward is not None, mechanic_fields(mech), ft)
     all_lane_types, agent_types = ln.lane_fields(ft), ln.agent_fields(ft)
     lane_consts = dict(iret=0.0)
 
-    def run(params: Params, queue, values: RunValues):
+    def run(params: Params, queue, values: RunValues, world: WorldValues):
         E, H = values.episodes, values.horizon
-        envtab = jnp.asarray(env_np)
-        pstar = jnp.asarray(env.optimal_steps, jnp.float32)
+        envtab, pstar, start = world.table, world.pstar, world.start
         ptab = ln.agent_table(params, n, ft)
         n_real = jnp.sum(queue < n, dtype=jnp.int32)
         one = ln.runtime_one(queue, n) if cpu else None
-        carry = _initial_carry(env, C, n, W0, lane_types, ishapes, ptab, queue, ft)
+        carry = _initial_carry(env, C, n, W0, lane_types, ishapes, ptab, queue, ft, start)
 
         def body(cs: Carry, W):
             L = ln.unpack(cs.lanes, lane_types)
@@ -331,7 +349,7 @@ def local_loop(env: GridWorld, cfg: Config, n: int, capacity: int, cpu: bool = T
                          stats=stats, visits=visits, last=last, istate=istate,
                          iters=cs.iters + 1)
 
-        return _outputs(env, n, E, C, _run_phases(carry, body, n_real, W0, n))
+        return _outputs(env, n, E, C, _run_phases(carry, body, n_real, W0, n), start)
 
     return run
 

@@ -15,8 +15,9 @@ from .. import budget
 from ..devices import configure_cpu_devices
 from ..envs.grid import GridWorld
 from ..envs.mechanic import statistics
-from .loop import local_loop, run_values
+from .loop import local_loop, run_values, world_values
 from .results import Results, from_outputs, merge
+from .rules import INTRINSIC_RULES, state_shapes
 from .spec import Config, Params, compile_key, positive_int, precision_scope
 
 _ENVS: dict = {}
@@ -33,7 +34,7 @@ def _compiled_for(env_key, static: Config, capacity: int, n: int, devices: tuple
     cpu = devices[0].platform == "cpu"
     run = jax.shard_map(local_loop(env, static, n, capacity, cpu=cpu, report_every=report_every),
                         mesh=mesh,
-                        in_specs=(P("agents"), P("agents"), P()), out_specs=P("agents"),
+                        in_specs=(P("agents"), P("agents"), P(), P()), out_specs=P("agents"),
                         check_vma=False)
     return _scoped(jax.jit(run), static), mesh
 
@@ -52,17 +53,26 @@ def _scoped(fn, cfg: Config):
     return call
 
 
+def loop_key(env: GridWorld, cfg: Config) -> tuple:
+    """What a compiled loop of ``env`` depends on: :attr:`GridWorld.loop_key` (the world's
+    shape, or its content where it has a mechanic) and the shapes of the intrinsic rule's
+    per-agent state in it (a registered rule declares them from the world)."""
+    shapes = state_shapes(INTRINSIC_RULES[cfg.method.intrinsic], env, cfg)
+    return env.loop_key, tuple((k, s, str(d)) for k, (s, d) in sorted(shapes.items()))
+
+
 def compiled(env: GridWorld, cfg: Config, n: int, devices: tuple, capacity: int = 0):
     """The jitted, sharded loop for ``n`` agent slots per device, called as ``fn(params, queue,
-    values)``; cached by the world's content (two equal worlds share one compile) and by
+    values, world)``; cached by :func:`loop_key` (worlds of one shape share one compile, their
+    numbers coming as :class:`~jaxim.engine.loop.WorldValues`) and by
     :func:`~jaxim.engine.spec.compile_key` (runs that differ only in the values of
     ``spec.RUN_VALUES`` or in ``return_q`` share one; the two precisions never do). A float64
     loop traces and runs under a scoped ``jax.enable_x64`` (its arguments should be made under
     it too, or float64 parameters arrive as float32). ``capacity``: hold at least this many
     episode columns (default: the config's own capacity)."""
-    key = env.content_key
-    _ENVS.setdefault(key, env)
     static, cap = compile_key(cfg)
+    key = loop_key(env, static)
+    _ENVS.setdefault(key, env)
     cap = max(cap, capacity)
     _SHAPES.setdefault((key, static, tuple(devices)), set()).add((n, cap))
     return _compiled_for(key, static, cap, n, tuple(devices), REPORT_EVERY[0])
@@ -91,7 +101,7 @@ def loop_shape(env: GridWorld, cfg: Config, n: int, devices: tuple) -> tuple[int
     """``(slots, capacity)`` per device of the loop a call of ``n`` slots of ``cfg`` runs in:
     the smallest already compiled that holds it within :data:`REUSE_BYTES`, else its own."""
     static, cap = compile_key(cfg)
-    have = _SHAPES.get((env.content_key, static, tuple(devices)), ())
+    have = _SHAPES.get((loop_key(env, static), static, tuple(devices)), ())
 
     def size(slots, capacity):
         return slots * budget.per_agent_bytes(env, capacity, True)
@@ -165,13 +175,14 @@ def run_chunk(env: GridWorld, config: Config, params: Params, idx: np.ndarray, d
     # Filled slots come first on each device (r // D increases), so the queue keeps idx's order.
     fn, mesh = compiled(env, config, per_dev, devices, capacity)
     with precision_scope(config):  # float64 parameters reach the device as float64
-        out = _call(fn, mesh, config, local_params, queue)
+        out = _call(fn, mesh, config, local_params, queue, world_values(env))
     return from_outputs(out, flat_pos, config.return_q, config.episodes,
                         statistics(env.mechanic))
 
 
-def _call(fn, mesh, config: Config, local_params: Params, queue) -> dict:
-    """One compiled call on the host arrays, its outputs brought back to the host."""
+def _call(fn, mesh, config: Config, local_params: Params, queue, world) -> dict:
+    """One compiled call on the host arrays (``world``: the world's
+    :class:`~jaxim.engine.loop.WorldValues`), its outputs brought back to the host."""
     sharding = NamedSharding(mesh, P("agents"))
     # make_array_from_callback builds the global arrays from each process's own shards, so the
     # same code serves one process and N cooperating ones (jax.distributed); every process
@@ -180,10 +191,11 @@ def _call(fn, mesh, config: Config, local_params: Params, queue) -> dict:
                                                                lambda i, x=x: x[i]),
                         (local_params, queue))
     replicated = NamedSharding(mesh, P())
-    values = jax.tree.map(lambda x: jax.make_array_from_callback((), replicated,
-                                                                 lambda i, x=x: x),
-                          run_values(config))
-    out = fn(*args, values)
+    values, world = jax.tree.map(
+        lambda x: jax.make_array_from_callback(np.shape(x), replicated,
+                                               lambda i, x=x: np.asarray(x)[i]),
+        (run_values(config), world))
+    out = fn(*args, values, world)
     if not config.return_q:  # computed (one compile serves both), not brought to the host
         out = {k: v for k, v in out.items() if k != "q"}
     if jax.process_count() > 1:

@@ -330,6 +330,17 @@ class GridWorld:
         return key + (tuple(self.mechanic.key),) if self.own_mechanic else key
 
     @property
+    def loop_key(self) -> tuple:
+        """What the engine's compiled loop depends on: for a world with no mechanic, only its
+        shape (states, actions, goals), since its table, optimal steps and start reach the
+        loop as values (jaxim.engine.loop.WorldValues), so that the sampled layouts of a
+        world share one compile; for a world with a mechanic, its whole content (a mechanic's
+        step may read the layout)."""
+        if self.mechanic is not None:
+            return ("content",) + self.content_key
+        return ("shape", self.num_states, self.num_actions, len(self.optimal_steps))
+
+    @property
     def action_names(self) -> tuple:
         """Names of the actions, by action id (Fig 3.2's king moves, then pick)."""
         return ACTION_NAMES[: self.num_actions]
