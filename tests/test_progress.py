@@ -150,11 +150,16 @@ def test_a_long_runs_eta_follows_the_last_runs_batch_times(tmp_path, monkeypatch
     for t in (1.0, 3.0, 10.0):
         now[0] = t
         assert first.after_batch() == ""  # nothing on record yet
+    now[0] = 50.0
+    assert clock_mod.ReportClock("report/x", path).last == []  # cut off: not a whole run
+    first.finish()
     now[0] = 100.0
     again = clock_mod.ReportClock("report/x", path)
     now[0] = 102.0  # batch 1 took 2 s where it took 1: twice as slow, 9 s of the last run left
     assert again.after_batch() == ("; batch 1 of 3, about 18.0 s to go (the last run's times "
                                    "at this run's pace)")
+    # this run is cut off after one batch: the next still reads the last finished run's three
+    assert clock_mod.ReportClock("report/x", path).last == [1.0, 3.0, 10.0]
     assert clock_mod.ReportClock("report/other", path).last == []
 
 

@@ -129,8 +129,12 @@ class StudyClock:
 
 class ReportClock:
     """A long run of many batches (``python -m jaxim.reproduce``): after each batch, how far
-    the run is and the ETA of the whole, from the last run under the same ``key`` (its seconds
-    after each batch, kept in :data:`RECORD`), scaled by this run's pace against it."""
+    the run is and the ETA of the whole, from the last finished run under the same ``key`` (its
+    seconds after each batch, kept in :data:`RECORD`), scaled by this run's pace against it.
+    While it runs its batches are kept apart (under ``key + RUNNING``), so that a run cut off
+    never stands as the whole for the next one; :meth:`finish` makes it the record."""
+
+    RUNNING = "#running"
 
     def __init__(self, key: str, path: str | None = None):
         self.key, self.path = key, record_path() if path is None else path
@@ -140,19 +144,25 @@ class ReportClock:
         self.after_each: list = []
         self.t0 = time.perf_counter()
 
+    def _keep(self, key: str, drop: str | None = None) -> None:
+        """Write this run's batch times under ``key`` (and remove ``drop``), on process 0."""
+        if self.path is None or not io.is_main_process():
+            return
+        record = read_record(self.path)
+        record[key] = {"seconds": self.after_each[-1] if self.after_each else 0.0,
+                       "agents": max(1, len(self.after_each)), "after_each": self.after_each}
+        record.pop(drop, None)
+        try:
+            io.atomic_text(self.path, io.strict_json(record, indent=1, sort_keys=True))
+        except OSError:
+            pass  # an estimate is never worth failing a report for
+
     def after_batch(self) -> str:
         """Note a finished batch; returns ``"; batch k of N, about T to go"`` (or ``""``
-        where the last run is not on record or had fewer batches)."""
+        where no finished run is on record or it had fewer batches)."""
         now = time.perf_counter() - self.t0
         self.after_each.append(round(now, 3))
-        if self.path is not None and io.is_main_process():
-            record = read_record(self.path)
-            record[self.key] = {"seconds": now, "agents": len(self.after_each),
-                                "after_each": self.after_each}
-            try:
-                io.atomic_text(self.path, io.strict_json(record, indent=1, sort_keys=True))
-            except OSError:
-                pass
+        self._keep(self.key + self.RUNNING)
         k = len(self.after_each)
         if k > len(self.last) or self.last[k - 1] <= 0:
             return ""
@@ -160,3 +170,8 @@ class ReportClock:
         return (f"; batch {k} of {len(self.last)}, about "
                 f"{seconds_text(pace * (self.last[-1] - self.last[k - 1]))} to go "
                 "(the last run's times at this run's pace)")
+
+    def finish(self) -> None:
+        """The run finished: its batch times become the record the next run's ETA reads."""
+        if self.after_each:
+            self._keep(self.key, drop=self.key + self.RUNNING)
