@@ -51,7 +51,7 @@ FINDINGS = [
 
 def test_each_row_in_its_outcome_with_counts_and_the_larger_n():
     text = _text(FINDINGS)
-    assert "5 verdict rows (3 findings" in text and "(50 per method)" in text
+    assert "5 verdict rows (3 findings" in text and "seeds, 50 per method, in float64" in text
     assert "2 reproduced, 1 contradicted, 2 inconclusive" in text
     assert _line(text, "- **Hold").endswith("F1 (thesis; study).")
     assert "F2c (thesis)" in _line(text, "- **Contradicted")

@@ -110,7 +110,7 @@ def summary_lines(findings, rob=None, seeds_text: str = "") -> list:
     counts = ", ".join(f"{len(by[v])} {v}" for v, _ in GROUPS)
     L = ["## Summary", "",
          f"{len(all_rows)} verdict rows ({len(findings)} findings, each judged at the settings "
-         f"its rows name) at the report's seeds{f' ({seeds_text})' if seeds_text else ''}, "
+         f"its rows name) at the report's seeds{f', {seeds_text},' if seeds_text else ''} "
          f"in float64: {counts}. A row is reproduced when its intervals lie inside the "
          "claim's region, contradicted when outside, inconclusive when one straddles an edge "
          "(docs/design.md §3.11).", ""]
