@@ -72,7 +72,7 @@ def order_fractions(worlds, seeds, lanes, horizon, show=None):
         env = jaxim.make(w)
         g = thesis.study_grid()
         params, _ = grid_params(g["epsilon"], g["alpha"], g["gamma"], seeds)
-        cfg = engine.Config(episodes=thesis.EPISODES[w], horizon=horizon, lanes=lanes,
+        cfg = engine.Config(episodes=thesis.scenario(w).episodes, horizon=horizon, lanes=lanes,
                             return_q=False)
         n = len(params.seed)
         per_dev = -(-n // len(devices))
@@ -159,7 +159,7 @@ def width_fractions(worlds, methods, seeds, lanes, horizon):
         env = jaxim.make(w)
         g = thesis.study_grid()
         params, _ = grid_params(g["epsilon"], g["alpha"], g["gamma"], seeds)
-        cfg = engine.Config(method=engine.METHODS[m], episodes=thesis.EPISODES[w],
+        cfg = engine.Config(method=engine.METHODS[m], episodes=thesis.scenario(w).episodes,
                             horizon=horizon, lanes=lanes, return_q=False)
         n = len(params.seed)
         res = engine.run_chunk(env, cfg, params, np.arange(n), devices, -(-n // len(devices)))

@@ -192,7 +192,7 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, default=20, help="engine seeds (default 20)")
     p.add_argument("--trace-seeds", type=int, default=5,
                    help="seeds traced step by step with the reference learner (default 5)")
-    p.add_argument("--episodes", type=int, default=thesis.EPISODES[WORLD])
+    p.add_argument("--episodes", type=int, default=thesis.scenario(WORLD).episodes)
     p.add_argument("--horizon", type=int, default=thesis.HORIZON)
     p.add_argument("--check-seeds", type=int, default=3,
                    help="traced seeds whose whole reference runs are compared with the engine's, "

@@ -63,7 +63,7 @@ def workload(name: str, size: str, market_seeds: int | None = None) -> dict:
         w["seeds"] = int(market_seeds)
     w["grid"] = {k: list(v) for k, v in (w["grid"] or thesis.study_grid()).items()}
     w["seeds"] = w["seeds"] or thesis.STUDY_SEEDS
-    w["episodes"] = w["episodes"] or thesis.EPISODES[w["world"]]
+    w["episodes"] = w["episodes"] or thesis.scenario(w["world"]).episodes
     w["horizon"] = w["horizon"] or thesis.HORIZON
     return w
 

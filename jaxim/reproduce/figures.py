@@ -73,7 +73,7 @@ def comparison(curves: dict, title: str, path):
 
 
 def _draw_comparison(ev, path, scen, src):
-    methods = thesis.METHODS_BY_SCENARIO[scen]
+    methods = thesis.scenario(scen).methods
     who = methods[0].upper() if len(methods) == 1 else "every method"
     comparison({m: ev.res(scen, src, m) for m in methods},
                f"{WORLD[scen]}: {who} at {LABELS[src]}, {ev.runner.seeds_for(scen)} seeds", path)

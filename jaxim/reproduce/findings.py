@@ -84,7 +84,7 @@ def _relocation_inputs(ev, s):
 def _banana_phase(ev, s):
     return dict(cpm=ev.hit("market", s, "cpm", "banana"),
                 sarsa=ev.hit("market", s, "sarsa", "banana"), phase=BANANA_PHASE,
-                episodes=thesis.EPISODES["market"])
+                episodes=thesis.scenario("market").episodes)
 
 
 def _largest(ev, scen):
@@ -254,7 +254,7 @@ FINDINGS = (
             worlds=("market",), sources=("thesis", "study", "same"),
             figures=(F.MARKET_TERMINALS,),
             note=f"Phase: episodes {BANANA_PHASE[0]}-{BANANA_PHASE[1]} of the thesis's "
-                 f"{thesis.EPISODES['market']}, scaled to the report's episodes."),
+                 f"{thesis.scenario('market').episodes}, scaled to the report's episodes."),
     Finding("F5d", "Market: SARSA converges only for ε <= 0.01, α in [0.25, 0.5], γ in "
             "[0.75, 1] (Fig A.31)", "Fig A.31", "\"Convergence is only achieved with ϵ ≤ 0.01, "
             "α ∈ [0.5, 0.25], γ ∈ [0.75, 1.0]\"", "rule_converges_only_in",
@@ -309,7 +309,7 @@ def _runs_key(finding: Finding, ev: Evidence, src: str):
         return None
     try:
         return tuple((w, m, ev.setting(w, src, m)) for w in finding.worlds
-                     for m in thesis.METHODS_BY_SCENARIO[w]
+                     for m in thesis.scenario(w).methods
                      if src not in EXTRA_SETTINGS or (w, m) in EXTRA_SETTINGS[src])
     except KeyError:
         return None

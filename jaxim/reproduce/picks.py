@@ -189,7 +189,7 @@ def picks_section(runner, settings, sizes) -> list:
                                                          "− thesis (paired)", "verdict"])
         L += [f"**{WORLD[scen]}** ({runner.seeds_for(scen)} seeds)", "",
               "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        for m in thesis.METHODS_BY_SCENARIO[scen]:
+        for m in thesis.scenario(scen).methods:
             th, st = settings[scen]["thesis"][m], settings[scen]["study"][m]
             g = _study(runner, sizes, settings, scen, m)
             rows = [("thesis", th, ""), ("chosen", st,

@@ -291,7 +291,7 @@ def _seeds_note(runner, settings, sizes) -> list:
     5% two-sided), per world at the thesis's settings: SARSA against each other method."""
     lines = []
     for scen in thesis.SCENARIOS:
-        ms = thesis.METHODS_BY_SCENARIO[scen]
+        ms = thesis.scenario(scen).methods
         if len(ms) < 2:
             continue
         n = 2 * runner.seeds_for(scen)

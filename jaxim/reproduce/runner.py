@@ -136,7 +136,7 @@ class Runner:
 def same_settings(scenario) -> dict:
     """Every method at SARSA's published setting of ``scenario`` (TDE: its schedule)."""
     s = thesis.published_setting(scenario, "sarsa")
-    return {m: (*s[:3], "SARSA's thesis setting") for m in thesis.METHODS_BY_SCENARIO[scenario]}
+    return {m: (*s[:3], "SARSA's thesis setting") for m in thesis.scenario(scenario).methods}
 
 
 def _number_in_unit(v) -> bool:
@@ -168,7 +168,7 @@ def read_study_summary(args, scen):
     chosen, sizes = summary.get("chosen_settings", {}), summary.get("sizes", {})
     if not isinstance(chosen, dict) or not isinstance(sizes, dict):
         raise ValueError(f"{path}: chosen_settings and sizes must be JSON objects")
-    for m in thesis.METHODS_BY_SCENARIO[scen]:
+    for m in thesis.scenario(scen).methods:
         s = chosen.get(m)
         if s is None:
             continue
@@ -232,7 +232,7 @@ def choose_settings(runner, args, sizes):
     ``sizes.study(scenario)`` (a :class:`~jaxim.reproduce.sizes.ReportSizes`)."""
     settings, traps_study = {}, None
     for scen in thesis.SCENARIOS:
-        methods = thesis.METHODS_BY_SCENARIO[scen]
+        methods = thesis.scenario(scen).methods
         settings[scen] = {"thesis": {m: thesis.published_setting(scen, m) for m in methods},
                           "study": {}, "same": same_settings(scen)}
         loaded, path = _load_summary(args, scen)

@@ -110,7 +110,7 @@ def _settings(settings):
         f"{SOURCE_LABEL[s]} (ε, α, γ) | note" for s in SOURCES) + " |",
         "|---|---|" + "---|---|" * len(SOURCES)]
     for scen in thesis.SCENARIOS:
-        for m in thesis.METHODS_BY_SCENARIO[scen]:
+        for m in thesis.scenario(scen).methods:
             cells = []
             for src in SOURCES:
                 s = settings[scen][src][m]

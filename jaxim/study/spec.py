@@ -61,7 +61,7 @@ class Sizes:
             if world not in thesis.EPISODES:
                 raise ValueError(f"the thesis gives no episodes for world {world!r}; pass "
                                  f"episodes=..., or one of {', '.join(thesis.EPISODES)}")
-            episodes = thesis.EPISODES[world]
+            episodes = thesis.scenario(world).episodes
         return cls(seeds=thesis.STUDY_SEEDS,
                    eval_seeds=thesis.EVAL_SEEDS.get(world, thesis.DEFAULT_EVAL_SEEDS),
                    episodes=int(episodes), horizon=thesis.HORIZON, grid=thesis.study_grid())
