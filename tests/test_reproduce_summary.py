@@ -72,13 +72,19 @@ def test_a_check_that_changes_a_verdict_is_named_and_cpm_rounding_is_a_finding()
     text = _text(FINDINGS, rob)
     assert "F2c (Fig 3.17): inconclusive → reproduced" in _line(text, "- **float32**")
     assert _line(text, "- **fresh seeds**").endswith("changes no verdict.")
-    cpm = _line(text, "- **CPM hinges on rounding.**")
-    assert "F2c (Fig 3.17)" in cpm and "F2c's note" in cpm
-    # a float32 change in a finding that is not CPM's says nothing about CPM
+    cpm = _line(text, "- **Rounding decides verdicts about CPM.**")
+    assert "changes 1 row of findings about them (F2c); of findings about CPM alone: F2c" in cpm
+    assert "F2c's note" in cpm
+    # a float32 change in a finding about no intrinsic reward says nothing about them
     rob = _rob(FINDINGS, checks={("F1", "study"): INCONCLUSIVE})
     text = _text(FINDINGS, rob)
     assert "F1 (study): reproduced → inconclusive" in _line(text, "- **float32**")
-    assert "CPM hinges" not in text
+    assert "Rounding decides" not in text
+    # one about IM and CPM together is named as about both, and not as CPM's alone
+    both = FINDINGS + [_f("F5b", "Market: IM and CPM end higher", **{"thesis": _j(REPRODUCED)})]
+    text = _text(both, _rob(both, checks={("F5b", "thesis"): INCONCLUSIVE}))
+    line = _line(text, "- **Rounding decides verdicts about IM, CPM.**")
+    assert "(F5b)" in line and "CPM alone" not in line
 
 
 def test_layout_dependence_at_the_edge_of_its_share():

@@ -13,6 +13,7 @@ import pytest
 from jaxim import thesis
 from jaxim.reproduce import findings as F
 from jaxim.reproduce import robustness
+from jaxim.reproduce.findings import short_label
 from jaxim.reproduce.verdicts import CONTRADICTED, REPRODUCED
 from jaxim.study import layouts as sampled
 from test_reproduce import FakeRunner, _settings, _sizes
@@ -120,7 +121,7 @@ def test_the_robust_cell_and_the_figure(labelled, tmp_path):
     assert cell.startswith("checks: ") and "; layouts: holds on 4 of 6" in cell
     assert (tmp_path / robustness.LAYOUTS_FIGURE).stat().st_size > 1000
     panels = robustness.layout_panels(results, rob)
-    assert [p[0] for p in panels] == [f"F2a ({label})"]
+    assert [p[0] for p in panels] == [f"F2a ({short_label(label)})"]
     assert panels[0][3] == (True, False, True, True, False, True)
     lines = robustness.layouts_section(rob)
     assert any(line.startswith("- two-goals: kind, noise") for line in lines)
@@ -133,8 +134,11 @@ def test_failing_kind_prefers_the_feature_that_separates():
     # S row 0: 2 of 2 failing, 1 of 3 holding (2/2 - 1/3); gap 4: 1 of 2, 2 of 3; walls: all
     assert robustness.failing_kind(feats, holds) == "S row = 0 (2 of 2 failing, 1 of 3 holding)"
     assert robustness.failing_kind(feats, [True] * 5) == ""
-    assert robustness.failing_kind(feats, [False] * 5).endswith("(5 of 5 failing, 0 of 0 "
-                                                                "holding)")
+    # failing everywhere: no holding layout to tell a kind apart from (a constant feature
+    # would read as "the kind")
+    assert robustness.failing_kind(feats, [False] * 5) == ""
+    share = robustness.LayoutShare("reproduced", ("contradicted",) * 5, tuple(feats))
+    assert share.text().endswith("; else contradicted, on every layout")
 
 
 def test_the_quick_and_the_thesis_sizes_sample_layouts():

@@ -37,6 +37,24 @@ LABELS = {**F.LABELS, "tde-gamma1": "thesis parameters, TDE at γ = 1",
           "explore": f"SARSA at ε = {EXPLORE_EPSILON:g} beside its thesis setting"}
 
 
+#: Every source's short name, for the summary and the figures' titles.
+SHORT = {"thesis": "thesis", "study": "study-best", "same": "same", "grid": "study arrays",
+         "fig47": "Fig 4.7", "fig317": "Fig 3.17", "tde-study": "TDE at its study-best α, γ",
+         "tde-gamma1": "TDE at γ = 1", "explore": f"SARSA at ε = {EXPLORE_EPSILON:g}"}
+#: What :func:`judge` appends to the label of one judgement serving several sources.
+IDENTICAL = " (identical runs: one judgement serves "
+
+
+def short_label(label: str) -> str:
+    """A verdict row's label in short: each source's :data:`SHORT` name (``"thesis = same"``
+    for a judgement that serves both), or the label itself where it names no known source."""
+    by_label = {v: k for k, v in LABELS.items()}
+    parts = label.split(IDENTICAL)[0].split(" = ")
+    if not all(p in by_label for p in parts):
+        return label
+    return " = ".join(SHORT.get(by_label[p], p) for p in parts)
+
+
 @dataclasses.dataclass(frozen=True)
 class Finding:
     key: str
@@ -49,6 +67,7 @@ class Finding:
     sources: tuple = ("thesis", "study")
     figures: tuple = ()  # jaxim.reproduce.figures.Figure
     note: Callable | str = ""
+    about: tuple = ()  # the methods it is a claim about, where not every one its title names
 
 
 @dataclasses.dataclass
@@ -155,7 +174,7 @@ FINDINGS = (
             "about 130 episodes\"", "rule_rise_and_fall",
             lambda ev, s: dict(hit=ev.hit("two-goals", s, "cpm", "T0")),
             worlds=("two-goals",), sources=("thesis", "fig317", "study"),
-            figures=(F.TWO_GOALS_T0,),
+            figures=(F.TWO_GOALS_T0,), about=("CPM",),
             note="The thesis publishes two CPM settings here: γ = 0 (Fig 3.16, the 'thesis "
                  "parameters' row) and γ = 0.5 (Fig 3.17, A.26); both are judged. At the Fig "
                  "3.17 setting float32 and float64 runs of one seed part within the first few "
@@ -326,8 +345,7 @@ def judge(finding: Finding, ev: Evidence) -> FindingResult:
     js = {}
     for srcs in groups.values():
         label = LABELS[srcs[0]] if len(srcs) == 1 else (
-            " = ".join(LABELS[s] for s in srcs) + " (identical runs: one judgement serves "
-            f"{len(srcs)} rows)")
+            " = ".join(LABELS[s] for s in srcs) + f"{IDENTICAL}{len(srcs)} rows)")
         js[label] = rule(**finding.inputs(ev, srcs[0]))
     note = finding.note(ev) if callable(finding.note) else finding.note
     return FindingResult(finding.key, finding.title, finding.source_text, finding.claim,

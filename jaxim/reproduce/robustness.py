@@ -23,7 +23,7 @@ from .. import stats, thesis
 from ..study import layouts as sampled
 from ..plots import layouts as layout_plots
 from .evidence import CheckRunner  # noqa: F401 (the checks' view of the runner)
-from .findings import FINDINGS, Evidence, judge
+from .findings import FINDINGS, Evidence, judge, short_label
 from .verdicts import CONTRADICTED, INCONCLUSIVE, final_mean
 
 #: Base seed of the seeds check: fresh streams, disjoint from the comparisons' (base seed
@@ -63,11 +63,11 @@ def failing_kind(features, holds) -> str:
     (one dict per layout) the one whose share among the failing layouts (``holds`` False) most
     exceeds its share among the holding ones (ties: more failing layouts, then the feature with
     fewer values, then the first), as ``"S row = 0 (3 of 3 failing, 2 of 17 holding)"``; ""
-    when none fails."""
+    when none fails or none holds."""
     holds = [bool(h) for h in holds]
     fail = [f for f, h in zip(features, holds) if not h]
     keep = [f for f, h in zip(features, holds) if h]
-    if not fail:
+    if not fail or not keep:  # no contrast: nothing tells the failing kind apart
         return ""
     best, best_key = "", None
     for name in dict.fromkeys(k for f in features for k in f):
@@ -132,7 +132,8 @@ class LayoutShare:
                f"{iv.high:.2f}] (Wilson, n = {self.n})")
         if k < self.n:
             other = dict.fromkeys(v for v in self.verdicts if v != self.main)
-            out += f"; else {', '.join(other)}, most where {self.kind}"
+            out += f"; else {', '.join(other)}, " + (f"most where {self.kind}" if k else
+                                                     "on every layout")
         return out
 
 
@@ -234,7 +235,8 @@ def layout_panels(results, rob: Robustness) -> list:
         rows = [(label, s) for label, s in rob.layouts.get(f.key, {}).items() if s is not None]
         if rows:
             label, s = rows[0]
-            panels.append((f"{f.key} ({label})", s.measure, s.values, s.holds, s.thesis_value))
+            panels.append((f"{f.key} ({short_label(label)})", s.measure, s.values, s.holds,
+                           s.thesis_value))
     return panels
 
 

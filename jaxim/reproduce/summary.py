@@ -12,6 +12,7 @@ rounding; the fresh seeds: on the seeds), and a row that holds on fewer than
 
 from __future__ import annotations
 
+from .findings import FINDINGS, short_label
 from .verdicts import CONTRADICTED, INCONCLUSIVE, REPRODUCED
 
 #: A verdict depends on the layout where it holds on fewer than this share of the sampled
@@ -23,9 +24,13 @@ GROUPS = ((REPRODUCED, "Hold (reproduced)"), (CONTRADICTED, "Contradicted"),
           (INCONCLUSIVE, "Open (inconclusive)"))
 
 
+#: The methods whose names mark a finding as one about the thesis's intrinsic rewards.
+INTRINSIC = ("IM", "CM", "CPM")
+
+
 def rows(findings) -> list:
-    """``[(finding, label, judgement)]`` for every verdict row, in report order."""
-    return [(f, label, j) for f in findings for label, j in f.judgements.items()]
+    """``[(finding, short label, judgement)]`` for every verdict row, in report order."""
+    return [(f, short_label(label), j) for f in findings for label, j in f.judgements.items()]
 
 
 def _grouped(items) -> str:
@@ -54,7 +59,7 @@ def _settings_dependent(findings) -> list:
     contradicted; ...)"``."""
     out = []
     for f in findings:
-        verdicts = {label: j.verdict for label, j in f.judgements.items()}
+        verdicts = {short_label(label): j.verdict for label, j in f.judgements.items()}
         if len(set(verdicts.values())) > 1:
             out.append(f"{f.key} (" + "; ".join(f"{k}: {v}" for k, v in verdicts.items()) + ")")
     return out
@@ -63,10 +68,12 @@ def _settings_dependent(findings) -> list:
 def _check_dependent(findings, rob) -> dict:
     """Per robustness check, the rows it changes: ``{check: ["F2c (label): main → other"]}``."""
     out = {k: [] for k in rob.described}
-    for f, label, j in rows(findings):
-        for check, v in rob.verdicts.get(f.key, {}).get(label, {}).items():
-            if v is not None and v != j.verdict:
-                out.setdefault(check, []).append(f"{f.key} ({label}): {j.verdict} → {v}")
+    for f in findings:
+        for label, j in f.judgements.items():
+            for check, v in rob.verdicts.get(f.key, {}).get(label, {}).items():
+                if v is not None and v != j.verdict:
+                    out.setdefault(check, []).append(
+                        f"{f.key} ({short_label(label)}): {j.verdict} → {v}")
     return out
 
 
@@ -74,30 +81,48 @@ def _layout_dependent(findings, rob) -> list:
     """Rows that hold on fewer than :data:`LAYOUT_SHARE` of the sampled layouts, fewest
     first: ``"F3a (label): holds on 9 of 20, most failing where ..."``."""
     got = []
-    for f, label, _ in rows(findings):
-        share = rob.layouts.get(f.key, {}).get(label)
-        if share is None or not share.n:
-            continue
-        k = sum(share.holds)
-        if k < LAYOUT_SHARE * share.n:
-            got.append((k / share.n, f"{f.key} ({label}): holds on {k} of {share.n}"
-                        + (f", fails most where {share.kind}" if share.kind else "")))
+    for f in findings:
+        for label in f.judgements:
+            share = rob.layouts.get(f.key, {}).get(label)
+            if share is None or not share.n:
+                continue
+            k = sum(share.holds)
+            if k < LAYOUT_SHARE * share.n:
+                where = (", on every layout" if k == 0 else
+                         f", fails most where {share.kind}" if share.kind else "")
+                got.append((k / share.n, f"{f.key} ({short_label(label)}): holds on {k} of "
+                            f"{share.n}{where}"))
     return [text for _, text in sorted(got, key=lambda g: g[0])]
 
 
+def _about(f) -> list:
+    """The intrinsic-reward methods (:data:`INTRINSIC`) finding ``f`` is a claim about: its
+    ``Finding.about`` where it names them, else those its title names."""
+    about = next((g.about for g in FINDINGS if g.key == f.key and g.about), None)
+    words = set(about or f.title.replace(",", " ").replace(":", " ").split())
+    return [m for m in INTRINSIC if m in words]
+
+
 def _rounding_line(findings, changed: list) -> str:
-    """The line a rounding-dependent CPM verdict gets: a finding about the thesis's method,
-    whose arithmetic the thesis leaves at plain floating point."""
+    """The line the rows float32 changes get where their findings are about the thesis's
+    intrinsic rewards: a finding about those methods, whose arithmetic the thesis leaves at
+    plain floating point; CPM named on its own where a finding is about CPM alone."""
     by_key = {f.key: f for f in findings}
-    cpm = [c for c in changed if "CPM" in by_key[c.split(" ", 1)[0]].title]
-    if not cpm:
+    about = [c for c in changed if _about(by_key[c.split(" ", 1)[0]])]
+    if not about:
         return ""
-    noted = [k for k in dict.fromkeys(c.split(" ", 1)[0] for c in cpm)
-             if "float32" in str(by_key[k].note)]
-    return ("- **CPM hinges on rounding.** " + "; ".join(cpm) + ". This is a finding about the "
-            "thesis's method, not about jaxim: the thesis states no precision, and the same "
-            "random stream gives a different verdict when only the rounding changes"
-            + (f" (the measured mechanism: {', '.join(noted)}'s note)" if noted else "")
+    keys = list(dict.fromkeys(c.split(" ", 1)[0] for c in about))
+    cpm_only = [k for k in keys if _about(by_key[k]) == ["CPM"]]
+    noted = [k for k in keys if "float32" in str(by_key[k].note)]
+    named = sorted({m for k in keys for m in _about(by_key[k])}, key=INTRINSIC.index)
+    return (f"- **Rounding decides verdicts about {', '.join(named)}.** The float32 check "
+            f"changes {len(about)} row{'s' if len(about) != 1 else ''} of findings about them "
+            f"({', '.join(keys)})"
+            + (f"; of findings about CPM alone: {', '.join(cpm_only)}" if cpm_only else "")
+            + ". This is a finding about the thesis's methods, not about jaxim: the thesis "
+            "states no precision, and the same random stream gives another verdict when only "
+            "the rounding changes"
+            + (f" (the mechanism, measured: {', '.join(noted)}'s note)" if noted else "")
             + ". The report's verdicts are float64's.")
 
 
