@@ -57,8 +57,18 @@ def test_each_row_in_its_outcome_with_counts_and_the_larger_n():
     assert "F2c (thesis)" in _line(text, "- **Contradicted")
     open_line = _line(text, "- **Open")
     assert open_line.startswith("- **Open (inconclusive):** F2c (Fig 3.17), F6 (thesis).")
-    assert "1 of 2 are decided: F2c (Fig 3.17): reproduced" in open_line
+    assert "1 of 2 is decided: F2c (Fig 3.17): reproduced" in open_line
     assert "robustness checks and sampled layouts did not run" in text
+
+
+def test_short_labels_of_every_source_and_of_rows_serving_several():
+    from jaxim.reproduce.findings import IDENTICAL, LABELS, SHORT, short_label
+
+    for source, label in LABELS.items():
+        assert short_label(label) == SHORT[source]
+    both = f"{LABELS['thesis']} = {LABELS['tde-gamma1']} = {LABELS['explore']}{IDENTICAL}3 rows)"
+    assert short_label(both) == f"thesis = {SHORT['tde-gamma1']} = {SHORT['explore']}"
+    assert short_label("something else = thesis parameters") == "something else = thesis parameters"
 
 
 def test_settings_dependence_names_only_findings_whose_rows_disagree():

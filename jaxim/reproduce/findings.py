@@ -49,10 +49,15 @@ def short_label(label: str) -> str:
     """A verdict row's label in short: each source's :data:`SHORT` name (``"thesis = same"``
     for a judgement that serves both), or the label itself where it names no known source."""
     by_label = {v: k for k, v in LABELS.items()}
-    parts = label.split(IDENTICAL)[0].split(" = ")
-    if not all(p in by_label for p in parts):
-        return label
-    return " = ".join(SHORT.get(by_label[p], p) for p in parts)
+    rest, out = label.split(IDENTICAL)[0], []
+    while rest:  # the longest known label first: a label may hold " = " itself ("γ = 1")
+        hit = max((k for k in by_label if rest == k or rest.startswith(k + " = ")), key=len,
+                  default=None)
+        if hit is None:
+            return label
+        out.append(SHORT[by_label[hit]])
+        rest = rest[len(hit) + 3:]
+    return " = ".join(out)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -50,7 +50,7 @@ def _larger(items) -> str:
     if not ran:
         return ""
     return (f" Judged again on more seeds (up to the report's cap), {len(decided)} of {ran} "
-            "are decided" + (": " + "; ".join(decided) if decided else "")
+            + ("is" if len(decided) == 1 else "are") + " decided" + (": " + "; ".join(decided) if decided else "")
             + "; the others stay open.")
 
 
