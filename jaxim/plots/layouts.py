@@ -42,6 +42,7 @@ def measures_across_layouts(panels, path: str | None = None):
         ax.set_ylabel(measure or "measure", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.ticklabel_format(axis="y", useOffset=False)  # read values, not "+1" and offsets
     if panels:
         axes.ravel()[0].legend(fontsize=7, loc="best")
     fig.suptitle("each finding's measure across the sampled layouts", fontsize=10)
