@@ -181,6 +181,19 @@ FULL_SECTION = [
     "| parameter study | 20 seed(s) per setting (base seed 0), horizon 5000, grid epsilon "
     "{0.0001, 0.001, 0.01, 0.05, 0.1, 0.5} × alpha {0, 0.25, 0.5, 0.75, 1} × gamma {0, 0.25, "
     "0.5, 0.75, 1} (TDE: α × γ) |"]
+#: The rows after *best setting*: the seed cap, the sampled layouts, the precision.
+FULL_CHECKS = [
+    "| inconclusive verdicts | judged again on up to 4x the comparison seeds (the same base "
+    "seed: the first runs are the report's own), both n printed |",
+    "| sampled layouts | 20 per world (gridworld, two-goals, traps, relocating, market), drawn "
+    "from the thesis's sentences (seed 0), every finding but those read from the study's "
+    "arrays judged on each at the compared settings and the comparison seeds |",
+    "| precision | float64 for every run (the precision of record); float32 as a robustness "
+    "check |"]
+QUICK_CHECKS = ["| inconclusive verdicts | not judged again on more seeds |",
+                "| sampled layouts | 2 of the gridworld alone, drawn from the thesis's sentences "
+                "(seed 0), every finding but those read from the study's arrays judged on each "
+                "at the compared settings and the comparison seeds |"]
 QUICK_SECTION = [
     "| comparison seeds | 3 per method (3 on the market, as Fig 4.5); base seed 1 for every "
     "method and setting, so seed i is the same random stream everywhere and comparisons pair "
@@ -203,10 +216,12 @@ def test_the_sizes_section_reads_as_the_committed_report():
     assert full[4:9] == FULL_SECTION and not any("smaller" in line for line in full)
     with open(os.path.join(os.path.dirname(__file__), "..", "docs", "reproduction.md")) as f:
         committed = f.read()
-    for line in FULL_SECTION:  # the committed report ran at the thesis's sizes
+    assert full[10:13] == FULL_CHECKS
+    for line in FULL_SECTION + FULL_CHECKS:  # the committed report ran at the thesis's sizes
         assert line in committed, line
     quick = _section(cli.QUICK, "--quick")
     assert quick[4:9] == QUICK_SECTION[:5] and QUICK_SECTION[5] in quick
+    assert quick[10:12] == QUICK_CHECKS
 
 
 def test_the_sizes_section_follows_the_flags():

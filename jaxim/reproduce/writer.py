@@ -64,6 +64,15 @@ def _comparison_seeds(sizes):
     return f"{text} per method ({sizes.of('market').eval_seeds} on the market, as Fig 4.5)"
 
 
+def _layout_worlds(sizes) -> str:
+    """``20 per world (gridworld, ...)``, or with one world checked (the quick report's trim)
+    ``2 of the gridworld alone``."""
+    worlds = checked_worlds(sizes)
+    if len(worlds) == 1:
+        return f"{sizes.layouts} of the {worlds[0]} alone"
+    return f"{sizes.layouts} per world ({', '.join(worlds)})"
+
+
 def _sizes(sizes, args):
     """The section *Sizes and seeds* (:class:`~jaxim.reproduce.sizes.ReportSizes`: the
     comparisons' ``eval_seeds``, the report's sensitivity seeds, each world's episodes, the
@@ -87,8 +96,7 @@ def _sizes(sizes, args):
          "seeds (the same base seed: the first runs are the report's own), both n printed |"
          if sizes.more_seeds > 1 else
          "| inconclusive verdicts | not judged again on more seeds |",
-         f"| sampled layouts | {sizes.layouts} per world ({', '.join(checked_worlds(sizes))}), "
-         f"drawn from the thesis's sentences (seed {sampled.LAYOUT_SEED}), every finding but "
+         f"| sampled layouts | {_layout_worlds(sizes)}, drawn from the thesis's sentences (seed {sampled.LAYOUT_SEED}), every finding but "
          "those read from the study's arrays judged on each at the compared settings and the "
          "comparison seeds |",
          "| precision | float64 for every run (the precision of record); float32 as a "
