@@ -182,11 +182,12 @@ FINDINGS = (
             figures=(F.TWO_GOALS_T0,), about=("CPM",),
             note="The thesis publishes two CPM settings here: γ = 0 (Fig 3.16, the 'thesis "
                  "parameters' row) and γ = 0.5 (Fig 3.17, A.26); both are judged. At the Fig "
-                 "3.17 setting float32 and float64 runs of one seed part within the first few "
-                 "dozen episodes, where a Q value near float32's smallest normal (1.18e-38) "
-                 "is flushed to 0 in float32 and ties with the untried actions, while float64 "
-                 "keeps it apart (measured by benchmarks/precision_flip.py): this row hinges on "
-                 "rounding, so it is judged in float64, with float32 in the robustness column."),
+                 "3.17 setting the float32 and float64 runs of every seed part within the first 30 "
+                 "episodes, each time where a Q value near float32's smallest normal (1.18e-38) "
+                 "is flushed to 0 in float32 and ties with the untried actions, broken at "
+                 "random, while float64 keeps it apart (benchmarks/precision_flip.py; its "
+                 "figures in benchmarks/RESULTS.md): this row hinges on rounding, so it is "
+                 "judged in float64, with float32 in the robustness column."),
     Finding("F2d", "Scenario 1: SARSA reaches T0 with a random movement of about 50%",
             "§4.1, Fig A.3", "\"Evaluating ϵ does show the agent is able to reach the higher "
             "rewarding goal T0, with a random movement of about 50%\"",
