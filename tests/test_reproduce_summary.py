@@ -51,14 +51,24 @@ FINDINGS = [
 
 def test_each_row_in_its_outcome_with_counts_and_the_larger_n():
     text = _text(FINDINGS)
-    assert "5 verdict rows (3 findings" in text and "(50 per method)" in text
+    assert "5 verdict rows (3 findings" in text and "seeds, 50 per method, in float64" in text
     assert "2 reproduced, 1 contradicted, 2 inconclusive" in text
     assert _line(text, "- **Hold").endswith("F1 (thesis; study).")
     assert "F2c (thesis)" in _line(text, "- **Contradicted")
     open_line = _line(text, "- **Open")
     assert open_line.startswith("- **Open (inconclusive):** F2c (Fig 3.17), F6 (thesis).")
-    assert "1 of 2 are decided: F2c (Fig 3.17): reproduced" in open_line
+    assert "1 of 2 is decided: F2c (Fig 3.17): reproduced" in open_line
     assert "robustness checks and sampled layouts did not run" in text
+
+
+def test_short_labels_of_every_source_and_of_rows_serving_several():
+    from jaxim.reproduce.findings import IDENTICAL, LABELS, SHORT, short_label
+
+    for source, label in LABELS.items():
+        assert short_label(label) == SHORT[source]
+    both = f"{LABELS['thesis']} = {LABELS['tde-gamma1']} = {LABELS['explore']}{IDENTICAL}3 rows)"
+    assert short_label(both) == f"thesis = {SHORT['tde-gamma1']} = {SHORT['explore']}"
+    assert short_label("something else = thesis parameters") == "something else = thesis parameters"
 
 
 def test_settings_dependence_names_only_findings_whose_rows_disagree():
@@ -72,13 +82,19 @@ def test_a_check_that_changes_a_verdict_is_named_and_cpm_rounding_is_a_finding()
     text = _text(FINDINGS, rob)
     assert "F2c (Fig 3.17): inconclusive → reproduced" in _line(text, "- **float32**")
     assert _line(text, "- **fresh seeds**").endswith("changes no verdict.")
-    cpm = _line(text, "- **CPM hinges on rounding.**")
-    assert "F2c (Fig 3.17)" in cpm and "F2c's note" in cpm
-    # a float32 change in a finding that is not CPM's says nothing about CPM
+    cpm = _line(text, "- **Rounding decides verdicts about CPM.**")
+    assert "changes 1 row of findings about them (F2c); of findings about CPM alone: F2c" in cpm
+    assert "F2c's note" in cpm
+    # a float32 change in a finding about no intrinsic reward says nothing about them
     rob = _rob(FINDINGS, checks={("F1", "study"): INCONCLUSIVE})
     text = _text(FINDINGS, rob)
     assert "F1 (study): reproduced → inconclusive" in _line(text, "- **float32**")
-    assert "CPM hinges" not in text
+    assert "Rounding decides" not in text
+    # one about IM and CPM together is named as about both, and not as CPM's alone
+    both = FINDINGS + [_f("F5b", "Market: IM and CPM end higher", **{"thesis": _j(REPRODUCED)})]
+    text = _text(both, _rob(both, checks={("F5b", "thesis"): INCONCLUSIVE}))
+    line = _line(text, "- **Rounding decides verdicts about IM, CPM.**")
+    assert "(F5b)" in line and "CPM alone" not in line
 
 
 def test_layout_dependence_at_the_edge_of_its_share():

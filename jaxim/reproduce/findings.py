@@ -37,6 +37,29 @@ LABELS = {**F.LABELS, "tde-gamma1": "thesis parameters, TDE at γ = 1",
           "explore": f"SARSA at ε = {EXPLORE_EPSILON:g} beside its thesis setting"}
 
 
+#: Every source's short name, for the summary and the figures' titles.
+SHORT = {"thesis": "thesis", "study": "study-best", "same": "same", "grid": "study arrays",
+         "fig47": "Fig 4.7", "fig317": "Fig 3.17", "tde-study": "TDE at its study-best α, γ",
+         "tde-gamma1": "TDE at γ = 1", "explore": f"SARSA at ε = {EXPLORE_EPSILON:g}"}
+#: What :func:`judge` appends to the label of one judgement serving several sources.
+IDENTICAL = " (identical runs: one judgement serves "
+
+
+def short_label(label: str) -> str:
+    """A verdict row's label in short: each source's :data:`SHORT` name (``"thesis = same"``
+    for a judgement that serves both), or the label itself where it names no known source."""
+    by_label = {v: k for k, v in LABELS.items()}
+    rest, out = label.split(IDENTICAL)[0], []
+    while rest:  # the longest known label first: a label may hold " = " itself ("γ = 1")
+        hit = max((k for k in by_label if rest == k or rest.startswith(k + " = ")), key=len,
+                  default=None)
+        if hit is None:
+            return label
+        out.append(SHORT[by_label[hit]])
+        rest = rest[len(hit) + 3:]
+    return " = ".join(out)
+
+
 @dataclasses.dataclass(frozen=True)
 class Finding:
     key: str
@@ -49,6 +72,7 @@ class Finding:
     sources: tuple = ("thesis", "study")
     figures: tuple = ()  # jaxim.reproduce.figures.Figure
     note: Callable | str = ""
+    about: tuple = ()  # the methods it is a claim about, where not every one its title names
 
 
 @dataclasses.dataclass
@@ -84,7 +108,7 @@ def _relocation_inputs(ev, s):
 def _banana_phase(ev, s):
     return dict(cpm=ev.hit("market", s, "cpm", "banana"),
                 sarsa=ev.hit("market", s, "sarsa", "banana"), phase=BANANA_PHASE,
-                episodes=thesis.EPISODES["market"])
+                episodes=thesis.scenario("market").episodes)
 
 
 def _largest(ev, scen):
@@ -155,14 +179,15 @@ FINDINGS = (
             "about 130 episodes\"", "rule_rise_and_fall",
             lambda ev, s: dict(hit=ev.hit("two-goals", s, "cpm", "T0")),
             worlds=("two-goals",), sources=("thesis", "fig317", "study"),
-            figures=(F.TWO_GOALS_T0,),
+            figures=(F.TWO_GOALS_T0,), about=("CPM",),
             note="The thesis publishes two CPM settings here: γ = 0 (Fig 3.16, the 'thesis "
                  "parameters' row) and γ = 0.5 (Fig 3.17, A.26); both are judged. At the Fig "
-                 "3.17 setting float32 and float64 runs of one seed part within the first few "
-                 "dozen episodes, where a Q value near float32's smallest normal (1.18e-38) "
-                 "is flushed to 0 in float32 and ties with the untried actions, while float64 "
-                 "keeps it apart (measured by benchmarks/precision_flip.py): this row hinges on "
-                 "rounding, so it is judged in float64, with float32 in the robustness column."),
+                 "3.17 setting the float32 and float64 runs of every seed part within the first 30 "
+                 "episodes, each time where a Q value near float32's smallest normal (1.18e-38) "
+                 "is flushed to 0 in float32 and ties with the untried actions, broken at "
+                 "random, while float64 keeps it apart (benchmarks/precision_flip.py; its "
+                 "figures in benchmarks/RESULTS.md): this row hinges on rounding, so it is "
+                 "judged in float64, with float32 in the robustness column."),
     Finding("F2d", "Scenario 1: SARSA reaches T0 with a random movement of about 50%",
             "§4.1, Fig A.3", "\"Evaluating ϵ does show the agent is able to reach the higher "
             "rewarding goal T0, with a random movement of about 50%\"",
@@ -254,7 +279,7 @@ FINDINGS = (
             worlds=("market",), sources=("thesis", "study", "same"),
             figures=(F.MARKET_TERMINALS,),
             note=f"Phase: episodes {BANANA_PHASE[0]}-{BANANA_PHASE[1]} of the thesis's "
-                 f"{thesis.EPISODES['market']}, scaled to the report's episodes."),
+                 f"{thesis.scenario('market').episodes}, scaled to the report's episodes."),
     Finding("F5d", "Market: SARSA converges only for ε <= 0.01, α in [0.25, 0.5], γ in "
             "[0.75, 1] (Fig A.31)", "Fig A.31", "\"Convergence is only achieved with ϵ ≤ 0.01, "
             "α ∈ [0.5, 0.25], γ ∈ [0.75, 1.0]\"", "rule_converges_only_in",
@@ -309,7 +334,7 @@ def _runs_key(finding: Finding, ev: Evidence, src: str):
         return None
     try:
         return tuple((w, m, ev.setting(w, src, m)) for w in finding.worlds
-                     for m in thesis.METHODS_BY_SCENARIO[w]
+                     for m in thesis.scenario(w).methods
                      if src not in EXTRA_SETTINGS or (w, m) in EXTRA_SETTINGS[src])
     except KeyError:
         return None
@@ -326,8 +351,7 @@ def judge(finding: Finding, ev: Evidence) -> FindingResult:
     js = {}
     for srcs in groups.values():
         label = LABELS[srcs[0]] if len(srcs) == 1 else (
-            " = ".join(LABELS[s] for s in srcs) + " (identical runs: one judgement serves "
-            f"{len(srcs)} rows)")
+            " = ".join(LABELS[s] for s in srcs) + f"{IDENTICAL}{len(srcs)} rows)")
         js[label] = rule(**finding.inputs(ev, srcs[0]))
     note = finding.note(ev) if callable(finding.note) else finding.note
     return FindingResult(finding.key, finding.title, finding.source_text, finding.claim,
