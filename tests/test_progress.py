@@ -160,6 +160,14 @@ def test_a_long_runs_eta_follows_the_last_runs_batch_times(tmp_path, monkeypatch
                                    "at this run's pace)")
     # this run is cut off after one batch: the next still reads the last finished run's three
     assert clock_mod.ReportClock("report/x", path).last == [1.0, 3.0, 10.0]
+    # a run that read most of its batches back from --cache-dir finishes without replacing it
+    quick = clock_mod.ReportClock("report/x", path)
+    for t in (100.1, 100.2, 100.3):
+        now[0] = t
+        quick.after_batch()
+    quick.finish(reused=2)
+    assert clock_mod.ReportClock("report/x", path).last == [1.0, 3.0, 10.0]
+    assert "report/x" + clock_mod.ReportClock.RUNNING not in clock_mod.read_record(path)
     assert clock_mod.ReportClock("report/other", path).last == []
 
 

@@ -251,7 +251,7 @@ def _run(args, argv, sizes, folder) -> int:
         write_report(folder.report, args, argv, sizes, settings, findings, sens, future, runner,
                      seconds, extra)
         folder.finish(drawn)
-        runner.clock.finish()
+        runner.clock.finish(reused=runner.reused)
     runner.log(f"wrote {folder.report} in {seconds:.1f} s")
     for f in findings:
         for label, j in f.judgements.items():

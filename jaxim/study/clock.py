@@ -171,7 +171,24 @@ class ReportClock:
                 f"{seconds_text(pace * (self.last[-1] - self.last[k - 1]))} to go "
                 "(the last run's times at this run's pace)")
 
-    def finish(self) -> None:
-        """The run finished: its batch times become the record the next run's ETA reads."""
-        if self.after_each:
-            self._keep(self.key, drop=self.key + self.RUNNING)
+    def finish(self, reused: int = 0) -> None:
+        """The run finished: its batch times become the record the next run's ETA reads,
+        unless ``reused`` (the batches read back from --cache-dir) is half of them or more: a
+        run that mostly read finished work says little about how long running it takes (the
+        last run that ran stays on record)."""
+        if not self.after_each:
+            return
+        if 2 * int(reused) >= len(self.after_each):
+            self._drop_running()
+            return
+        self._keep(self.key, drop=self.key + self.RUNNING)
+
+    def _drop_running(self) -> None:
+        if self.path is None or not io.is_main_process():
+            return
+        record = read_record(self.path)
+        if record.pop(self.key + self.RUNNING, None) is not None:
+            try:
+                io.atomic_text(self.path, io.strict_json(record, indent=1, sort_keys=True))
+            except OSError:
+                pass
