@@ -104,7 +104,8 @@ def test_layout_dependence_at_the_edge_of_its_share():
               ("F6", "thesis"): _share(INCONCLUSIVE, 2)}
     line = _line(_text(FINDINGS, _rob(FINDINGS, shares=shares)), "- **The layout**")
     assert "F1 (thesis)" not in line
-    assert f"F1 (study): holds on {edge - 1} of 20, fails most where w: wall = gap 3" in line
+    assert (f"F1 (study): holds on {edge - 1} of 20, else {21 - edge} contradicted, most where "
+            "w: wall = gap 3") in line
     assert line.index("F6 (thesis): holds on 2 of 20") < line.index("F1 (study)")  # fewest first
     none = _line(_text(FINDINGS, _rob(FINDINGS)), "- **The layout**")
     assert none.endswith(": none.")

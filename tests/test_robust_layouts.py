@@ -93,7 +93,7 @@ def test_the_sampled_layouts_can_flip_a_verdict_and_name_where(labelled):
         assert share.kind == "two-goals: kind = b (2 of 2 failing, 0 of 4 holding)"
         text = share.text()
         assert text.startswith("layouts: holds on 4 of 6, 0.67 [") and "(Wilson, n = 6)" in text
-        assert "else contradicted, most where two-goals: kind = b" in text
+        assert "else 2 contradicted, most where two-goals: kind = b" in text
         # the measure: the first condition's value, 7/8 on the thesis layout and holding ones
         assert share.thesis_value == pytest.approx(0.875)
         assert [v for v, h in zip(share.values, share.holds) if h] == pytest.approx([0.875] * 4)
@@ -138,7 +138,10 @@ def test_failing_kind_prefers_the_feature_that_separates():
     # would read as "the kind")
     assert robustness.failing_kind(feats, [False] * 5) == ""
     share = robustness.LayoutShare("reproduced", ("contradicted",) * 5, tuple(feats))
-    assert share.text().endswith("; else contradicted, on every layout")
+    assert share.text().endswith("; else 5 contradicted, on every layout")
+    mixed = robustness.LayoutShare("reproduced", ("inconclusive", "reproduced", "contradicted",
+                                                  "inconclusive"), tuple(feats[:4]))
+    assert mixed.others() == "2 inconclusive, 1 contradicted"
 
 
 def test_the_quick_and_the_thesis_sizes_sample_layouts():

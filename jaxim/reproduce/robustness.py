@@ -16,6 +16,7 @@ checks that differ, with the interval each differing check rests on.
 from __future__ import annotations
 
 import dataclasses
+from collections import Counter
 
 import numpy as np
 
@@ -131,10 +132,16 @@ class LayoutShare:
         out = (f"layouts: holds on {k} of {self.n}, {iv.value:.2f} [{iv.low:.2f}, "
                f"{iv.high:.2f}] (Wilson, n = {self.n})")
         if k < self.n:
-            other = dict.fromkeys(v for v in self.verdicts if v != self.main)
-            out += f"; else {', '.join(other)}, " + (f"most where {self.kind}" if k else
-                                                     "on every layout")
+            out += f"; else {self.others()}, " + (f"most where {self.kind}" if k else
+                                                  "on every layout")
         return out
+
+    def others(self) -> str:
+        """The other verdicts with their counts, most first (``"3 inconclusive, 1
+        contradicted"``): a row that is only undecided on some layouts (their n is the
+        comparison seeds') reads apart from one the layouts reverse."""
+        counts = Counter(v for v in self.verdicts if v != self.main)
+        return ", ".join(f"{n} {v}" for v, n in counts.most_common())
 
 
 @dataclasses.dataclass

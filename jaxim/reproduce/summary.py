@@ -88,10 +88,10 @@ def _layout_dependent(findings, rob) -> list:
                 continue
             k = sum(share.holds)
             if k < LAYOUT_SHARE * share.n:
-                where = (", on every layout" if k == 0 else
-                         f", fails most where {share.kind}" if share.kind else "")
+                where = (" on every layout" if k == 0 else
+                         f", most where {share.kind}" if share.kind else "")
                 got.append((k / share.n, f"{f.key} ({short_label(label)}): holds on {k} of "
-                            f"{share.n}{where}"))
+                            f"{share.n}, else {share.others()}{where}"))
     return [text for _, text in sorted(got, key=lambda g: g[0])]
 
 
