@@ -278,19 +278,20 @@ def robust_text(main_verdict: str, per_check: dict) -> str:
     return "yes" if not differ else "no — " + "; ".join(differ)
 
 
-def differing(findings, rob: Robustness) -> dict:
+def differing(findings, rob: Robustness, brief: bool = False) -> dict:
     """Per check, the verdicts it changes: ``{check: ["F2c (label): main -> other (the check's
     primary interval; the report's)", ...]}``, in finding order, so that the numbers behind a
     changed verdict are printed (float32's where they differ from float64's); a check that
-    changes none maps to []."""
+    changes none maps to []. ``brief``: each row's short label and no intervals (the
+    summary's)."""
     out = {k: [] for k in rob.described}
     for f in findings:
         for label, j in f.judgements.items():
             for k, v in rob.verdicts[f.key][label].items():
                 if v is not None and v != j.verdict:
-                    p = rob.primaries.get(f.key, {}).get(label, {}).get(k)
+                    p = None if brief else rob.primaries.get(f.key, {}).get(label, {}).get(k)
                     out.setdefault(k, []).append(
-                        f"{f.key} ({label}): {j.verdict} → {v}"
+                        f"{f.key} ({short_label(label) if brief else label}): {j.verdict} → {v}"
                         + (f" ({k}: {p}; the report's: {j.primary})" if p else ""))
     return out
 

@@ -13,6 +13,7 @@ rounding; the fresh seeds: on the seeds), and a row that holds on fewer than
 from __future__ import annotations
 
 from .findings import FINDINGS, short_label
+from .robustness import differing
 from .verdicts import CONTRADICTED, INCONCLUSIVE, REPRODUCED
 
 #: A verdict depends on the layout where it holds on fewer than this share of the sampled
@@ -62,18 +63,6 @@ def _settings_dependent(findings) -> list:
         verdicts = {short_label(label): j.verdict for label, j in f.judgements.items()}
         if len(set(verdicts.values())) > 1:
             out.append(f"{f.key} (" + "; ".join(f"{k}: {v}" for k, v in verdicts.items()) + ")")
-    return out
-
-
-def _check_dependent(findings, rob) -> dict:
-    """Per robustness check, the rows it changes: ``{check: ["F2c (label): main → other"]}``."""
-    out = {k: [] for k in rob.described}
-    for f in findings:
-        for label, j in f.judgements.items():
-            for check, v in rob.verdicts.get(f.key, {}).get(label, {}).items():
-                if v is not None and v != j.verdict:
-                    out.setdefault(check, []).append(
-                        f"{f.key} ({short_label(label)}): {j.verdict} → {v}")
     return out
 
 
@@ -149,7 +138,7 @@ def summary_lines(findings, rob=None, seeds_text: str = "") -> list:
     if rob is None:
         L += ["- The robustness checks and sampled layouts did not run.", ""]
         return L
-    changed = _check_dependent(findings, rob)
+    changed = differing(findings, rob, brief=True)
     for check, items in changed.items():
         L.append(f"- **{check}** (the robustness check): "
                  + ("; ".join(items) if items else "changes no verdict") + ".")

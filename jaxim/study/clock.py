@@ -144,13 +144,16 @@ class ReportClock:
         self.after_each: list = []
         self.t0 = time.perf_counter()
 
-    def _keep(self, key: str, drop: str | None = None) -> None:
-        """Write this run's batch times under ``key`` (and remove ``drop``), on process 0."""
+    def _update(self, keep: str | None = None, drop: str | None = None) -> None:
+        """Write this run's batch times under ``keep`` and remove ``drop`` (either may be
+        None), on process 0."""
         if self.path is None or not io.is_main_process():
             return
         record = read_record(self.path)
-        record[key] = {"seconds": self.after_each[-1] if self.after_each else 0.0,
-                       "agents": max(1, len(self.after_each)), "after_each": self.after_each}
+        if keep is not None:
+            record[keep] = {"seconds": self.after_each[-1] if self.after_each else 0.0,
+                            "agents": max(1, len(self.after_each)),
+                            "after_each": self.after_each}
         record.pop(drop, None)
         try:
             io.atomic_text(self.path, io.strict_json(record, indent=1, sort_keys=True))
@@ -162,7 +165,7 @@ class ReportClock:
         where no finished run is on record or it had fewer batches)."""
         now = time.perf_counter() - self.t0
         self.after_each.append(round(now, 3))
-        self._keep(self.key + self.RUNNING)
+        self._update(keep=self.key + self.RUNNING)
         k = len(self.after_each)
         if k > len(self.last) or self.last[k - 1] <= 0:
             return ""
@@ -178,17 +181,5 @@ class ReportClock:
         last run that ran stays on record)."""
         if not self.after_each:
             return
-        if 2 * int(reused) >= len(self.after_each):
-            self._drop_running()
-            return
-        self._keep(self.key, drop=self.key + self.RUNNING)
-
-    def _drop_running(self) -> None:
-        if self.path is None or not io.is_main_process():
-            return
-        record = read_record(self.path)
-        if record.pop(self.key + self.RUNNING, None) is not None:
-            try:
-                io.atomic_text(self.path, io.strict_json(record, indent=1, sort_keys=True))
-            except OSError:
-                pass
+        ran = 2 * int(reused) < len(self.after_each)
+        self._update(keep=self.key if ran else None, drop=self.key + self.RUNNING)
